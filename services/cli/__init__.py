@@ -1,0 +1,1 @@
+"""The ``depthgrasp`` command line."""

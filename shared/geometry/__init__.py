@@ -1,0 +1,1 @@
+"""Pose and camera maths (numpy, scipy)."""

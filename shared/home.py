@@ -1,0 +1,36 @@
+"""The depthgrasp home folder: every piece of state lives below it.
+
+``DEPTHGRASP_HOME`` selects it (default: ``$XDG_DATA_HOME/depthgrasp`` or
+``~/.local/share/depthgrasp``). Layout::
+
+    HOME/catalogue/objects.json     user-added objects
+    HOME/catalogue/meshes/ID.ply     imported meshes (cleaned, metres)
+    HOME/cache/objects/ID/           derived data per object (mass properties, ...)
+    HOME/cache/grasps/               planned grasps per (object, hand, planner config)
+    HOME/stores/                     default local sample stores
+    HOME/models/                     the model registry
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def home() -> Path:
+    """Return the home folder, created if missing."""
+    env = os.environ.get("DEPTHGRASP_HOME")
+    if env:
+        root = Path(env).expanduser()
+    else:
+        base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+        root = Path(base) / "depthgrasp"
+    root.mkdir(parents=True, exist_ok=True)
+    return root
+
+
+def subdir(*parts: str) -> Path:
+    """Return ``home()/parts...``, created if missing."""
+    path = home().joinpath(*parts)
+    path.mkdir(parents=True, exist_ok=True)
+    return path

@@ -1,0 +1,1 @@
+"""Celery workers: thin tasks over ``shared`` and ``training``, named in ``shared.contract``."""
