@@ -11,7 +11,7 @@ from celery import Celery
 from shared.contract import TASK_QUEUES
 from workers.settings import WorkerSettings, get_settings
 
-TASK_MODULES = ["workers.tasks"]
+TASK_MODULES = ["workers.tasks", "workers.train_task"]
 
 
 def create_app(settings: WorkerSettings | None = None) -> Celery:
