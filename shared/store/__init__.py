@@ -1,0 +1,1 @@
+"""The sharded Zarr v3 sample store: schema (``schema``), location (``location``), writer, reader, verify."""

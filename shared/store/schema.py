@@ -1,0 +1,142 @@
+"""The on-disk format of a depthgrasp sample store: ONE module used by the writer and every reader.
+
+A store is a Zarr v3 group. Arrays at the root (names are part of the format):
+
+============== ================= ======= ==================================================================
+name           shape             dtype   meaning
+============== ================= ======= ==================================================================
+depth          (N, H, W)         uint16  depth in units of :data:`DEPTH_UNIT` (0.1 mm); 0 = invalid
+grasp          (N, 6)            float32 label GCP in the camera optical frame: x, y, z (m), roll, pitch,
+                                         yaw (rad, extrinsic X-Y-Z, ``shared.geometry.pose``)
+grasp_pose     (N, 4, 4)         float32 the same label as ``T_cam_gcp``
+object_index   (N,)              int32   index into the ``objects`` attribute
+object_pose    (N, 4, 4)         float32 ``T_cam_obj`` of the rendered object
+penalty        (N,)              float32 penalty of the label (``shared.samples.selection``)
+============== ================= ======= ==================================================================
+
+Optional (when ``k_best > 1``): ``kbest_grasp_pose`` (N, K, 4, 4) float32 and ``kbest_penalty`` (N, K)
+float32, sorted by penalty, padded with NaN when an object has fewer than K grasps.
+
+Sharding: ``depth`` uses the Zarr sharding codec, one shard = ``shard_size`` samples, one inner chunk per
+:data:`DEPTH_INNER_CHUNK` samples; the label arrays use one chunk per shard. One generation task writes one
+whole shard of every array in one assignment, then writes the completion marker
+``shards/NNNNNN.json`` (a plain object next to the arrays) last.
+
+The coordinator stores the planned grasps of every object in the sub-group ``planning``:
+``planning/grasp_pose`` (G, 4, 4) float64 ``T_obj_gcp`` and ``planning/offsets`` (num_objects + 1,) int64,
+so workers need nothing but the store URL and the object catalogue.
+
+Group attributes (:data:`ATTR_KEYS`): ``schema_version``, ``num_samples``, ``shard_size``, ``num_shards``,
+``camera`` (``CameraIntrinsics`` fields), ``depth_unit`` (metres per count), ``hand``, ``phi`` (4x4 nested
+list, ``T_cam_phi``), ``theta`` (m), ``omega`` (rad), ``objects`` (list of {index, id, name, source}),
+``generator`` (the ``DatasetSpec`` as JSON), ``seed``, ``shard_status`` (``"pending"``/``"complete"`` per
+shard, written by finalize; the markers are authoritative before finalize), ``finalized`` (bool).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+DEPTH_UNIT = 1e-4  # metres per uint16 count (0.1 mm)
+DEPTH_MAX = 65535 * DEPTH_UNIT  # 6.5535 m, the largest encodable depth
+DEPTH_INNER_CHUNK = 1  # samples per inner chunk of the depth shard
+
+DEPTH = "depth"
+GRASP = "grasp"
+GRASP_POSE = "grasp_pose"
+OBJECT_INDEX = "object_index"
+OBJECT_POSE = "object_pose"
+PENALTY = "penalty"
+KBEST_GRASP_POSE = "kbest_grasp_pose"
+KBEST_PENALTY = "kbest_penalty"
+
+PLANNING_GROUP = "planning"
+PLANNING_GRASP_POSE = "grasp_pose"
+PLANNING_OFFSETS = "offsets"
+
+MARKER_PREFIX = "shards"
+
+REQUIRED_ARRAYS = (DEPTH, GRASP, GRASP_POSE, OBJECT_INDEX, OBJECT_POSE, PENALTY)
+ATTR_KEYS = (
+    "schema_version",
+    "num_samples",
+    "shard_size",
+    "num_shards",
+    "camera",
+    "depth_unit",
+    "hand",
+    "phi",
+    "theta",
+    "omega",
+    "objects",
+    "generator",
+    "seed",
+    "shard_status",
+)
+
+
+def array_layout(num_samples: int, height: int, width: int, shard_size: int, k_best: int = 1) -> dict:
+    """Shape, dtype, chunks and shards of every root array: ``{name: dict(shape, dtype, chunks, shards)}``."""
+    n, s = num_samples, shard_size
+    inner = min(DEPTH_INNER_CHUNK, s)
+    layout = {
+        DEPTH: dict(shape=(n, height, width), dtype="uint16", chunks=(inner, height, width),
+                    shards=(s, height, width)),
+        GRASP: dict(shape=(n, 6), dtype="float32", chunks=(s, 6), shards=None),
+        GRASP_POSE: dict(shape=(n, 4, 4), dtype="float32", chunks=(s, 4, 4), shards=None),
+        OBJECT_INDEX: dict(shape=(n,), dtype="int32", chunks=(s,), shards=None),
+        OBJECT_POSE: dict(shape=(n, 4, 4), dtype="float32", chunks=(s, 4, 4), shards=None),
+        PENALTY: dict(shape=(n,), dtype="float32", chunks=(s,), shards=None),
+    }
+    if k_best > 1:
+        layout[KBEST_GRASP_POSE] = dict(shape=(n, k_best, 4, 4), dtype="float32", chunks=(s, k_best, 4, 4),
+                                        shards=None)
+        layout[KBEST_PENALTY] = dict(shape=(n, k_best), dtype="float32", chunks=(s, k_best), shards=None)
+    return layout
+
+
+def depth_compressors():
+    """Codecs of the ``depth`` inner chunks (lossless): blosc zstd with bit shuffle."""
+    from zarr.codecs import BloscCodec
+
+    return [BloscCodec(cname="zstd", clevel=5, shuffle="bitshuffle", typesize=2)]
+
+
+def label_compressors():
+    """Codecs of the small label arrays (lossless)."""
+    from zarr.codecs import ZstdCodec
+
+    return [ZstdCodec(level=3)]
+
+
+def encode_depth(depth_m: np.ndarray) -> np.ndarray:
+    """Float depth (..., H, W) metres (0 / NaN / inf = invalid) -> uint16 counts of 0.1 mm, 0 = invalid.
+
+    Depths beyond :data:`DEPTH_MAX` or below half a count become 0 (invalid); rounding is to the nearest
+    count, so the round trip error is at most 0.05 mm.
+    """
+    d = np.asarray(depth_m, dtype=np.float64)
+    counts = np.rint(np.where(np.isfinite(d), d, 0.0) / DEPTH_UNIT)
+    counts = np.where((counts >= 1) & (counts <= 65535), counts, 0)
+    return counts.astype(np.uint16)
+
+
+def decode_depth(counts: np.ndarray) -> np.ndarray:
+    """uint16 counts (..., H, W) -> float32 metres, 0 = invalid."""
+    return np.multiply(counts, np.float32(DEPTH_UNIT), dtype=np.float32)
+
+
+def marker_key(shard_index: int) -> str:
+    """Key (relative to the store root) of shard ``shard_index``'s completion marker."""
+    return f"{MARKER_PREFIX}/{shard_index:06d}.json"
+
+
+def shard_bounds(shard_index: int, shard_size: int, num_samples: int) -> tuple[int, int]:
+    """Sample range ``[start, stop)`` of a shard."""
+    start = shard_index * shard_size
+    return start, min(start + shard_size, num_samples)
+
+
+def num_shards_for(num_samples: int, shard_size: int) -> int:
+    return -(-num_samples // shard_size)
