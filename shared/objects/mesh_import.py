@@ -1,0 +1,316 @@
+"""Import a mesh file (OBJ, STL, PLY or a single-body URDF) as a cleaned :class:`ObjectModel`.
+
+Pipeline (each step recorded in ``ObjectModel.report``):
+
+1. read the triangles (URDF: collision geometry preferred, see :mod:`shared.objects.urdf`),
+   apply the URDF origin and scale, then the user ``scale``; textures and normals are dropped;
+2. units check: the largest extent must lie in [5 mm, 2 m], otherwise MeshError suggesting ``--scale``;
+3. merge duplicate vertices, drop degenerate and duplicate faces and unreferenced vertices;
+4. split into connected bodies, fill holes where trimesh can, fix winding and outward normals;
+5. union overlapping closed bodies (manifold3d) so volume and inside tests are right (the
+   ``random_urdfs`` objects and V-HACD meshes are made of several overlapping convex bodies);
+6. drop tiny disconnected fragments (< ``FRAGMENT_AREA_FRACTION`` of the surface area);
+7. watertightness; a surface that encloses no volume (flat, a single sheet) is rejected;
+8. mass properties (unit density) and, lazily, the fcl BVH.
+
+A mesh that stays open after repair is accepted with ``watertight=False`` and mass properties
+of its convex hull (``report["mass_from"] == "convex_hull"``).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from shared.errors import MeshError
+from shared.objects.model import MassProperties, ObjectModel, mass_properties
+from shared.objects.urdf import UrdfGeometry, read_urdf_geometry
+
+MESH_SUFFIXES = (".obj", ".stl", ".ply")
+SUPPORTED_SUFFIXES = MESH_SUFFIXES + (".urdf",)
+MIN_EXTENT = 0.005  # metres; smaller largest-extent -> probably not metres
+MAX_EXTENT = 2.0  # metres; larger -> probably millimetres or centimetres
+FRAGMENT_AREA_FRACTION = 0.002  # a body with less of the total surface area is debris
+MIN_VOLUME = 1e-9  # m^3 (1 mm^3): less is "no volume"
+PIPELINE_VERSION = 1  # bump when the cleaning changes: invalidates caches
+
+
+def import_mesh(
+    path: str | Path,
+    scale: float = 1.0,
+    name: str | None = None,
+    *,
+    id: str | None = None,
+    source: str = "user",
+    split: str = "user",
+) -> ObjectModel:
+    """Read and clean the mesh at ``path``; returns an :class:`ObjectModel` in metres.
+
+    ``scale`` (float > 0) multiplies the coordinates after the URDF's own scale;
+    ``name`` defaults to the file stem, ``id`` to the name. Raises
+    :class:`shared.errors.MeshError` with a clear message for a missing, empty or
+    unreadable file, an unsupported format, wrong units or a surface without volume.
+    """
+    path = Path(path)
+    t0 = time.perf_counter()
+    vertices, faces, read_info = read_triangles(path, scale)
+    name = name or path.stem
+    mesh, report = clean_mesh(vertices, faces, label=path.name)
+    report.update(read_info)
+    mass, watertight = _mass(mesh, report, path.name)
+    report["import_ms"] = round(1000.0 * (time.perf_counter() - t0), 2)
+    return ObjectModel(
+        id=id or name,
+        name=name,
+        source=source,
+        split=split,
+        mesh=mesh,
+        mass=mass,
+        watertight=watertight,
+        report=report,
+    )
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def read_triangles(path: Path, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """Raw triangles of ``path``: vertices (n, 3) float metres (scale applied), faces (m, 3) int.
+
+    Checks the file, the format, finiteness and the units (see module docstring).
+    """
+    path = Path(path)
+    if not isinstance(scale, int | float) or not np.isfinite(scale) or scale <= 0:
+        raise MeshError(f"scale must be a positive number, got {scale!r}")
+    if not path.exists():
+        raise MeshError(f"mesh file {path} does not exist")
+    if not path.is_file():
+        raise MeshError(f"{path} is not a file")
+    if path.stat().st_size == 0:
+        raise MeshError(f"mesh file {path.name} is empty (0 bytes)")
+    suffix = path.suffix.lower()
+    if suffix not in SUPPORTED_SUFFIXES:
+        raise MeshError(
+            f"{path.name}: unsupported format {suffix or '(no suffix)'!r}; use one of "
+            + ", ".join(s.lstrip(".").upper() for s in SUPPORTED_SUFFIXES)
+        )
+    info: dict[str, Any] = {"format": suffix.lstrip("."), "scale": float(scale)}
+    if suffix == ".urdf":
+        geometry = read_urdf_geometry(path)
+        parts = [_urdf_part(g) for g in geometry]
+        info["urdf_geometry"] = sorted({g.role + ":" + g.kind for g in geometry})
+        offsets = np.cumsum([0] + [len(v) for v, _ in parts])[:-1]
+        vertices = np.concatenate([v for v, _ in parts])
+        faces = np.concatenate([f + o for (_, f), o in zip(parts, offsets, strict=True)])
+    else:
+        vertices, faces = _load_mesh_file(path)
+    vertices = vertices * float(scale)
+    info["faces_read"] = int(len(faces))
+    if not np.all(np.isfinite(vertices)):
+        raise MeshError(f"{path.name} has non-finite (NaN or infinite) vertex coordinates")
+    check_units(vertices[np.unique(faces)], path.name, scale)
+    return vertices, faces, info
+
+
+def _load_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles of one OBJ/STL/PLY file in its own units (no processing)."""
+    suffix = path.suffix.lower().lstrip(".")
+    try:
+        loaded = trimesh.load(str(path), file_type=suffix, force="mesh", process=False, skip_materials=True)
+    except Exception as exc:  # trimesh raises many types on garbage input
+        raise MeshError(f"cannot read {path.name} as {suffix.upper()}: {exc or type(exc).__name__}") from None
+    if isinstance(loaded, trimesh.Scene):  # force="mesh" gives an empty Scene for no geometry
+        geoms = [g for g in loaded.geometry.values() if isinstance(g, trimesh.Trimesh)]
+        loaded = trimesh.util.concatenate(geoms) if geoms else None
+    faces = getattr(loaded, "faces", None)
+    if loaded is None or faces is None or len(faces) == 0:
+        raise MeshError(f"{path.name} contains no triangles (not a {suffix.upper()} mesh, or a point cloud)")
+    vertices = np.asarray(loaded.vertices, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64)
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.min() < 0 or faces.max() >= len(vertices):
+        raise MeshError(f"{path.name} has invalid face indices")
+    return vertices, faces
+
+
+def _urdf_part(geom: UrdfGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (n, 3) in the URDF link frame and faces (m, 3) of one URDF geometry element."""
+    if geom.kind == "mesh":
+        if geom.path.suffix.lower() not in MESH_SUFFIXES:
+            raise MeshError(f"URDF mesh {geom.path.name}: unsupported format (use OBJ, STL or PLY)")
+        if geom.path.stat().st_size == 0:
+            raise MeshError(f"URDF mesh {geom.path.name} is empty (0 bytes)")
+        vertices, faces = _load_mesh_file(geom.path)
+        vertices = vertices * geom.scale
+    else:
+        dims = {"box": geom.size, "sphere": [geom.radius], "cylinder": [geom.radius, geom.length]}[geom.kind]
+        if not np.all(np.isfinite(dims)) or np.any(np.asarray(dims) <= 0):
+            raise MeshError(f"URDF <{geom.kind}> needs positive dimensions, got {list(dims)}")
+        if geom.kind == "box":
+            prim = trimesh.creation.box(extents=geom.size)
+        elif geom.kind == "sphere":
+            prim = trimesh.creation.icosphere(subdivisions=3, radius=geom.radius)
+        else:
+            prim = trimesh.creation.cylinder(radius=geom.radius, height=geom.length, sections=48)
+        vertices, faces = np.asarray(prim.vertices), np.asarray(prim.faces)
+    vertices = vertices @ geom.T_link_geom[:3, :3].T + geom.T_link_geom[:3, 3]
+    return vertices, faces
+
+
+def check_units(vertices: np.ndarray, label: str, scale: float = 1.0) -> None:
+    """MeshError unless the largest extent of ``vertices`` (n, 3) metres is within [5 mm, 2 m]."""
+    extent = float(np.ptp(vertices, axis=0).max()) if len(vertices) else 0.0
+    if MIN_EXTENT <= extent <= MAX_EXTENT:
+        return
+    if extent <= 0:
+        raise MeshError(f"{label}: all vertices coincide, the mesh has no size")
+    if extent > MAX_EXTENT:
+        guesses = [(0.001, " - the file is probably in millimetres"), (0.01, " - probably centimetres")]
+        problem = f"is {extent:.4g} m across (more than {MAX_EXTENT:g} m)"
+    else:
+        guesses = [(10.0, ""), (100.0, ""), (1000.0, "")]
+        problem = f"is only {extent * 1000:.3g} mm across (less than {MIN_EXTENT * 1000:g} mm)"
+    fits = [(f, why) for f, why in guesses if 0.02 <= extent * f <= 0.5]
+    suggestion, hint = fits[0] if fits else (0.1 / extent, "")
+    raise MeshError(
+        f"{label} {problem} at scale {scale:g}{hint}; meshes must be in metres: "
+        f"re-import with --scale {scale * suggestion:.4g}"
+    )
+
+
+# ----------------------------------------------------------------------------- cleaning
+
+
+def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> tuple[trimesh.Trimesh, dict]:
+    """Steps 3-6 of the pipeline on raw triangles (metres); returns the mesh and a report dict.
+
+    Bodies are first taken as the connected components of the *raw* face indices and cleaned one
+    by one, so closed bodies that touch or overlap (V-HACD pieces sharing coincident vertices) are
+    not welded into non-manifold edges; the faces of bodies that are still open after that (an STL
+    triangle soup, texture seams) are pooled, cleaned together and split again.
+    """
+    counts = {"vertices_merged": 0, "degenerate_faces_removed": 0, "duplicate_faces_removed": 0}
+    raw_bodies = _raw_components(np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64))
+    bodies: list[trimesh.Trimesh] = []
+    pool: list[trimesh.Trimesh] = []
+    for body in raw_bodies:
+        body = _clean_body(body, counts)
+        if len(body.faces) == 0:
+            continue
+        if body.is_watertight:
+            bodies.append(body)
+        else:
+            pool.append(body)
+    if pool:
+        pooled = _clean_body(pool[0] if len(pool) == 1 else trimesh.util.concatenate(pool), counts)
+        if len(pooled.faces):
+            bodies += pooled.split(only_watertight=False)
+    if not bodies:
+        raise MeshError(f"{label}: every face is degenerate, no surface left")
+    report: dict[str, Any] = dict(counts)
+    holes_filled = 0
+    for body in bodies:
+        if not body.is_watertight and trimesh.repair.fill_holes(body) and body.is_watertight:
+            holes_filled += 1
+        trimesh.repair.fix_normals(body)
+    report["bodies"] = len(bodies)
+    report["bodies_with_holes_filled"] = holes_filled
+
+    # tiny fragments: relative to the total area of all bodies
+    areas = np.array([b.area for b in bodies])
+    keep = areas >= FRAGMENT_AREA_FRACTION * areas.sum()
+    report["fragments_removed"] = int((~keep).sum())
+    bodies = [b for b, k in zip(bodies, keep, strict=True) if k]
+
+    solid = [_is_solid(b) for b in bodies]
+    closed = [b for b, ok in zip(bodies, solid, strict=True) if ok]
+    open_ = [b for b, ok in zip(bodies, solid, strict=True) if not ok]
+    report["bodies_unioned"] = 0
+    if len(closed) > 1:
+        try:
+            union = trimesh.boolean.union(closed, engine="manifold")
+        except Exception as exc:
+            raise MeshError(f"{label}: the union of its {len(closed)} closed bodies failed: {exc}") from None
+        if union is None or len(union.faces) == 0:
+            raise MeshError(f"{label}: the union of its {len(closed)} closed bodies is empty")
+        report["bodies_unioned"] = len(closed)
+        closed = [union]
+    parts = closed + open_
+    mesh = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts)
+    mesh.remove_unreferenced_vertices()
+    report["faces"] = int(len(mesh.faces))
+    report["vertices"] = int(len(mesh.vertices))
+    return mesh, report
+
+
+def _is_solid(mesh: trimesh.Trimesh) -> bool:
+    return bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0)
+
+
+def _raw_components(vertices: np.ndarray, faces: np.ndarray) -> list[trimesh.Trimesh]:
+    """Connected components of the raw index graph (faces sharing a vertex index), no merging."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(vertices)
+    rows = faces[:, [0, 1, 2]].ravel()
+    cols = faces[:, [1, 2, 0]].ravel()
+    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
+    count, labels = connected_components(graph, directed=False)
+    face_labels = labels[faces[:, 0]]
+    if count == 1:
+        return [trimesh.Trimesh(vertices=vertices, faces=faces, process=False)]
+    order = np.argsort(face_labels, kind="stable")
+    bounds = np.flatnonzero(np.diff(face_labels[order])) + 1
+    out = []
+    for group in np.split(order, bounds):
+        sub = faces[group]
+        used, inverse = np.unique(sub, return_inverse=True)
+        out.append(trimesh.Trimesh(vertices=vertices[used], faces=inverse.reshape(-1, 3), process=False))
+    return out
+
+
+def _clean_body(mesh: trimesh.Trimesh, counts: dict[str, int]) -> trimesh.Trimesh:
+    """Merge duplicate vertices, drop degenerate / duplicate faces and unreferenced vertices (in place)."""
+    n_vertices = len(mesh.vertices)
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    counts["vertices_merged"] += int(n_vertices - len(mesh.vertices))
+    n_faces = len(mesh.faces)
+    mesh.update_faces(mesh.nondegenerate_faces(height=1e-12))
+    counts["degenerate_faces_removed"] += int(n_faces - len(mesh.faces))
+    n_faces = len(mesh.faces)
+    mesh.update_faces(mesh.unique_faces())
+    counts["duplicate_faces_removed"] += int(n_faces - len(mesh.faces))
+    mesh.remove_unreferenced_vertices()
+    return mesh
+
+
+def _mass(mesh: trimesh.Trimesh, report: dict, label: str) -> tuple[MassProperties, bool]:
+    """Mass properties and watertightness of the cleaned ``mesh``; MeshError where there is no volume."""
+    watertight = bool(_is_solid(mesh) and mesh.volume > MIN_VOLUME)
+    report["watertight"] = watertight
+    if watertight:
+        report["mass_from"] = "mesh"
+        return mass_properties(mesh), True
+    try:
+        hull = mesh.convex_hull
+        hull_volume = float(hull.volume)
+    except Exception:
+        hull_volume = 0.0
+    if not hull_volume > MIN_VOLUME:
+        raise MeshError(
+            f"{label} encloses no volume (a flat or degenerate surface, convex hull {hull_volume:.3g} m^3); "
+            "a graspable object must be a solid"
+        )
+    report["mass_from"] = "convex_hull"
+    props = mass_properties(hull)
+    max_radius = float(np.linalg.norm(mesh.vertices - props.center_of_mass, axis=1).max())
+    return (
+        MassProperties(
+            props.center_of_mass, props.principal_axes, props.principal_moments, props.volume, max_radius
+        ),
+        False,
+    )
