@@ -1,0 +1,1 @@
+"""Training-sample labelling: ground-truth grasp selection (``selection``)."""
