@@ -1,0 +1,153 @@
+"""Object segmentation of a depth image (paper section IV, real-robot experiment).
+
+Two mechanisms, applied in this order:
+
+1. **Table removal by height** (when a table is given): every valid pixel is
+   back-projected to the camera optical frame and mapped into the table frame by
+   ``T_table_cam`` (4, 4), whose +Z axis points up; pixels whose height is at most
+   ``height + margin`` metres are removed. Without a transform, ``height`` is read
+   along the camera's *up* axis (optical ``-y``): for a level camera 0.30 m above the
+   table give ``height = -0.30``.
+2. **Cluster selection**: valid pixels are grouped into 4-connected components
+   whose neighbouring depths differ by less than ``max(tol_m, tol_rel * z)``;
+   among the significant components (at least ``min_cluster_fraction`` of the
+   largest and ``min_pixels``) the one nearest the camera (smallest median depth)
+   is kept.
+
+An image without valid object pixels raises :class:`shared.errors.InvalidInput` (422).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from shared.errors import InvalidInput
+from shared.geometry.camera import CameraIntrinsics
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """Table plane for removal by height.
+
+    ``T_table_cam`` (4, 4) maps camera-frame points into a frame whose +Z is up
+    (None: the camera's up axis, optical -y); ``height`` is the table surface in
+    that frame (metres); ``margin`` is removed above it too (metres).
+    """
+
+    height: float = 0.0
+    T_table_cam: np.ndarray | None = None
+    margin: float = 0.005
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.height) or not np.isfinite(self.margin) or self.margin < 0:
+            raise InvalidInput("table height and margin must be finite (margin >= 0)")
+        if self.T_table_cam is not None:
+            T = np.asarray(self.T_table_cam, dtype=float)
+            if T.shape != (4, 4) or not np.isfinite(T).all():
+                raise InvalidInput("table transform must be a finite 4 x 4 matrix (16 numbers, row-major)")
+            R = T[:3, :3]
+            rigid = np.allclose(T[3], [0, 0, 0, 1], atol=1e-6) and np.allclose(R @ R.T, np.eye(3), atol=1e-3)
+            if not rigid:
+                raise InvalidInput("table transform must be rigid: orthonormal rotation, last row 0 0 0 1")
+            if np.linalg.det(R) < 0:
+                raise InvalidInput("table transform rotation must have determinant +1 (no reflection)")
+            object.__setattr__(self, "T_table_cam", T)
+
+
+@dataclass(frozen=True)
+class SegmentationConfig:
+    """Cluster selection parameters (metres, fractions, pixel counts)."""
+
+    cluster: bool = True
+    tol_m: float = 0.01
+    tol_rel: float = 0.03
+    min_cluster_fraction: float = 0.1
+    min_pixels: int = 10
+
+
+def remove_table(depth: np.ndarray, camera: CameraIntrinsics, table: TableSpec) -> np.ndarray:
+    """Zero the pixels of ``depth`` (H, W) metres at or below the table plane; returns a copy."""
+    depth = np.asarray(depth, dtype=np.float32)
+    sx, sy = camera.pixel_rays()
+    z = depth.astype(float)
+    if table.T_table_cam is None:
+        height = -(sy * z)
+    else:
+        T = table.T_table_cam
+        height = T[2, 0] * sx * z + T[2, 1] * sy * z + T[2, 2] * z + T[2, 3]
+    keep = (depth > 0) & (height > table.height + table.margin)
+    return np.where(keep, depth, np.float32(0)).astype(np.float32)
+
+
+def depth_clusters(depth: np.ndarray, tol_m: float = 0.01, tol_rel: float = 0.03) -> tuple[int, np.ndarray]:
+    """Label 4-connected depth-continuous regions of ``depth`` (H, W) metres.
+
+    Returns ``(count, labels)`` with labels (H, W) int, -1 on invalid pixels.
+    """
+    depth = np.asarray(depth, dtype=np.float32)
+    h, w = depth.shape
+    valid = depth > 0
+    idx = np.arange(h * w).reshape(h, w)
+    rows, cols = [], []
+    for a, b, da, db in (
+        (idx[:, :-1], idx[:, 1:], depth[:, :-1], depth[:, 1:]),
+        (idx[:-1, :], idx[1:, :], depth[:-1, :], depth[1:, :]),
+    ):
+        ok = (da > 0) & (db > 0) & (np.abs(da - db) < np.maximum(tol_m, tol_rel * np.minimum(da, db)))
+        rows.append(a[ok])
+        cols.append(b[ok])
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    graph = coo_matrix((np.ones(r.size, dtype=np.int8), (r, c)), shape=(h * w, h * w))
+    _, labels = connected_components(graph, directed=False)
+    labels = labels.reshape(h, w)
+    labels = np.where(valid, labels, -1)
+    uniq, inverse = np.unique(labels[valid], return_inverse=True)
+    out = np.full((h, w), -1, dtype=np.int64)
+    out[valid] = inverse
+    return int(uniq.size), out
+
+
+def select_cluster(depth: np.ndarray, config: SegmentationConfig = SegmentationConfig()) -> np.ndarray:
+    """Mask (H, W) bool of the nearest significant depth cluster of ``depth`` (H, W) metres."""
+    count, labels = depth_clusters(depth, config.tol_m, config.tol_rel)
+    if count == 0:
+        raise InvalidInput("depth image has no valid (non-zero) pixels: no object to grasp")
+    flat = labels[labels >= 0]
+    sizes = np.bincount(flat, minlength=count)
+    threshold = max(config.min_pixels, config.min_cluster_fraction * sizes.max())
+    significant = np.nonzero(sizes >= threshold)[0]
+    if significant.size == 0:
+        significant = np.array([int(np.argmax(sizes))])
+    z = depth[labels >= 0]
+    medians = np.array([np.median(z[flat == k]) for k in significant])
+    best = significant[int(np.argmin(medians))]
+    return labels == best
+
+
+def segment_object(
+    depth: np.ndarray,
+    camera: CameraIntrinsics,
+    table: TableSpec | None = None,
+    config: SegmentationConfig = SegmentationConfig(),
+) -> np.ndarray:
+    """Object-only depth (H, W) float32 metres (others 0) from ``depth`` (H, W) metres.
+
+    Table removal by height when ``table`` is given, then (``config.cluster``) the
+    nearest significant depth cluster. Raises InvalidInput when nothing remains.
+    """
+    depth = np.asarray(depth, dtype=np.float32)
+    if not (depth > 0).any():
+        raise InvalidInput("depth image has no valid (non-zero) pixels: no object to grasp")
+    if table is not None:
+        depth = remove_table(depth, camera, table)
+        if not (depth > 0).any():
+            raise InvalidInput("no depth pixels remain above the table: check the table height / transform")
+    if config.cluster:
+        mask = select_cluster(depth, config)
+        depth = np.where(mask, depth, np.float32(0)).astype(np.float32)
+    return depth
