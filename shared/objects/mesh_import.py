@@ -128,7 +128,7 @@ def _load_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray]:
         loaded = trimesh.util.concatenate(geoms) if geoms else None
     faces = getattr(loaded, "faces", None)
     if loaded is None or faces is None or len(faces) == 0:
-        raise MeshError(f"{path.name} contains no triangles (not a {suffix.upper()} mesh, or a point cloud)")
+        raise MeshError(f"{path.name} is not a valid {suffix.upper()} mesh: no triangles found")
     vertices = np.asarray(loaded.vertices, dtype=float)
     faces = np.asarray(faces, dtype=np.int64)
     if faces.ndim != 2 or faces.shape[1] != 3 or faces.min() < 0 or faces.max() >= len(vertices):
