@@ -31,14 +31,15 @@ import os
 import re
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from shared import home as home_mod
 from shared.errors import InvalidInput, NotFound
-from shared.objects import cache
 from shared.objects.builtin import builtin_entries
-from shared.objects.entry import ObjectEntry, check_label
-from shared.objects.mesh_import import SUPPORTED_SUFFIXES, import_mesh
-from shared.objects.model import ObjectModel
+from shared.objects.entry import SUPPORTED_SUFFIXES, ObjectEntry, check_label
+
+if TYPE_CHECKING:  # trimesh (via model / cache / mesh_import) is imported only when a mesh is loaded
+    from shared.objects.model import ObjectModel
 
 __all__ = ["Catalogue", "ObjectEntry"]
 
@@ -128,6 +129,10 @@ class Catalogue:
 
         ``model.report["cache"]`` says ``hit`` or ``miss``.
         """
+        from shared.objects import cache
+        from shared.objects.mesh_import import import_mesh
+        from shared.objects.model import ObjectModel
+
         entry = obj if isinstance(obj, ObjectEntry) else self.get(obj)
         if not entry.path.is_file():
             raise NotFound(f"object {entry.id}: its mesh file {entry.path} is missing")
@@ -160,6 +165,9 @@ class Catalogue:
         file stem) must be new; ``split`` is any label (``train``, ``test``, ``user``, ...).
         Raises MeshError for a bad mesh, InvalidInput for a bad or taken name.
         """
+        from shared.objects import cache
+        from shared.objects.mesh_import import import_mesh
+
         path = Path(path).expanduser()
         name = check_label(name if name is not None else _slug(path.stem), "object name")
         split = check_label(split, "split")
@@ -201,6 +209,8 @@ class Catalogue:
 
     def remove(self, id_or_name: str) -> ObjectEntry:
         """Remove a user-added object (its record, stored mesh and cache). Built-ins cannot be removed."""
+        from shared.objects import cache
+
         entry = self.get(id_or_name)
         if entry.source != "user":
             raise InvalidInput(f"{entry.id} is a built-in object and cannot be removed")
@@ -260,6 +270,8 @@ class Catalogue:
 
 def folder_entries(folder: Path) -> list[ObjectEntry]:
     """Ad hoc entries (split ``test``, source ``folder``) for the meshes of ``folder`` (not recursive)."""
+    from shared.objects import cache
+
     folder = Path(folder)
     files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in SUPPORTED_SUFFIXES)
     referenced: set[Path] = set()

@@ -10,6 +10,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from shared.errors import InvalidInput
 
 SOURCES = ("pybullet_data", "user", "folder")
+MESH_SUFFIXES = (".obj", ".stl", ".ply")
+SUPPORTED_SUFFIXES = MESH_SUFFIXES + (".urdf",)
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,127}$")
 
 

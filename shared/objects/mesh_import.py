@@ -27,11 +27,10 @@ import numpy as np
 import trimesh
 
 from shared.errors import MeshError
+from shared.objects.entry import MESH_SUFFIXES, SUPPORTED_SUFFIXES
 from shared.objects.model import MassProperties, ObjectModel, mass_properties
 from shared.objects.urdf import UrdfGeometry, read_urdf_geometry
 
-MESH_SUFFIXES = (".obj", ".stl", ".ply")
-SUPPORTED_SUFFIXES = MESH_SUFFIXES + (".urdf",)
 MIN_EXTENT = 0.005  # metres; smaller largest-extent -> probably not metres
 MAX_EXTENT = 2.0  # metres; larger -> probably millimetres or centimetres
 FRAGMENT_AREA_FRACTION = 0.002  # a body with less of the total surface area is debris
