@@ -1,0 +1,169 @@
+"""One generation task: render, label and write ONE whole shard of an existing store.
+
+:func:`generate_shard` is a plain function of ``(url, shard_index)``, idempotent (a shard with a completion
+marker is skipped; a half-written one is rewritten) and deterministic (the shard's random stream derives from
+the dataset seed and the shard index only), so the same store comes out whatever the worker count or order.
+Per-process caches: loaded objects and their hull vertices, the planned grasps of each store, the renderer.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from shared.errors import InvalidInput, StoreError
+from shared.generation.spec import DatasetSpec, shard_seed_sequence
+from shared.geometry.pose import pose_to_pos_rpy, transform_points
+from shared.rendering.base import get_renderer
+from shared.rendering.noise import apply_noise
+from shared.rendering.poses import sample_object_pose, table_pose
+from shared.samples.selection import grasps_in_camera, select_k_best
+from shared.store import schema
+from shared.store.location import StoreLocation
+from shared.store.writer import read_marker, write_shard
+
+
+@dataclass(frozen=True)
+class ShardResult:
+    """Summary of one task: which samples it covers, whether it was already complete, time taken (s)."""
+
+    shard_index: int
+    start: int
+    stop: int
+    count: int
+    skipped: bool
+    seconds: float
+    digest: str | None = None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+_OBJECTS: dict[str, tuple] = {}  # object id -> (ObjectModel, hull vertices (n, 3))
+_GRASPS: dict[tuple[str, int], np.ndarray] = {}  # (store url, object index) -> T_obj_gcp (n, 4, 4)
+_RENDERERS: dict[tuple, object] = {}
+
+
+def _object(record: dict):
+    """(ObjectModel, hull vertices) of an ``objects`` attribute record: by catalogue id, else by its file."""
+    hit = _OBJECTS.get(record["id"])
+    if hit is None:
+        from shared.errors import NotFound
+        from shared.objects.catalogue import Catalogue, ObjectEntry
+
+        catalogue = Catalogue()
+        try:
+            entry = catalogue.get(record["id"])
+        except NotFound:  # an ad-hoc folder object: load it from the recorded file
+            entry = ObjectEntry(id=record["id"], name=record["name"], source=record["source"],
+                                split=record.get("split", "test"), path=record["path"],
+                                scale=record.get("scale", 1.0))
+        obj = catalogue.load(entry)
+        hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
+        hit = _OBJECTS[record["id"]] = (obj, hull)
+    return hit
+
+
+def _renderer(spec: DatasetSpec):
+    key = (spec.renderer, spec.camera)
+    r = _RENDERERS.get(key)
+    if r is None:
+        r = _RENDERERS[key] = get_renderer(spec.renderer, spec.camera.intrinsics())
+    return r
+
+
+def _grasps(group, url: str, object_index: int) -> np.ndarray:
+    key = (url, object_index)
+    g = _GRASPS.get(key)
+    if g is None:
+        sub = group[schema.PLANNING_GROUP]
+        offsets = np.asarray(sub[schema.PLANNING_OFFSETS][...])
+        allg = np.asarray(sub[schema.PLANNING_GRASP_POSE][...])
+        for i in range(len(offsets) - 1):
+            _GRASPS[(url, i)] = allg[offsets[i] : offsets[i + 1]]
+        g = _GRASPS[key]
+    return g
+
+
+def render_sample(obj, hull: np.ndarray, T_obj_grasps: np.ndarray, spec: DatasetSpec, renderer,
+                  rng: np.random.Generator) -> dict:
+    """One sample: random pose, depth (H, W) float32 m, label(s). Redraws views with too few pixels."""
+    cam = renderer.camera
+    center = np.asarray(obj.mass.center_of_mass, dtype=float)
+    for _ in range(spec.pose.max_tries):
+        T_cam_obj = sample_object_pose(hull, center, cam, spec.pose, rng)
+        T_table = table_pose(transform_points(T_cam_obj, hull), spec.table) if spec.table.enabled else None
+        depth = renderer.render(obj, T_cam_obj, T_table)
+        if spec.table.enabled:
+            obj_pixels = int(np.count_nonzero(renderer.render(obj, T_cam_obj)))
+        else:
+            obj_pixels = int(np.count_nonzero(depth))
+        if obj_pixels >= spec.pose.min_pixels:
+            break
+    else:
+        raise InvalidInput(f"object {obj.name!r} covers fewer than {spec.pose.min_pixels} pixels in "
+                           f"{spec.pose.max_tries} views")
+    depth = apply_noise(depth, spec.noise, rng)
+    G = grasps_in_camera(T_cam_obj, T_obj_grasps)
+    idx, pen = select_k_best(G, spec.k_best, spec.phi_matrix(), spec.theta, spec.omega)
+    return {"depth": depth, "T_cam_obj": T_cam_obj, "T_cam_grasps": G[idx], "penalties": pen}
+
+
+def generate_shard(url: str, shard_index: int) -> ShardResult:
+    """Generate and write shard ``shard_index`` of the store at ``url``; a no-op if it is complete."""
+    import zarr
+
+    t0 = time.perf_counter()
+    location = StoreLocation.parse(url)
+    try:
+        group = zarr.open_group(location.zarr_store(read_only=True), mode="r", use_consolidated=False)
+        attrs = dict(group.attrs)
+    except Exception as exc:
+        raise StoreError(f"cannot open sample store {location.url}: {exc}") from exc
+    if not attrs.get("created"):
+        raise StoreError(f"{location.url} is not a created sample store (run create_store first)")
+    n, size = int(attrs["num_samples"]), int(attrs["shard_size"])
+    num_shards = schema.num_shards_for(n, size)
+    if not 0 <= shard_index < num_shards:
+        raise StoreError(f"shard {shard_index} out of range: the store has {num_shards} shards")
+    start, stop = schema.shard_bounds(shard_index, size, n)
+    marker = read_marker(location, shard_index)
+    if marker is not None and marker.get("count") == stop - start:
+        return ShardResult(shard_index, start, stop, stop - start, True, time.perf_counter() - t0,
+                           marker.get("digest"))
+    spec = DatasetSpec.from_json_dict(attrs["generator"])
+    objects = attrs["objects"]
+    renderer = _renderer(spec)
+    rng = np.random.default_rng(shard_seed_sequence(spec.seed, shard_index))
+    count, cam = stop - start, spec.camera
+    depth = np.zeros((count, cam.height, cam.width), dtype=np.uint16)
+    obj_index = np.zeros(count, dtype=np.int32)
+    obj_pose = np.zeros((count, 4, 4), dtype=np.float64)
+    grasp_pose = np.zeros((count, spec.k_best, 4, 4), dtype=np.float64)
+    penalty = np.full((count, spec.k_best), np.nan, dtype=np.float64)
+    for j in range(count):
+        oi = (start + j) // spec.samples_per_object
+        obj, hull = _object(objects[oi])
+        sample = render_sample(obj, hull, _grasps(group, location.url, oi), spec, renderer, rng)
+        depth[j] = schema.encode_depth(sample["depth"])
+        obj_index[j] = oi
+        obj_pose[j] = sample["T_cam_obj"]
+        k = len(sample["penalties"])
+        grasp_pose[j, :k] = sample["T_cam_grasps"]
+        grasp_pose[j, k:] = np.nan
+        penalty[j, :k] = sample["penalties"]
+    arrays = {
+        schema.DEPTH: depth,
+        schema.GRASP: pose_to_pos_rpy(grasp_pose[:, 0]).astype(np.float32),
+        schema.GRASP_POSE: grasp_pose[:, 0].astype(np.float32),
+        schema.OBJECT_INDEX: obj_index,
+        schema.OBJECT_POSE: obj_pose.astype(np.float32),
+        schema.PENALTY: penalty[:, 0].astype(np.float32),
+    }
+    if spec.k_best > 1:
+        arrays[schema.KBEST_GRASP_POSE] = grasp_pose.astype(np.float32)
+        arrays[schema.KBEST_PENALTY] = penalty.astype(np.float32)
+    marker = write_shard(location, shard_index, arrays)
+    return ShardResult(shard_index, start, stop, count, False, time.perf_counter() - t0, marker["digest"])

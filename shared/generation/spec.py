@@ -1,0 +1,94 @@
+"""The frozen description of a dataset: everything that determines its bytes."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from shared.errors import InvalidInput
+from shared.geometry.camera import CameraIntrinsics
+from shared.rendering.noise import NoiseConfig
+from shared.rendering.poses import PoseSamplerConfig, TableConfig
+from shared.samples.selection import OMEGA, THETA, default_phi
+
+
+class CameraSpec(BaseModel):
+    """Pinhole intrinsics (pixels), mirrored from :class:`CameraIntrinsics` for JSON round trips."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    width: int = 200
+    height: int = 200
+    fx: float = CameraIntrinsics().fx
+    fy: float = CameraIntrinsics().fy
+    cx: float = CameraIntrinsics().cx
+    cy: float = CameraIntrinsics().cy
+
+    def intrinsics(self) -> CameraIntrinsics:
+        return CameraIntrinsics(self.width, self.height, self.fx, self.fy, self.cx, self.cy)
+
+    @classmethod
+    def from_intrinsics(cls, cam: CameraIntrinsics) -> CameraSpec:
+        return cls(**cam.to_dict())
+
+
+class DatasetSpec(BaseModel):
+    """A dataset: objects x samples_per_object samples, labelled against Phi; bit-reproducible from ``seed``.
+
+    Sample ``i`` shows object ``i // samples_per_object`` (object-major order; the training loader shuffles).
+    ``phi`` is ``T_cam_phi`` (4, 4) nested lists, metres; the default is
+    :func:`shared.samples.selection.default_phi` (0.42 m on the optical axis, axes aligned with the camera).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    objects: str = Field(description="set name, glob, split, folder or comma list of ids/names")
+    samples_per_object: int = Field(gt=0)
+    hand: str = "panda"
+    planner: str = "approach"
+    planner_config: dict[str, Any] = Field(default_factory=dict)
+    grasps_per_object: int = Field(250, gt=0)
+    seed: int = Field(0, ge=0)
+    shard_size: int = Field(512, gt=0, le=65536)
+    camera: CameraSpec = CameraSpec()
+    pose: PoseSamplerConfig = PoseSamplerConfig()
+    noise: NoiseConfig = NoiseConfig()
+    table: TableConfig = TableConfig()
+    phi: list[list[float]] = Field(default_factory=lambda: default_phi().tolist())
+    theta: float = Field(THETA, gt=0)
+    omega: float = Field(OMEGA, gt=0)
+    k_best: int = Field(1, ge=1, le=64)
+    renderer: Literal["pybullet", "raycast"] = "pybullet"
+
+    @field_validator("phi")
+    @classmethod
+    def _check_phi(cls, v: list[list[float]]) -> list[list[float]]:
+        T = np.asarray(v, dtype=float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise InvalidInput(f"phi must be a finite 4 x 4 pose, got shape {T.shape}")
+        R = T[:3, :3]
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0 or \
+                not np.allclose(T[3], [0, 0, 0, 1]):
+            raise InvalidInput("phi must be a rigid transform (orthonormal rotation, last row 0 0 0 1)")
+        return v
+
+    def phi_matrix(self) -> np.ndarray:
+        """``T_cam_phi`` (4, 4) float."""
+        return np.asarray(self.phi, dtype=float)
+
+    def to_json_dict(self) -> dict[str, Any]:
+        return self.model_dump(mode="json")
+
+    @classmethod
+    def from_json_dict(cls, data: dict[str, Any]) -> DatasetSpec:
+        return cls.model_validate(data)
+
+
+def shard_seed_sequence(seed: int, shard_index: int) -> np.random.SeedSequence:
+    """The random stream of shard ``shard_index``: derived from the dataset seed and the shard index only."""
+    return np.random.SeedSequence(entropy=int(seed), spawn_key=(int(shard_index),))
+
+
+__all__ = ["CameraSpec", "DatasetSpec", "shard_seed_sequence"]
