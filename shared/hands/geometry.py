@@ -1,0 +1,237 @@
+"""Collision geometry of hand links: one :class:`LinkShape` per shape of a hand file.
+
+Each shape lives in its own *shape frame* (``T_link_shape`` from its ``origin``) and offers
+
+* ``mesh`` : ``trimesh.Trimesh`` in the shape frame (primitives are tessellated for drawing),
+* ``fcl_geometry`` : the fcl geometry, built once (primitives stay exact fcl primitives; meshes are
+  ``fcl.BVHModel`` of the mesh itself),
+* ``contains(points, radius)`` : vectorised test of points (n, 3) in the shape frame against the
+  shape inflated by ``radius`` metres.
+
+Point test: primitives are exact (distance to box / sphere / cylinder / capsule <= radius). Mesh shapes
+use the convex hull of the mesh in half-space form ``A p <= b + radius``: exact for convex meshes with
+radius 0, conservative otherwise (non-convex parts are filled, and the planes offset by ``radius``
+over-cover the rounded Minkowski sum near hull edges by at most ``radius * (1/cos(theta/2) - 1)``
+for a dihedral angle theta). The Panda collision meshes are convex up to 0.03 % of their volume.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from shared.errors import InvalidInput
+from shared.geometry.pose import pos_rpy_to_pose
+from shared.hands.description import BoxShape, CapsuleShape, CylinderShape, MeshShape, Origin, SphereShape
+
+
+def origin_to_pose(origin: Origin) -> np.ndarray:
+    """``Origin`` -> (4, 4) pose (translation metres, extrinsic X-Y-Z rpy)."""
+    return pos_rpy_to_pose(np.array([*origin.xyz, *origin.rpy], dtype=float))
+
+
+@lru_cache(maxsize=64)
+def _load_mesh(path: str, scale: tuple[float, float, float]) -> trimesh.Trimesh:
+    try:
+        mesh = trimesh.load(path, force="mesh", process=True)
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise InvalidInput(f"cannot read hand mesh {Path(path).name}: {exc}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise InvalidInput(f"hand mesh {Path(path).name} holds no triangles")
+    mesh.merge_vertices()
+    mesh.apply_scale(np.asarray(scale, dtype=float))
+    mesh.vertices.flags.writeable = False
+    return mesh
+
+
+def _bvh(mesh: trimesh.Trimesh):
+    import fcl
+
+    model = fcl.BVHModel()
+    model.beginModel(len(mesh.vertices), len(mesh.faces))
+    model.addSubModel(np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int32))
+    model.endModel()
+    return model
+
+
+def hull_halfspaces(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    """Half-space form of the convex hull of ``mesh``: ``A`` (m, 3) unit normals, ``b`` (m,), ``A p <= b``.
+
+    Coplanar hull triangles are merged, so ``m`` is the number of distinct facet planes; planes are
+    sorted by facet area (largest first), which makes the shrinking-candidate test in
+    :meth:`LinkShape.contains` reject most outside points after the first few planes.
+    """
+    hull = mesh.convex_hull
+    normals = hull.face_normals
+    offsets = np.einsum("ij,ij->i", normals, hull.triangles[:, 0])
+    planes = np.concatenate([normals, offsets[:, None]], axis=1)
+    key = np.round(planes / 1e-7).astype(np.int64)
+    _, inverse = np.unique(key, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    area = np.bincount(inverse, weights=hull.area_faces)
+    first = np.full(area.shape, len(planes))
+    np.minimum.at(first, inverse, np.arange(len(planes)))
+    order = np.argsort(-area, kind="stable")
+    planes = planes[first[order]]
+    return np.ascontiguousarray(planes[:, :3]), np.ascontiguousarray(planes[:, 3])
+
+
+_PLANE_CHUNKS = (4, 12, 48, 1 << 30)  # planes tested per round of the shrinking-candidate test
+
+
+@dataclass
+class LinkShape:
+    """One collision shape of link ``link``; ``T_link_shape`` (4, 4) places it in the link frame."""
+
+    link: str
+    spec: BoxShape | SphereShape | CylinderShape | CapsuleShape | MeshShape
+    T_link_shape: np.ndarray
+    mesh_path: Path | None = None
+    _fcl: object = field(default=None, repr=False)
+    _mesh: trimesh.Trimesh | None = field(default=None, repr=False)
+    _halfspaces: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    _bounds: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+
+    @property
+    def kind(self) -> str:
+        return self.spec.type
+
+    @property
+    def mesh(self) -> trimesh.Trimesh:
+        """The shape as a triangle mesh in the shape frame (metres)."""
+        if self._mesh is None:
+            s = self.spec
+            if isinstance(s, BoxShape):
+                self._mesh = trimesh.creation.box(extents=s.size)
+            elif isinstance(s, SphereShape):
+                self._mesh = trimesh.creation.icosphere(subdivisions=2, radius=s.radius)
+            elif isinstance(s, CylinderShape):
+                self._mesh = trimesh.creation.cylinder(radius=s.radius, height=s.length, sections=24)
+            elif isinstance(s, CapsuleShape):
+                self._mesh = trimesh.creation.capsule(height=s.length, radius=s.radius, count=[16, 16])
+            else:
+                self._mesh = _load_mesh(str(self.mesh_path), tuple(s.scale))
+        return self._mesh
+
+    @property
+    def fcl_geometry(self):
+        """fcl geometry in the shape frame, built on first use and then reused."""
+        if self._fcl is None:
+            import fcl
+
+            s = self.spec
+            if isinstance(s, BoxShape):
+                self._fcl = fcl.Box(*s.size)
+            elif isinstance(s, SphereShape):
+                self._fcl = fcl.Sphere(s.radius)
+            elif isinstance(s, CylinderShape):
+                self._fcl = fcl.Cylinder(s.radius, s.length)
+            elif isinstance(s, CapsuleShape):
+                self._fcl = fcl.Capsule(s.radius, s.length)
+            else:
+                self._fcl = _bvh(self.mesh)
+        return self._fcl
+
+    @property
+    def halfspaces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Convex hull of the shape's mesh as ``(A (m, 3), b (m,))``, ``A p <= b``, shape frame."""
+        if self._halfspaces is None:
+            self._halfspaces = hull_halfspaces(self.mesh)
+        return self._halfspaces
+
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        """``(centre (3,), radius)`` of a sphere enclosing the shape, shape frame, metres."""
+        s = self.spec
+        if isinstance(s, BoxShape):
+            return np.zeros(3), 0.5 * float(np.linalg.norm(s.size))
+        if isinstance(s, SphereShape):
+            return np.zeros(3), s.radius
+        if isinstance(s, CylinderShape):
+            return np.zeros(3), float(np.hypot(s.radius, s.length / 2))
+        if isinstance(s, CapsuleShape):
+            return np.zeros(3), s.radius + s.length / 2
+        v = self.mesh.vertices
+        centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+        return centre, float(np.linalg.norm(v - centre, axis=1).max())
+
+    def contains(self, points: np.ndarray, radius: float = 0.0) -> np.ndarray:
+        """(n,) bool: which ``points`` (n, 3), shape frame, lie within ``radius`` of the shape.
+
+        Exact for primitives; convex-hull half-spaces offset by ``radius`` for meshes (see module doc).
+        """
+        return self.contains_rows(np.asarray(points, dtype=float).T, radius)
+
+    def contains_rows(self, P: np.ndarray, radius: float = 0.0) -> np.ndarray:
+        """Same as :meth:`contains` for points given as rows ``P`` (3, n) (x, y, z), the fast layout."""
+        x, y, z = np.asarray(P, dtype=float)
+        s = self.spec
+        r2 = radius * radius
+        if isinstance(s, BoxShape):
+            hx, hy, hz = 0.5 * np.asarray(s.size, dtype=float)
+            dx = np.maximum(np.abs(x) - hx, 0.0)
+            dy = np.maximum(np.abs(y) - hy, 0.0)
+            dz = np.maximum(np.abs(z) - hz, 0.0)
+            return dx * dx + dy * dy + dz * dz <= r2
+        if isinstance(s, SphereShape):
+            return x * x + y * y + z * z <= (s.radius + radius) ** 2
+        if isinstance(s, CylinderShape):
+            dr = np.maximum(np.hypot(x, y) - s.radius, 0.0)
+            dz = np.maximum(np.abs(z) - s.length / 2, 0.0)
+            return dr * dr + dz * dz <= r2
+        if isinstance(s, CapsuleShape):
+            dz = z - np.clip(z, -s.length / 2, s.length / 2)
+            return x * x + y * y + dz * dz <= (s.radius + radius) ** 2
+        A, b = self.halfspaces
+        lo, hi = self.local_bounds
+        lo, hi = lo - radius, hi + radius
+        cand = np.flatnonzero(
+            (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
+        )
+        # Shrinking candidate set: a few large facets first reject most outside points cheaply.
+        k = 0
+        for chunk in _PLANE_CHUNKS:
+            if cand.size == 0 or k >= len(A):
+                break
+            sub = np.stack([x[cand], y[cand], z[cand]])
+            ok = np.logical_and.reduce(A[k : k + chunk] @ sub <= (b[k : k + chunk] + radius)[:, None], axis=0)
+            cand = cand[ok]
+            k += chunk
+        out = np.zeros(x.shape, dtype=bool)
+        out[cand] = True
+        return out
+
+    @property
+    def local_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounds ``(lo (3,), hi (3,))`` of the shape in its own frame, metres."""
+        if self._bounds is None:
+            s = self.spec
+            if isinstance(s, BoxShape):
+                half = 0.5 * np.asarray(s.size, dtype=float)
+            elif isinstance(s, SphereShape):
+                half = np.full(3, s.radius)
+            elif isinstance(s, CylinderShape):
+                half = np.array([s.radius, s.radius, s.length / 2])
+            elif isinstance(s, CapsuleShape):
+                half = np.array([s.radius, s.radius, s.length / 2 + s.radius])
+            else:
+                half = None
+            if half is None:
+                self._bounds = (self.mesh.bounds[0].copy(), self.mesh.bounds[1].copy())
+            else:
+                self._bounds = (-half, half)
+        return self._bounds
+
+
+def build_shapes(link: str, specs, base_dir: Path | None) -> list[LinkShape]:
+    """``LinkShape`` for each shape spec of ``link``; mesh paths resolved against ``base_dir``."""
+    from shared.hands.description import resolve_mesh_path
+
+    shapes = []
+    for spec in specs:
+        mesh_path = resolve_mesh_path(spec.path, base_dir) if isinstance(spec, MeshShape) else None
+        shapes.append(LinkShape(link, spec, origin_to_pose(spec.origin), mesh_path))
+    return shapes
