@@ -1,0 +1,302 @@
+"""Training data from one or more sample stores (local or S3), split by object.
+
+:class:`StoreDataset` is a PyTorch ``IterableDataset`` yielding
+``(depth (1, H, W) float32 metres Z-compensated, grasp (6,) float32)``:
+
+* whole shards are read at a time (one zarr shard = one request per array);
+* each epoch shuffles the shard order (seeded by ``seed`` and the epoch) and the
+  samples within a buffer of ``shuffle_shards`` shards;
+* depth is decoded to float metres and Z-compensated exactly as at inference
+  (``shared.inference.zcomp.z_compensate``: valid pixels shifted to mean 0.42 m),
+  the label's z is shifted by the same amount;
+* with DataLoader ``num_workers > 0`` each worker opens the stores itself (lazily,
+  never pickled) and reads a disjoint share of the shards; use a spawn or
+  forkserver context (:func:`make_loader` does) since fsspec/s3fs are not fork-safe;
+* the train / validation split is by object: a seeded share of the object ids of
+  all stores is held out, so validation measures unknown objects.
+
+Only shards with a completion marker are used (a store still being written is
+read as far as it is complete).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, IterableDataset, get_worker_info
+
+from shared.errors import InvalidInput, StoreError
+from shared.inference.zcomp import Z_TARGET_M, z_compensate
+from shared.store import schema
+from training.config import NoiseConfig
+
+
+@dataclass(frozen=True)
+class ShardPlan:
+    """One shard's share of a split: store number, shard index, kept offsets (n,) within the shard."""
+
+    store: int
+    shard: int
+    keep: np.ndarray
+
+
+@dataclass(frozen=True)
+class ObjectSplit:
+    """Object ids (``store_id/object_id``) of the training and validation sides."""
+
+    train: tuple[str, ...]
+    val: tuple[str, ...]
+
+
+def _open(url: str):
+    from shared.store.reader import SampleStore
+
+    return SampleStore(url)
+
+
+def _object_keys(store) -> list[str]:
+    """One identity string per object index of ``store``: the catalogue id (same object = same id)."""
+    objs = store.objects
+    keys = []
+    for i, obj in enumerate(objs):
+        keys.append(str(obj.get("id") or obj.get("name") or f"{store.url}#{i}"))
+    return keys
+
+
+def split_objects(object_ids: Sequence[str], val_fraction: float, seed: int) -> ObjectSplit:
+    """Hold out ``round(val_fraction * n)`` of the distinct ``object_ids`` (at least 1 when n >= 2 and the
+    fraction is positive), chosen by a seeded permutation of the sorted ids."""
+    ids = sorted(set(object_ids))
+    n_val = int(round(val_fraction * len(ids)))
+    if val_fraction > 0 and len(ids) >= 2:
+        n_val = min(max(n_val, 1), len(ids) - 1)
+    else:
+        n_val = 0
+    order = np.random.default_rng(seed).permutation(len(ids))
+    val = tuple(sorted(ids[i] for i in order[:n_val]))
+    train = tuple(sorted(set(ids) - set(val)))
+    return ObjectSplit(train, val)
+
+
+def kinect_sigma(z: np.ndarray) -> np.ndarray:
+    """Kinect axial noise sigma (metres) at depth ``z`` metres (Nguyen, Izadi, Lovell 2012)."""
+    return 0.0012 + 0.0019 * (z - 0.4) ** 2
+
+
+def add_depth_noise(depth: np.ndarray, cfg: NoiseConfig, rng: np.random.Generator) -> np.ndarray:
+    """Noisy copy of ``depth`` (H, W) float32 metres: Gaussian axial noise on valid pixels, random dropout.
+
+    Uses ``shared.rendering.noise.apply_noise`` when the rendering package provides it.
+    """
+    try:
+        from shared.rendering.noise import apply_noise  # the samples engineer's sensor model
+    except ImportError:
+        apply_noise = None
+    if apply_noise is not None:
+        return np.asarray(apply_noise(depth, rng), dtype=np.float32)
+    valid = depth > 0
+    sigma = kinect_sigma(depth) if cfg.kinect else np.float32(cfg.sigma_m)
+    noisy = np.where(valid, depth + rng.standard_normal(depth.shape) * sigma, 0.0)
+    if cfg.dropout > 0:
+        noisy = np.where(rng.random(depth.shape) < cfg.dropout, 0.0, noisy)
+    return np.maximum(noisy, 0.0).astype(np.float32)
+
+
+class StoreDataset(IterableDataset):
+    """Samples of ``split`` ("train", "val" or "all") from the stores ``urls``.
+
+    ``val_fraction`` and ``split_seed`` choose the held-out objects (identical for
+    "train" and "val" with the same arguments). ``seed`` + the epoch (see
+    :meth:`set_epoch`) fix the shuffle and the noise. ``noise`` (train only) adds
+    depth noise. Yields ``(depth (1, H, W) float32, grasp (6,) float32)``; samples
+    without a valid pixel are skipped.
+    """
+
+    def __init__(
+        self,
+        urls: Sequence[str] | str,
+        split: str = "train",
+        val_fraction: float = 0.2,
+        split_seed: int = 0,
+        seed: int = 0,
+        shuffle: bool | None = None,
+        shuffle_shards: int = 8,
+        noise: NoiseConfig | None = None,
+        z_target: float = Z_TARGET_M,
+    ):
+        if isinstance(urls, str):
+            urls = [u for u in urls.split(",") if u.strip()]
+        if not urls:
+            raise InvalidInput("no sample store given")
+        if split not in ("train", "val", "all"):
+            raise InvalidInput(f"split must be train, val or all, got {split!r}")
+        self.urls = tuple(str(u) for u in urls)
+        self.split_name = split
+        self.seed = int(seed)
+        self.shuffle = (split == "train") if shuffle is None else bool(shuffle)
+        self.shuffle_shards = max(1, int(shuffle_shards))
+        self.noise = noise if split == "train" else None
+        self.z_target = float(z_target)
+        self.epoch = 0
+        self._stores: list | None = None
+        stores = [_open(u) for u in self.urls]
+        self.datasets = []
+        keys_per_store, index_per_store = [], []
+        for store in stores:
+            done = store.completed_shards()
+            if not done:
+                raise StoreError(f"{store.url} has no complete shard yet")
+            keys_per_store.append(_object_keys(store))
+            index_per_store.append(np.asarray(store.array(schema.OBJECT_INDEX)[...]))
+            self.datasets.append(
+                {
+                    "url": store.url,
+                    "num_samples": store.num_samples,
+                    "complete_shards": len(done),
+                    "num_shards": store.num_shards,
+                    "seed": store.attrs.get("seed"),
+                    "num_objects": len(store.objects),
+                }
+            )
+        all_ids = [k for keys in keys_per_store for k in keys]
+        self.object_split = split_objects(all_ids, val_fraction, split_seed)
+        wanted = set(self.object_split.val if split == "val" else self.object_split.train)
+        if split == "all":
+            wanted = set(all_ids)
+        plans = []
+        for s, store in enumerate(stores):
+            keys = keys_per_store[s]
+            in_split = np.array([k in wanted for k in keys] + [False], dtype=bool)
+            obj_index = index_per_store[s]
+            obj_index = np.where((obj_index >= 0) & (obj_index < len(keys)), obj_index, len(keys))
+            for shard in store.completed_shards():
+                start, stop = store.shard_bounds(shard)
+                keep = np.nonzero(in_split[obj_index[start:stop]])[0]
+                if keep.size:
+                    plans.append(ShardPlan(s, shard, keep))
+        self.plans = plans
+        self.num_samples = int(sum(p.keep.size for p in plans))
+        self.height, self.width = (int(v) for v in stores[0].array(schema.DEPTH).shape[1:])
+
+    def __len__(self) -> int:
+        return self.num_samples
+
+    def set_epoch(self, epoch: int) -> None:
+        """Select the shuffle (and noise) of ``epoch``; call before iterating."""
+        self.epoch = int(epoch)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_stores"] = None  # opened lazily in each worker process
+        return state
+
+    def _store(self, i: int):
+        if self._stores is None:
+            self._stores = [None] * len(self.urls)
+        if self._stores[i] is None:
+            self._stores[i] = _open(self.urls[i])
+        return self._stores[i]
+
+    def _my_plans(self) -> tuple[list[ShardPlan], int]:
+        info = get_worker_info()
+        worker, workers = (0, 1) if info is None else (info.id, info.num_workers)
+        order = np.arange(len(self.plans))
+        if self.shuffle:
+            order = np.random.default_rng([self.seed, self.epoch]).permutation(len(self.plans))
+        return [self.plans[i] for i in order[worker::workers]], worker
+
+    def __iter__(self) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        plans, worker = self._my_plans()
+        rng = np.random.default_rng([self.seed, self.epoch, worker, 1])
+        for start in range(0, len(plans), self.shuffle_shards):
+            depth, grasp = self._load(plans[start : start + self.shuffle_shards])
+            order = rng.permutation(len(grasp)) if self.shuffle else np.arange(len(grasp))
+            for i in order:
+                sample = self._sample(depth[i], grasp[i], rng)
+                if sample is not None:
+                    yield sample
+
+    def _load(self, plans: list[ShardPlan]) -> tuple[np.ndarray, np.ndarray]:
+        """Raw uint16 depth (n, H, W) and labels (n, 6) of the kept samples of ``plans``."""
+        depths, grasps = [], []
+        for p in plans:
+            data = self._store(p.store).read_shard(
+                p.shard, names=(schema.DEPTH, schema.GRASP), raw_depth=True
+            )
+            depths.append(data[schema.DEPTH][p.keep])
+            grasps.append(np.asarray(data[schema.GRASP], dtype=np.float32)[p.keep])
+        return np.concatenate(depths), np.concatenate(grasps)
+
+    def _sample(self, raw: np.ndarray, grasp: np.ndarray, rng: np.random.Generator):
+        depth = schema.decode_depth(raw)
+        if self.noise is not None and rng.random() < self.noise.probability:
+            depth = add_depth_noise(depth, self.noise, rng)
+        if not (depth > 0).any():
+            return None
+        shifted, shift = z_compensate(depth, self.z_target)
+        label = grasp.astype(np.float32, copy=True)
+        label[2] -= np.float32(shift)
+        return torch.from_numpy(shifted[None]), torch.from_numpy(label)
+
+
+def label_statistics(dataset: StoreDataset, max_samples: int = 2048, seed: int = 0) -> np.ndarray:
+    """Mean Z-compensated label (6,) over at most ``max_samples`` samples of ``dataset`` (seeded subsample).
+
+    Used to start the network at the mean grasp and as the "predict the mean" baseline.
+    """
+    if dataset.num_samples == 0:
+        raise StoreError("the training split is empty")
+    rng = np.random.default_rng(seed)
+    total = np.zeros(6, dtype=np.float64)
+    count = 0
+    budget = max_samples
+    for p in rng.permutation(len(dataset.plans)):
+        plan = dataset.plans[p]
+        data = dataset._store(plan.store).read_shard(
+            plan.shard, names=(schema.DEPTH, schema.GRASP), raw_depth=True
+        )
+        take = plan.keep if plan.keep.size <= budget else rng.choice(plan.keep, budget, replace=False)
+        for i in take:
+            depth = schema.decode_depth(data[schema.DEPTH][i])
+            if not (depth > 0).any():
+                continue
+            _, shift = z_compensate(depth, dataset.z_target)
+            g = np.asarray(data[schema.GRASP][i], dtype=np.float64)
+            g[2] -= shift
+            total += g
+            count += 1
+        budget -= take.size
+        if budget <= 0:
+            break
+    if count == 0:
+        raise StoreError("no training sample has a valid depth pixel")
+    return (total / count).astype(np.float32)
+
+
+def make_loader(
+    dataset: StoreDataset,
+    batch_size: int,
+    workers: int = 0,
+    drop_last: bool = False,
+    prefetch_factor: int = 4,
+) -> DataLoader:
+    """A DataLoader over ``dataset``; workers use the forkserver context (fsspec is not fork-safe)."""
+    kw = {}
+    if workers > 0:
+        import multiprocessing as mp
+
+        kw = dict(
+            multiprocessing_context=mp.get_context("forkserver"),
+            prefetch_factor=prefetch_factor,
+            persistent_workers=False,
+        )
+    return DataLoader(dataset, batch_size=batch_size, num_workers=workers, drop_last=drop_last, **kw)
+
+
+def steps_per_epoch(num_samples: int, batch_size: int, drop_last: bool) -> int:
+    """Number of batches of one epoch."""
+    return num_samples // batch_size if drop_last else math.ceil(num_samples / batch_size)

@@ -1,0 +1,362 @@
+"""``train(config) -> TrainResult``: one training run, with validation, checkpoints and the registry.
+
+The CLI (``depthgrasp train``) and the Celery task (``workers.train_task``) both
+call :func:`train`; they render the progress events it sends to ``progress``:
+
+* ``{"event": "start", "model_id", "epochs", "steps", "train_samples", "val_samples", "start_epoch"}``
+* ``{"event": "step", "epoch", "step", "steps", "loss", "samples_per_s"}`` every ``log_every`` steps
+* ``{"event": "epoch", "epoch", ...metrics}`` after each epoch's validation and checkpoint
+* ``{"event": "done", "model_id", ...metrics}``
+
+Every epoch ends with a checkpoint ``ROOT/ID/checkpoint.pt`` (model, optimizer,
+scheduler, epoch, RNG states, history) written atomically; ``resume`` restores
+all of it, and since the data order is a pure function of (seed, epoch) a
+resumed run continues exactly as an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import random
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from shared.errors import InvalidInput, NotFound
+from training.config import TrainConfig
+from training.data import StoreDataset, label_statistics, make_loader, steps_per_epoch
+from training.loss import geodesic_loss, grasp_errors, paper_loss
+from training.nets import build_net, count_parameters, grasp_to_target, output_to_grasp, set_output_bias
+from training.registry import CHECKPOINT, LOG, ModelRecord, ModelRegistry, code_version, new_model_id, now_iso
+
+Progress = Callable[[dict[str, Any]], None]
+
+
+@dataclass
+class TrainResult:
+    """Outcome of :func:`train`: the model id, the registry root and the last epoch's metrics."""
+
+    model_id: str
+    root: str
+    record: ModelRecord
+    metrics: dict[str, float] = field(default_factory=dict)
+    history: list[dict[str, float]] = field(default_factory=list)
+
+
+def select_device(name: str) -> torch.device:
+    """``auto`` -> cuda when available, else cpu; ``cuda`` without a GPU is an input error."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise InvalidInput("--device cuda was asked for but no CUDA GPU is available")
+    return torch.device(name)
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)  # noqa: NPY002 - third-party code may use the legacy global RNG
+    torch.manual_seed(seed)
+
+
+def _loss_fn(config: TrainConfig):
+    if config.rotation == "6d":
+        return lambda pred, target: geodesic_loss(pred, target, config.theta, config.omega)
+    return lambda pred, target: paper_loss(pred, target, config.theta, config.omega, config.wrap_angles)
+
+
+def _lr_lambda(config: TrainConfig, total_steps: int):
+    if config.lr_schedule == "constant":
+        return lambda step: 1.0
+    warmup = min(100, max(1, total_steps // 20))
+
+    def f(step: int) -> float:
+        if step < warmup:
+            return (step + 1) / warmup
+        progress = min(1.0, (step - warmup) / max(1, total_steps - warmup))
+        return 0.02 + 0.98 * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+    return f
+
+
+@torch.no_grad()
+def evaluate(
+    net, loader, config: TrainConfig, device, label_mean: torch.Tensor | None = None
+) -> dict[str, float]:
+    """Validation metrics over ``loader``: loss, mean position error (mm), mean geodesic rotation error (deg),
+    and the same errors of the "predict the mean training grasp" baseline (``baseline_*``)."""
+    net.eval()
+    loss_fn = _loss_fn(config)
+    n, loss_sum, pos_sum, rot_sum, bpos_sum, brot_sum = 0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for depth, grasp in loader:
+        depth, grasp = depth.to(device), grasp.to(device)
+        out = net(depth)
+        b = grasp.shape[0]
+        loss_sum += float(loss_fn(out, grasp_to_target(grasp, config.rotation))) * b
+        pos, rot = grasp_errors(output_to_grasp(out, config.rotation), grasp)
+        pos_sum += float(pos.sum())
+        rot_sum += float(rot.sum())
+        if label_mean is not None:
+            bpos, brot = grasp_errors(label_mean.to(device).expand(b, 6), grasp)
+            bpos_sum += float(bpos.sum())
+            brot_sum += float(brot.sum())
+        n += b
+    if n == 0:
+        return {}
+    metrics = {
+        "val_loss": loss_sum / n,
+        "val_pos_mm": pos_sum / n * 1000.0,
+        "val_rot_deg": math.degrees(rot_sum / n),
+        "val_samples": float(n),
+    }
+    if label_mean is not None:
+        metrics["baseline_pos_mm"] = bpos_sum / n * 1000.0
+        metrics["baseline_rot_deg"] = math.degrees(brot_sum / n)
+    return metrics
+
+
+def _log_csv(history: list[dict[str, float]]) -> bytes:
+    keys: list[str] = []
+    for row in history:
+        keys.extend(k for k in row if k not in keys)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=keys)
+    writer.writeheader()
+    writer.writerows(history)
+    return buf.getvalue().encode()
+
+
+def _find_resume(registry: ModelRegistry, config: TrainConfig) -> str:
+    if config.model_id is not None:
+        if not registry.exists(config.model_id, CHECKPOINT):
+            raise NotFound(f"cannot resume {config.model_id!r}: no checkpoint in {registry.root}")
+        return config.model_id
+    running = [r for r in registry.list("running") if registry.exists(r.id, CHECKPOINT)]
+    if not running:
+        raise NotFound(f"nothing to resume: no unfinished run with a checkpoint in {registry.root}")
+    return running[-1].id
+
+
+def train(config: TrainConfig, progress: Progress | None = None) -> TrainResult:
+    """Train network ``config.arch`` on ``config.data``; returns the registered model. See the module doc."""
+    emit = progress or (lambda event: None)
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    device = select_device(config.device)
+    registry = ModelRegistry(config.out)
+    seed_everything(config.seed)
+
+    train_ds = StoreDataset(
+        config.data,
+        "train",
+        config.val_fraction,
+        config.split_seed,
+        config.seed,
+        shuffle_shards=config.shuffle_shards,
+        noise=config.noise,
+    )
+    val_ds = StoreDataset(config.data, "val", config.val_fraction, config.split_seed, config.seed)
+    if len(train_ds) == 0:
+        raise InvalidInput("the training split is empty (every object was held out for validation?)")
+
+    checkpoint = None
+    if config.resume:
+        model_id = _find_resume(registry, config)
+        checkpoint = registry.load_torch(model_id, CHECKPOINT)
+        saved = TrainConfig.build(**checkpoint["config"])
+        for key in (
+            "arch",
+            "rotation",
+            "net_kwargs",
+            "data",
+            "seed",
+            "split_seed",
+            "val_fraction",
+            "batch_size",
+        ):
+            if getattr(saved, key) != getattr(config, key):
+                raise InvalidInput(
+                    f"cannot resume {model_id}: {key} was {getattr(saved, key)!r}, "
+                    f"now {getattr(config, key)!r}"
+                )
+        record = registry.get(model_id)
+    else:
+        model_id = config.model_id or new_model_id(config.arch)
+        if registry.exists(model_id):
+            raise InvalidInput(f"model {model_id!r} already exists in {registry.root} (use --resume)")
+        record = None
+    config = config.model_copy(update={"model_id": model_id})
+
+    net = build_net(config.arch, rotation=config.rotation, **config.net_kwargs)
+    drop_last = len(train_ds) > config.batch_size
+    steps = steps_per_epoch(len(train_ds), config.batch_size, drop_last)
+    if config.max_steps_per_epoch:
+        steps = min(steps, config.max_steps_per_epoch)
+    optimizer = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, _lr_lambda(config, steps * config.epochs))
+
+    if checkpoint is None:
+        label_mean = torch.from_numpy(label_statistics(train_ds, seed=config.seed))
+        if config.init_output_bias:
+            set_output_bias(net, grasp_to_target(label_mean[None], config.rotation)[0])
+        start_epoch, global_step, history = 0, 0, []
+        record = ModelRecord(
+            id=model_id,
+            arch=config.arch,
+            rotation=config.rotation,
+            net_kwargs=dict(config.net_kwargs),
+            num_parameters=count_parameters(net),
+            config=config.model_dump(mode="json"),
+            datasets=train_ds.datasets,
+            label_mean=label_mean.tolist(),
+            created=now_iso(),
+            code_version=code_version(),
+            split={
+                "train_objects": list(train_ds.object_split.train),
+                "val_objects": list(val_ds.object_split.val),
+                "train_samples": len(train_ds),
+                "val_samples": len(val_ds),
+            },
+        )
+        registry.save_record(record)
+    else:
+        net.load_state_dict(checkpoint["model"])
+        optimizer.load_state_dict(checkpoint["optimizer"])
+        scheduler.load_state_dict(checkpoint["scheduler"])
+        torch.set_rng_state(checkpoint["torch_rng"])
+        start_epoch, global_step = int(checkpoint["epoch"]), int(checkpoint["global_step"])
+        history = list(checkpoint["history"])
+        label_mean = torch.tensor(checkpoint["label_mean"], dtype=torch.float32)
+    net.to(device)
+    for state in optimizer.state.values():
+        for k, v in state.items():
+            if torch.is_tensor(v) and k != "step":
+                state[k] = v.to(device)
+
+    loss_fn = _loss_fn(config)
+    train_loader = make_loader(train_ds, config.batch_size, config.workers, drop_last=drop_last)
+    val_loader = make_loader(val_ds, config.batch_size, min(config.workers, 1)) if len(val_ds) else None
+    emit(
+        {
+            "event": "start",
+            "model_id": model_id,
+            "epochs": config.epochs,
+            "steps": steps,
+            "train_samples": len(train_ds),
+            "val_samples": len(val_ds),
+            "start_epoch": start_epoch,
+            "device": str(device),
+            "root": registry.root,
+        }
+    )
+    metrics: dict[str, float] = dict(history[-1]) if history else {}
+    for epoch in range(start_epoch, config.epochs):
+        net.train()
+        train_ds.set_epoch(epoch)
+        t0 = time.perf_counter()
+        seen, loss_sum, step = 0, 0.0, 0
+        t_window, seen_window = t0, 0
+        for depth, grasp in train_loader:
+            if depth.shape[0] < 2:  # BatchNorm cannot train on one sample
+                continue
+            depth, grasp = depth.to(device, non_blocking=True), grasp.to(device, non_blocking=True)
+            loss = loss_fn(net(depth), grasp_to_target(grasp, config.rotation))
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+            step += 1
+            global_step += 1
+            b = depth.shape[0]
+            seen += b
+            seen_window += b
+            loss_sum += float(loss.detach()) * b
+            if step % config.log_every == 0 or step == steps:
+                now = time.perf_counter()
+                emit(
+                    {
+                        "event": "step",
+                        "epoch": epoch + 1,
+                        "step": step,
+                        "steps": steps,
+                        "loss": float(loss.detach()),
+                        "samples_per_s": seen_window / max(now - t_window, 1e-9),
+                    }
+                )
+                t_window, seen_window = now, 0
+            if config.max_steps_per_epoch and step >= config.max_steps_per_epoch:
+                break
+        if seen == 0:
+            raise InvalidInput("no training batch of at least 2 samples; use a smaller --batch-size")
+        train_time = time.perf_counter() - t0
+        metrics = {
+            "epoch": float(epoch + 1),
+            "train_loss": loss_sum / seen,
+            "train_samples_per_s": seen / train_time,
+            "lr": float(scheduler.get_last_lr()[0]),
+        }
+        if val_loader is not None:
+            metrics.update(evaluate(net, val_loader, config, device, label_mean))
+        history.append(metrics)
+        ckpt = {
+            "model": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+            "optimizer": _cpu(optimizer.state_dict()),
+            "scheduler": scheduler.state_dict(),
+            "epoch": epoch + 1,
+            "global_step": global_step,
+            "torch_rng": torch.get_rng_state(),
+            "config": config.model_dump(mode="json"),
+            "history": history,
+            "label_mean": label_mean.tolist(),
+        }
+        registry.save_torch(model_id, CHECKPOINT, ckpt)
+        registry.write_bytes(model_id, LOG, _log_csv(history))
+        record = record.model_copy(
+            update={
+                "metrics": metrics,
+                "history": history,
+                "epochs_done": epoch + 1,
+                "config": config.model_dump(mode="json"),
+            }
+        )
+        registry.save_record(record)
+        emit({"event": "epoch", **metrics})
+
+    registry.save_model(record, {k: v.detach().cpu() for k, v in net.state_dict().items()})
+    record = record.model_copy(update={"status": "complete"})
+    registry.save_record(record)
+    emit({"event": "done", "model_id": model_id, **metrics})
+    return TrainResult(model_id, registry.root, record, metrics, history)
+
+
+def _cpu(obj):
+    if torch.is_tensor(obj):
+        return obj.detach().cpu()
+    if isinstance(obj, dict):
+        return {k: _cpu(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(_cpu(v) for v in obj)
+    return obj
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m training.train CONFIG.json``: run :func:`train` on a JSON config (used by tests)."""
+    import json
+    import sys
+
+    args = sys.argv[1:] if argv is None else argv
+    with open(args[0]) as fh:
+        config = TrainConfig.build(**json.load(fh))
+    result = train(config, progress=lambda e: print(e, flush=True) if e["event"] != "step" else None)
+    print(result.model_id)
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    main()
