@@ -1,0 +1,137 @@
+"""Checking a sample store end to end: completion, counts, shapes, digests and that every label decodes."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from shared.errors import DepthgraspError
+from shared.geometry.pose import pose_to_pos_rpy
+from shared.store import schema
+from shared.store.writer import shard_digest
+
+_RIGID_TOL = 1e-4
+
+
+@dataclass
+class VerifyReport:
+    """Outcome of :func:`verify_store`; ``ok`` is False when ``problems`` is not empty."""
+
+    url: str
+    num_samples: int = 0
+    num_shards: int = 0
+    complete_shards: int = 0
+    verified_samples: int = 0
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), "ok": self.ok}
+
+
+def _rigid_problems(T: np.ndarray, what: str, start: int) -> list[str]:
+    T = np.asarray(T, dtype=np.float64)
+    bad = ~np.all(np.isfinite(T), axis=(1, 2))
+    R = np.where(bad[:, None, None], np.eye(3), T[:, :3, :3])
+    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2))
+    bad |= (err > _RIGID_TOL) | (np.linalg.det(R) < 0)
+    bad |= np.abs(np.where(bad[:, None], 0.0, T[:, 3]) - [0, 0, 0, 1]).max(axis=1) > 0
+    return [f"sample {start + i}: {what} is not a rigid transform" for i in np.nonzero(bad)[0][:5]]
+
+
+def check_shard_arrays(data: dict, start: int, num_objects: int, camera_shape: tuple[int, int]) -> list[str]:
+    """Problems of one shard's arrays (storage dtypes, depth raw uint16); sample numbers are global."""
+    problems = []
+    n = len(data[schema.PENALTY])
+    for name in schema.REQUIRED_ARRAYS:
+        if len(data[name]) != n:
+            problems.append(f"{name} has {len(data[name])} samples in this shard, expected {n}")
+    if data[schema.DEPTH].shape[1:] != camera_shape:
+        problems.append(f"depth images are {data[schema.DEPTH].shape[1:]}, camera is {camera_shape}")
+    empty = np.nonzero(~np.any(data[schema.DEPTH] > 0, axis=(1, 2)))[0]
+    problems += [f"sample {start + i}: depth image has no valid pixel" for i in empty[:5]]
+    gp = np.asarray(data[schema.GRASP_POSE], dtype=np.float64)
+    problems += _rigid_problems(gp, "grasp_pose", start)
+    problems += _rigid_problems(data[schema.OBJECT_POSE], "object_pose", start)
+    g = np.asarray(data[schema.GRASP], dtype=np.float64)
+    if not np.all(np.isfinite(g)):
+        problems.append("grasp has non-finite values")
+    elif not problems:
+        back = pose_to_pos_rpy(gp)
+        pos_err = np.abs(back[:, :3] - g[:, :3]).max(axis=1)
+        ang = back[:, 3:] - g[:, 3:]
+        ang_err = np.abs((ang + np.pi) % (2 * np.pi) - np.pi).max(axis=1)
+        # rpy is ambiguous at pitch = +-90 deg: compare the poses they decode to instead
+        from shared.geometry.pose import pos_rpy_to_pose
+
+        mat_err = np.abs(pos_rpy_to_pose(g)[:, :3, :3] - gp[:, :3, :3]).max(axis=(1, 2))
+        bad = np.nonzero((pos_err > 1e-5) | ((ang_err > 1e-3) & (mat_err > 1e-3)))[0]
+        problems += [f"sample {start + i}: grasp does not match grasp_pose" for i in bad[:5]]
+    oi = np.asarray(data[schema.OBJECT_INDEX])
+    bad = np.nonzero((oi < 0) | (oi >= num_objects))[0]
+    problems += [f"sample {start + i}: object_index {oi[i]} out of range" for i in bad[:5]]
+    pen = np.asarray(data[schema.PENALTY])
+    bad = np.nonzero(~np.isfinite(pen) | (pen < 0))[0]
+    problems += [f"sample {start + i}: penalty {pen[i]} is not a finite non-negative number" for i in bad[:5]]
+    return problems
+
+
+def verify_store(url: str, expect_samples: int | None = None) -> VerifyReport:
+    """Verify every shard of the store at ``url``; never raises for a bad store (problems are reported)."""
+    from shared.store.reader import SampleStore
+
+    report = VerifyReport(url=str(url))
+    try:
+        store = SampleStore(url)
+    except DepthgraspError as exc:
+        report.problems.append(exc.message)
+        return report
+    report.url = store.url
+    a = store.attrs
+    for key in schema.ATTR_KEYS:
+        if key not in a:
+            report.problems.append(f"attribute {key!r} is missing")
+    report.num_samples, report.num_shards = store.num_samples, store.num_shards
+    n = store.num_samples
+    cam = store.camera
+    for name in schema.REQUIRED_ARRAYS:
+        arr = store.array(name)
+        layout = schema.array_layout(n, cam.height, cam.width, store.shard_size)[name]
+        if tuple(arr.shape) != tuple(layout["shape"]):
+            report.problems.append(f"array {name} has shape {tuple(arr.shape)}, expected {layout['shape']}")
+        if str(arr.dtype) != layout["dtype"]:
+            report.problems.append(f"array {name} has dtype {arr.dtype}, expected {layout['dtype']}")
+    if report.problems:
+        return report
+    done = set(store.completed_shards())
+    report.complete_shards = len(done)
+    for i in range(store.num_shards):
+        start, stop = store.shard_bounds(i)
+        if i not in done:
+            report.problems.append(f"shard {i} (samples {start}-{stop - 1}) is incomplete: "
+                                   "no completion marker")
+            continue
+        marker = store.marker(i) or {}
+        if marker.get("count") != stop - start:
+            report.problems.append(f"shard {i}: marker counts {marker.get('count')} samples, expected "
+                                   f"{stop - start}")
+            continue
+        try:
+            data = store.read_shard(i, raw_depth=True)
+        except Exception as exc:  # a chunk that does not decode
+            report.problems.append(f"shard {i}: cannot read: {exc}")
+            continue
+        if marker.get("digest") and shard_digest(data) != marker["digest"]:
+            report.problems.append(f"shard {i}: data does not match the digest written with it (corrupted)")
+            continue
+        problems = check_shard_arrays(data, start, len(store.objects), (cam.height, cam.width))
+        report.problems += [f"shard {i}: {p}" for p in problems]
+        if not problems:
+            report.verified_samples += stop - start
+    if expect_samples is not None and report.verified_samples != expect_samples:
+        report.problems.append(f"{report.verified_samples} samples verified, expected {expect_samples}")
+    return report
