@@ -1,9 +1,66 @@
-"""`depthgrasp generate` (being written: registers nothing yet)."""
+"""`depthgrasp generate`: render a training dataset on this machine with K processes.
+
+Thin adapter over :func:`shared.generation.local.generate_local`; the same command after an interruption
+resumes (only missing shards are generated).
+"""
 
 from __future__ import annotations
 
 import typer
 
+from services.cli.common import console, emit_json
+
+
+def generate(
+    objects: str = typer.Option(..., "--objects", help="Set name, glob, split, folder or comma list of ids."),
+    samples_per_object: int = typer.Option(..., "--samples-per-object", min=1, help="Samples per object."),
+    out: str = typer.Option(..., "--out", help="Store URL: a local directory or s3://bucket/prefix."),
+    hand: str = typer.Option("panda", "--hand", help="Hand name or hand YAML file."),
+    workers: int = typer.Option(1, "--workers", min=1, max=256, help="Local worker processes."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Dataset seed (planning and sampling)."),
+    shard_size: int = typer.Option(512, "--shard-size", min=1, max=65536, help="Samples per shard."),
+    planner: str = typer.Option("approach", "--planner", help="Grasp planner name."),
+    grasps_per_object: int = typer.Option(250, "--grasps-per-object", min=1, help="Planned grasps/object."),
+    renderer: str = typer.Option("pybullet", "--renderer", help="pybullet (default) or raycast."),
+    distance: float = typer.Option(0.42, "--distance", min=0.05, help="Mean object distance (m)."),
+    distance_range: float = typer.Option(0.05, "--distance-range", min=0.0, help="Distance +- range (m)."),
+    k_best: int = typer.Option(1, "--k-best", min=1, max=64, help="Also store the k best grasps."),
+    noise: bool = typer.Option(False, "--noise/--no-noise", help="Kinect-like axial noise, 1 mm steps, "
+                               "1%% dropout, 30%% edge dropout."),
+    table: bool = typer.Option(False, "--table/--no-table", help="Render a table plane under the object."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a store made from another spec."),
+    as_json: bool = typer.Option(False, "--json", help="Print the run summary as JSON."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress bar."),
+) -> None:
+    """Generate (or resume) a dataset: plan grasps once per object, render, label, write shards."""
+    from shared.errors import InvalidInput
+    from shared.generation.local import generate_local
+    from shared.generation.spec import DatasetSpec
+    from shared.rendering.noise import NoiseConfig
+    from shared.rendering.poses import PoseSamplerConfig, TableConfig
+
+    try:
+        spec = DatasetSpec(
+            objects=objects, samples_per_object=samples_per_object, hand=hand, planner=planner,
+            grasps_per_object=grasps_per_object, seed=seed, shard_size=shard_size, renderer=renderer,
+            pose=PoseSamplerConfig(distance=distance, distance_range=distance_range), k_best=k_best,
+            noise=NoiseConfig(axial=True, quantization=0.001, dropout=0.01, edge_dropout=0.3) if noise
+            else NoiseConfig(),
+            table=TableConfig(enabled=table),
+        )
+    except ValueError as exc:  # pydantic validation
+        raise InvalidInput(f"invalid dataset settings: {exc}") from None
+    summary = generate_local(spec, out, workers=workers, progress=progress and not as_json,
+                             overwrite=overwrite)
+    if as_json:
+        emit_json(summary)
+    else:
+        rate = summary["samples_per_s"]
+        console.print(f"[green]done[/] {summary['url']}: {summary['num_samples']} samples in "
+                      f"{summary['num_shards']} shards ({summary['generated']} generated now"
+                      + (f", {rate:.0f} samples/s" if rate else "") + ")", highlight=False)
+
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app``."""
+    app.command("generate")(generate)
