@@ -192,28 +192,33 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
     triangle soup, texture seams) are pooled, cleaned together and split again.
     """
     counts = {"vertices_merged": 0, "degenerate_faces_removed": 0, "duplicate_faces_removed": 0}
-    raw_bodies = _raw_components(np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64))
+    vertices = np.asarray(vertices, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64)
     bodies: list[trimesh.Trimesh] = []
-    pool: list[trimesh.Trimesh] = []
-    for body in raw_bodies:
-        body = _clean_body(body, counts)
+    pool: list[np.ndarray] = []  # faces of raw components that are not closed on their own
+    for group in _raw_components(vertices, faces):
+        if len(group) < 4:  # fewer than 4 triangles cannot close a volume (STL soups: 1 each)
+            pool.append(faces[group])
+            continue
+        body = _clean_body(_submesh(vertices, faces[group]), counts)
         if len(body.faces) == 0:
             continue
         if body.is_watertight:
             bodies.append(body)
         else:
-            pool.append(body)
+            pool.append(faces[group])
     if pool:
-        pooled = _clean_body(pool[0] if len(pool) == 1 else trimesh.util.concatenate(pool), counts)
+        pooled = _clean_body(_submesh(vertices, np.concatenate(pool)), counts)
         if len(pooled.faces):
-            bodies += pooled.split(only_watertight=False)
+            bodies += pooled.split(only_watertight=False, repair=False)
     if not bodies:
         raise MeshError(f"{label}: every face is degenerate, no surface left")
     report: dict[str, Any] = dict(counts)
     holes_filled = 0
     for body in bodies:
-        if not body.is_watertight and trimesh.repair.fill_holes(body) and body.is_watertight:
-            holes_filled += 1
+        if not body.is_watertight:
+            trimesh.repair.fill_holes(body)
+            holes_filled += int(body.is_watertight)
         trimesh.repair.fix_normals(body)
     report["bodies"] = len(bodies)
     report["bodies_with_holes_filled"] = holes_filled
@@ -249,8 +254,8 @@ def _is_solid(mesh: trimesh.Trimesh) -> bool:
     return bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0)
 
 
-def _raw_components(vertices: np.ndarray, faces: np.ndarray) -> list[trimesh.Trimesh]:
-    """Connected components of the raw index graph (faces sharing a vertex index), no merging."""
+def _raw_components(vertices: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
+    """Face index groups of the connected components of the raw index graph (no merging)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -259,17 +264,17 @@ def _raw_components(vertices: np.ndarray, faces: np.ndarray) -> list[trimesh.Tri
     cols = faces[:, [1, 2, 0]].ravel()
     graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
     count, labels = connected_components(graph, directed=False)
-    face_labels = labels[faces[:, 0]]
     if count == 1:
-        return [trimesh.Trimesh(vertices=vertices, faces=faces, process=False)]
+        return [np.arange(len(faces))]
+    face_labels = labels[faces[:, 0]]
     order = np.argsort(face_labels, kind="stable")
     bounds = np.flatnonzero(np.diff(face_labels[order])) + 1
-    out = []
-    for group in np.split(order, bounds):
-        sub = faces[group]
-        used, inverse = np.unique(sub, return_inverse=True)
-        out.append(trimesh.Trimesh(vertices=vertices[used], faces=inverse.reshape(-1, 3), process=False))
-    return out
+    return np.split(order, bounds)
+
+
+def _submesh(vertices: np.ndarray, faces: np.ndarray) -> trimesh.Trimesh:
+    used, inverse = np.unique(faces, return_inverse=True)
+    return trimesh.Trimesh(vertices=vertices[used], faces=inverse.reshape(-1, 3), process=False)
 
 
 def _clean_body(mesh: trimesh.Trimesh, counts: dict[str, int]) -> trimesh.Trimesh:
