@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+pytest_plugins = ["tests.s3server"]
+
 SHARED_DIR = Path(__file__).resolve().parents[2] / "shared"
 YCB_DIR = SHARED_DIR / "objects" / "ycb"
 
