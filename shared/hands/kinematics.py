@@ -52,14 +52,15 @@ class Chain:
 
         ordered: list[JointSpec] = []
         links = [desc.root]
-        frontier = [desc.root]
-        while frontier:
-            parent = frontier.pop(0)
+
+        def visit(parent: str) -> None:  # depth first, in file order: joints grouped by finger
             for j in desc.joints:
                 if j.parent == parent:
                     ordered.append(j)
                     links.append(j.child)
-                    frontier.append(j.child)
+                    visit(j.child)
+
+        visit(desc.root)
         actuated = [j.name for j in ordered if j.type != "fixed" and j.mimic is None]
         index = {name: i for i, name in enumerate(actuated)}
         source = []

@@ -1,0 +1,116 @@
+"""Pictures of hands: the open and the closed hand side by side with the GCP axes (matplotlib, Agg).
+
+matplotlib is imported lazily, so importing :mod:`shared.hands` stays light.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from shared.errors import InvalidInput
+from shared.hands.hand import Hand
+
+_PALM_COLOUR = "#9aa7b8"
+_FINGER_COLOURS = ("#e0a050", "#6fa8dc", "#93c47d", "#c27ba0", "#f1c232")
+
+
+def _check_writable(path: Path) -> None:
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise InvalidInput(f"cannot write the picture to {path}: it is a folder")
+    if not parent.is_dir():
+        raise InvalidInput(f"cannot write the picture to {path}: folder {parent} does not exist")
+    if path.suffix.lower() != ".png":
+        raise InvalidInput(f"picture path {path} must end in .png")
+
+
+def draw_hand_png(
+    hand: Hand, path: str | Path, preshape: dict[str, float] | None = None, dpi: int = 110
+) -> Path:
+    """Write a PNG of ``hand`` open (left) and closed (right), GCP frame axes as red/green/blue arrows.
+
+    Both views are in the GCP frame (metres) from the same viewpoint. ``InvalidInput`` if ``path``
+    cannot be written.
+    """
+    path = Path(path)
+    _check_writable(path)
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    configs = [("open", hand.open_config(preshape)), ("closed", hand.closed_config(preshape))]
+    meshes = [hand.mesh(None, q) for _, q in configs]
+    lo = np.min([m.bounds[0] for m in meshes], axis=0)
+    hi = np.max([m.bounds[1] for m in meshes], axis=0)
+    lo, hi = np.minimum(lo, -0.02), np.maximum(hi, 0.02)
+    centre, half = (lo + hi) / 2, (hi - lo).max() / 2 * 1.05
+    axis_len = 0.5 * half
+    colour_of = _link_colours(hand)
+
+    fig = plt.figure(figsize=(11, 5.6))
+    light = np.array([0.4, -0.5, 0.75])
+    light /= np.linalg.norm(light)
+    for k, (label, q) in enumerate(configs):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        poses = hand.shape_poses_gcp(q)
+        triangles, colours = [], []
+        for shape, T in zip(hand.shapes, poses, strict=True):
+            m = shape.mesh.copy()
+            m.apply_transform(T)
+            shade = 0.45 + 0.55 * np.clip(m.face_normals @ light, 0.0, 1.0)
+            base = np.array(colour_of[shape.link])
+            triangles.append(m.triangles)
+            colours.append(np.clip(base[None, :] * shade[:, None], 0, 1))
+        # one collection for the whole hand, so matplotlib depth-sorts all faces together
+        poly = Poly3DCollection(
+            np.concatenate(triangles), facecolors=np.concatenate(colours), edgecolors="none"
+        )
+        ax.add_collection3d(poly)
+        for vec, colour in zip(np.eye(3), ("red", "green", "blue"), strict=True):
+            ax.quiver(0, 0, 0, *(vec * axis_len), color=colour, linewidth=2.5, arrow_length_ratio=0.18)
+        for pad in hand.pads(q):
+            c, n = pad.center, pad.normal
+            ax.quiver(*c, *(n * 0.3 * axis_len), color="black", linewidth=1.0, arrow_length_ratio=0.3)
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_zlim(centre[2] - half, centre[2] + half)
+        ax.set_box_aspect((1, 1, 1))
+        ax.view_init(elev=22, azim=-28)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_zlabel("z = approach (m)")
+        ax.tick_params(labelsize=7)
+        ax.set_title(f"{label} (closing fraction t = {k})", fontsize=11, y=1.0)
+    fig.suptitle(
+        f"hand '{hand.name}' in its GCP frame (red X, green Y, blue Z = approach; black: pad normals)",
+        fontsize=11,
+    )
+    fig.subplots_adjust(left=0.0, right=0.97, bottom=0.04, top=0.88, wspace=0.05)
+    try:
+        fig.savefig(path, dpi=dpi)
+    except OSError as exc:
+        raise InvalidInput(f"cannot write the picture to {path}: {exc.strerror or exc}") from None
+    finally:
+        plt.close(fig)
+    return path
+
+
+def _link_colours(hand: Hand) -> dict[str, tuple]:
+    """One colour per finger (proximal links darker than distal ones), grey for the palm links."""
+    colours = {link: _hex_to_rgb(_PALM_COLOUR) for link in hand.link_names}
+    for i, finger in enumerate(hand.fingers):
+        base = np.array(_hex_to_rgb(_FINGER_COLOURS[i % len(_FINGER_COLOURS)]))
+        n = len(finger.links)
+        for k, link in enumerate(finger.links):
+            factor = 0.75 + 0.35 * (k / max(n - 1, 1))
+            colours[link] = tuple(np.clip(base * factor, 0.0, 1.0))
+    return colours
+
+
+def _hex_to_rgb(value: str) -> tuple[float, float, float]:
+    value = value.lstrip("#")
+    return tuple(int(value[i : i + 2], 16) / 255 for i in (0, 2, 4))
