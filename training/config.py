@@ -7,22 +7,25 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from shared.errors import InvalidInput
+from shared.rendering.noise import NoiseConfig
 
 
-class NoiseConfig(BaseModel):
-    """Depth-noise augmentation applied to training samples (never to validation ones).
+def _default_sensor_noise() -> NoiseConfig:
+    return NoiseConfig(axial=True, quantization=0.001, dropout=0.01, edge_dropout=0.3)
 
-    ``sigma_m``: per-pixel Gaussian sigma in metres, scaled by the Kinect axial
-    model when ``kinect`` is set (sigma_z = 0.0012 + 0.0019 (z - 0.4)^2). ``dropout``:
-    fraction of valid pixels set invalid. ``probability``: chance a sample is augmented.
+
+class AugmentConfig(BaseModel):
+    """Depth-noise augmentation of training samples (never of validation ones).
+
+    ``probability``: chance that a sample is augmented; ``sensor``: the sensor noise
+    model of ``shared.rendering.noise`` (default: Kinect axial noise, 1 mm steps,
+    1 % dropout, 30 % edge dropout, as ``depthgrasp generate --noise``).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     probability: float = Field(0.5, ge=0.0, le=1.0)
-    sigma_m: float = Field(0.001, ge=0.0, le=0.05)
-    kinect: bool = True
-    dropout: float = Field(0.01, ge=0.0, le=0.5)
+    sensor: NoiseConfig = Field(default_factory=_default_sensor_noise)
 
 
 class TrainConfig(BaseModel):
@@ -55,7 +58,7 @@ class TrainConfig(BaseModel):
     workers: int = Field(0, ge=0)
     threads: int | None = Field(None, gt=0)
     shuffle_shards: int = Field(4, gt=0)
-    noise: NoiseConfig | None = None
+    noise: AugmentConfig | None = None
     init_output_bias: bool = True
     out: str | None = None
     model_id: str | None = None

@@ -31,8 +31,9 @@ from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from shared.errors import InvalidInput, StoreError
 from shared.inference.zcomp import Z_TARGET_M, z_compensate
+from shared.rendering.noise import apply_noise
 from shared.store import schema
-from training.config import NoiseConfig
+from training.config import AugmentConfig
 
 
 @dataclass(frozen=True)
@@ -82,37 +83,14 @@ def split_objects(object_ids: Sequence[str], val_fraction: float, seed: int) -> 
     return ObjectSplit(train, val)
 
 
-def kinect_sigma(z: np.ndarray) -> np.ndarray:
-    """Kinect axial noise sigma (metres) at depth ``z`` metres (Nguyen, Izadi, Lovell 2012)."""
-    return 0.0012 + 0.0019 * (z - 0.4) ** 2
-
-
-def add_depth_noise(depth: np.ndarray, cfg: NoiseConfig, rng: np.random.Generator) -> np.ndarray:
-    """Noisy copy of ``depth`` (H, W) float32 metres: Gaussian axial noise on valid pixels, random dropout.
-
-    Uses ``shared.rendering.noise.apply_noise`` when the rendering package provides it.
-    """
-    try:
-        from shared.rendering.noise import apply_noise  # the samples engineer's sensor model
-    except ImportError:
-        apply_noise = None
-    if apply_noise is not None:
-        return np.asarray(apply_noise(depth, rng), dtype=np.float32)
-    valid = depth > 0
-    sigma = kinect_sigma(depth) if cfg.kinect else np.float32(cfg.sigma_m)
-    noisy = np.where(valid, depth + rng.standard_normal(depth.shape) * sigma, 0.0)
-    if cfg.dropout > 0:
-        noisy = np.where(rng.random(depth.shape) < cfg.dropout, 0.0, noisy)
-    return np.maximum(noisy, 0.0).astype(np.float32)
-
-
 class StoreDataset(IterableDataset):
     """Samples of ``split`` ("train", "val" or "all") from the stores ``urls``.
 
     ``val_fraction`` and ``split_seed`` choose the held-out objects (identical for
     "train" and "val" with the same arguments). ``seed`` + the epoch (see
     :meth:`set_epoch`) fix the shuffle and the noise. ``noise`` (train only) adds
-    depth noise. Yields ``(depth (1, H, W) float32, grasp (6,) float32)``; samples
+    sensor noise (``shared.rendering.noise``).
+    Yields ``(depth (1, H, W) float32, grasp (6,) float32)``; samples
     without a valid pixel are skipped.
     """
 
@@ -125,7 +103,7 @@ class StoreDataset(IterableDataset):
         seed: int = 0,
         shuffle: bool | None = None,
         shuffle_shards: int = 8,
-        noise: NoiseConfig | None = None,
+        noise: AugmentConfig | None = None,
         z_target: float = Z_TARGET_M,
     ):
         if isinstance(urls, str):
@@ -234,7 +212,7 @@ class StoreDataset(IterableDataset):
     def _sample(self, raw: np.ndarray, grasp: np.ndarray, rng: np.random.Generator):
         depth = schema.decode_depth(raw)
         if self.noise is not None and rng.random() < self.noise.probability:
-            depth = add_depth_noise(depth, self.noise, rng)
+            depth = apply_noise(depth, self.noise.sensor, rng)
         if not (depth > 0).any():
             return None
         shifted, shift = z_compensate(depth, self.z_target)

@@ -1,9 +1,181 @@
-"""`depthgrasp train` (being written: registers nothing yet)."""
+"""`depthgrasp train`: train a grasp network on sample stores (thin adapter over ``training.train.train``)."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import typer
+
+from services.cli.common import console, emit_json
+
+
+def _load_config_file(path: Path) -> dict:
+    from shared.errors import InvalidInput, NotFound
+
+    if not path.is_file():
+        raise NotFound(f"config file {path} does not exist")
+    text = path.read_text()
+    try:
+        if path.suffix.lower() in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text)
+        else:
+            data = json.loads(text)
+    except (ValueError, ImportError) as exc:
+        raise InvalidInput(f"cannot parse config file {path}: {exc}") from None
+    if not isinstance(data, dict):
+        raise InvalidInput(f"config file {path} must hold a mapping of TrainConfig fields")
+    return data
+
+
+def train(
+    data: str = typer.Option(None, "--data", help="Sample store URL(s), comma separated (local or s3://)."),
+    arch: str = typer.Option(None, "--arch", help="Network: paper or lite [default: lite]."),
+    epochs: int = typer.Option(None, "--epochs", help="Number of epochs [default: 10]."),
+    batch_size: int = typer.Option(None, "--batch-size", help="Batch size [default: 128]."),
+    out: str = typer.Option(
+        None, "--out", help="Model registry root (folder or s3:// URL) [default: DEPTHGRASP_HOME/models]."
+    ),
+    resume: bool = typer.Option(
+        False, "--resume", help="Continue --model-id (or the newest unfinished run)."
+    ),
+    model_id: str = typer.Option(None, "--model-id", help="Id of the new run, or of the run to resume."),
+    device: str = typer.Option(None, "--device", help="auto, cpu or cuda [default: auto]."),
+    seed: int = typer.Option(None, "--seed", help="Seed of initialisation, shuffle and noise [default: 0]."),
+    workers: int = typer.Option(None, "--workers", help="DataLoader worker processes [default: 0]."),
+    threads: int = typer.Option(None, "--threads", help="torch CPU threads [default: torch's choice]."),
+    lr: float = typer.Option(None, "--lr", help="Adam learning rate [default: 0.001]."),
+    rotation: str = typer.Option(None, "--rotation", help="rpy (paper) or 6d (Zhou et al. 2019, geodesic)."),
+    wrap_angles: bool = typer.Option(None, "--wrap-angles/--no-wrap-angles", help="Wrap rpy differences."),
+    val_fraction: float = typer.Option(None, "--val-fraction", help="Share of objects held out [0.2]."),
+    noise: bool = typer.Option(None, "--noise/--no-noise", help="Sensor-noise augmentation of training."),
+    config: Path = typer.Option(
+        None, "--config", help="JSON or YAML file of TrainConfig fields (options given here override it)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress bar."),
+) -> None:
+    """Train a network, validate every epoch, checkpoint every epoch, register the model."""
+    from shared.errors import InvalidInput
+    from training.config import AugmentConfig, TrainConfig
+    from training.train import train as run_train
+
+    fields = _load_config_file(config) if config is not None else {}
+    given = {
+        "data": data,
+        "arch": arch,
+        "epochs": epochs,
+        "batch_size": batch_size,
+        "out": out,
+        "model_id": model_id,
+        "device": device,
+        "seed": seed,
+        "workers": workers,
+        "threads": threads,
+        "lr": lr,
+        "rotation": rotation,
+        "wrap_angles": wrap_angles,
+        "val_fraction": val_fraction,
+    }
+    fields.update({k: v for k, v in given.items() if v is not None})
+    if resume:
+        fields["resume"] = True
+    if noise is not None:
+        fields["noise"] = AugmentConfig().model_dump() if noise else None
+    if "data" not in fields:
+        raise InvalidInput("--data is required (one or more sample store URLs, comma separated)")
+    cfg = TrainConfig.build(**fields)
+    show = progress and not as_json
+    with _ProgressView(show) as view:
+        result = run_train(cfg, progress=view.update)
+    if as_json:
+        emit_json(
+            {
+                "model_id": result.model_id,
+                "root": result.root,
+                "metrics": result.metrics,
+                "record": result.record.model_dump(mode="json"),
+            }
+        )
+    else:
+        m = result.metrics
+        console.print(f"[green]done[/] model {result.model_id} in {result.root}", highlight=False)
+        if "val_pos_mm" in m:
+            console.print(
+                f"validation: position {m['val_pos_mm']:.1f} mm (mean grasp: "
+                f"{m.get('baseline_pos_mm', float('nan')):.1f} mm), rotation {m['val_rot_deg']:.1f} deg "
+                f"(mean grasp: {m.get('baseline_rot_deg', float('nan')):.1f} deg)",
+                highlight=False,
+            )
+
+
+class _ProgressView:
+    """A rich progress bar over the events of ``training.train.train`` (epoch, step, loss, samples/s)."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self.bar = None
+        self.task = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[info]}"),
+                TimeRemainingColumn(),
+                console=console,
+            )
+            self.bar.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+        return False
+
+    def update(self, event: dict) -> None:
+        if self.bar is None:
+            return
+        kind = event["event"]
+        if kind == "start":
+            self.epochs = event["epochs"]
+            self.steps = event["steps"]
+            self.bar.console.print(
+                f"training {event['model_id']} on {event['device']}: "
+                f"{event['train_samples']} train / {event['val_samples']} val samples"
+                + (f", resuming after epoch {event['start_epoch']}" if event["start_epoch"] else ""),
+                highlight=False,
+            )
+            self.task = self.bar.add_task(
+                f"epoch {event['start_epoch'] + 1}/{self.epochs}", total=self.steps, info=""
+            )
+        elif kind == "step":
+            self.bar.update(
+                self.task,
+                completed=event["step"],
+                description=f"epoch {event['epoch']}/{self.epochs}",
+                info=f"loss {event['loss']:.3f}  {event['samples_per_s']:.0f} samples/s",
+            )
+        elif kind == "epoch":
+            e = int(event["epoch"])
+            msg = f"epoch {e}/{self.epochs}: train loss {event['train_loss']:.3f}"
+            if "val_pos_mm" in event:
+                msg += (
+                    f", val loss {event['val_loss']:.3f}, position {event['val_pos_mm']:.1f} mm, "
+                    f"rotation {event['val_rot_deg']:.1f} deg"
+                )
+            self.bar.console.print(msg, highlight=False)
+            self.bar.reset(
+                self.task, total=self.steps, description=f"epoch {min(e + 1, self.epochs)}/{self.epochs}"
+            )
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app``."""
+    app.command("train")(train)

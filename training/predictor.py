@@ -1,0 +1,122 @@
+"""Loading a trained network for inference, and ONNX export.
+
+``load_predictor(model_id=None)``: ``None`` means the bundled pretrained model in
+``training/pretrained/`` when present, else the newest complete model of the
+registry, else :class:`shared.errors.NotFound`. The inference service calls
+exactly this.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from shared.errors import InvalidInput, NotFound
+from training.nets import output_to_grasp
+from training.registry import MODEL, RECORD, ModelRecord, ModelRegistry, module_from_state
+
+PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+PRETRAINED_ID = "pretrained"
+
+
+class Predictor:
+    """A network in eval mode with its :class:`ModelRecord`; thread-safe, CPU by default."""
+
+    def __init__(self, net: torch.nn.Module, record: ModelRecord, device: str | torch.device = "cpu"):
+        self.device = torch.device(device)
+        self.net = net.to(self.device).eval()
+        self.record = record
+        self.rotation = getattr(net, "rotation", record.rotation)
+        self.image_size = int(getattr(net, "image_size", 200))
+        self._lock = threading.Lock()
+
+    @property
+    def model_id(self) -> str:
+        return self.record.id
+
+    def _check(self, depth: np.ndarray) -> np.ndarray:
+        depth = np.asarray(depth, dtype=np.float32)
+        if depth.shape[-2:] != (self.image_size, self.image_size):
+            raise InvalidInput(
+                f"the network takes {self.image_size} x {self.image_size} depth images, got "
+                f"{depth.shape[-1] if depth.ndim else 0} x {depth.shape[-2] if depth.ndim > 1 else 0}"
+            )
+        if not np.isfinite(depth).all():
+            raise InvalidInput("depth image contains NaN or infinite values (use 0 for invalid pixels)")
+        return depth
+
+    def predict_batch(self, depth: np.ndarray) -> np.ndarray:
+        """(B, H, W) float32 metres, Z-compensated -> (B, 6) ``(x, y, z, roll, pitch, yaw)`` camera frame."""
+        depth = self._check(depth)
+        if depth.ndim != 3:
+            raise InvalidInput(f"predict_batch takes (B, H, W) depth, got shape {depth.shape}")
+        with self._lock, torch.inference_mode():
+            out = self.net(torch.from_numpy(np.ascontiguousarray(depth[:, None])).to(self.device))
+            return output_to_grasp(out, self.rotation).cpu().numpy().astype(np.float64)
+
+    def predict(self, depth: np.ndarray) -> np.ndarray:
+        """(H, W) float32 metres, Z-compensated -> (6,) ``(x, y, z, roll, pitch, yaw)``, camera frame."""
+        depth = self._check(depth)
+        if depth.ndim != 2:
+            raise InvalidInput(f"predict takes one (H, W) depth image, got shape {depth.shape}")
+        return self.predict_batch(depth[None])[0]
+
+
+def load_pretrained(folder: Path = PRETRAINED_DIR) -> tuple[torch.nn.Module, ModelRecord] | None:
+    """The bundled model (``folder/model.pt`` + ``folder/record.json``), or None when not bundled."""
+    model, record = folder / MODEL, folder / RECORD
+    if not (model.is_file() and record.is_file()):
+        return None
+    rec = ModelRecord.model_validate(json.loads(record.read_text()))
+    data = torch.load(model, map_location="cpu", weights_only=True)
+    return module_from_state(data["arch"], data.get("rotation", "rpy"), data.get("net_kwargs", {}),
+                             data["state_dict"]), rec
+
+
+def resolve_model(model_id: str | None = None, registry: ModelRegistry | None = None):
+    """``(module, record)`` for ``model_id`` (see the module doc for ``None``)."""
+    if model_id not in (None, PRETRAINED_ID):
+        return (registry or ModelRegistry()).load(model_id)
+    bundled = load_pretrained()
+    if bundled is not None:
+        return bundled
+    if model_id == PRETRAINED_ID:
+        raise NotFound("no bundled pretrained model in training/pretrained/")
+    registry = registry or ModelRegistry()
+    newest = registry.newest("complete")
+    if newest is None:
+        raise NotFound(
+            "no trained model: training/pretrained/ is empty and the registry at "
+            f"{registry.root} has no complete model (train one with `depthgrasp train`)"
+        )
+    return registry.load(newest.id)
+
+
+def load_predictor(model_id: str | None = None, registry: ModelRegistry | None = None,
+                   device: str = "cpu") -> Predictor:
+    """A :class:`Predictor` for ``model_id`` (None = bundled pretrained, else newest registered)."""
+    net, record = resolve_model(model_id, registry)
+    return Predictor(net, record, device)
+
+
+def export_onnx(model_id: str | None, path: str | Path, registry: ModelRegistry | None = None,
+                opset: int = 17) -> Path:
+    """Write model ``model_id`` to ``path`` as ONNX: input ``depth`` (B, 1, H, W) float32 metres
+    (Z-compensated), output ``output`` (B, 6) or (B, 9) as the network's raw output. Returns the path."""
+    net, record = resolve_model(model_id, registry)
+    path = Path(path)
+    if path.suffix.lower() != ".onnx":
+        raise InvalidInput(f"ONNX output path should end in .onnx, got {path.name!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    size = int(getattr(net, "image_size", 200))
+    dummy = torch.full((1, 1, size, size), 0.42)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.onnx.export(net, (dummy,), str(tmp), input_names=["depth"], output_names=["output"],
+                      dynamic_axes={"depth": {0: "batch"}, "output": {0: "batch"}}, opset_version=opset,
+                      dynamo=False)
+    tmp.replace(path)
+    return path
