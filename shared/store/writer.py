@@ -38,7 +38,10 @@ def create_store_arrays(
     store = location.zarr_store()
     num_samples = int(attrs["num_samples"])
     shard_size = int(attrs["shard_size"])
-    group = zarr.open_group(store, mode="w" if overwrite else "w-", zarr_format=3)
+    try:
+        group = zarr.open_group(store, mode="w" if overwrite else "w-", zarr_format=3)
+    except (FileExistsError, zarr.errors.ContainsGroupError, zarr.errors.ContainsArrayError) as exc:
+        raise StoreError(f"{location.url} already holds data; choose another location or overwrite") from exc
     for name, spec in schema.array_layout(num_samples, height, width, shard_size, k_best).items():
         group.create_array(
             name,
