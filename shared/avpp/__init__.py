@@ -1,0 +1,5 @@
+"""Approach Vector Post-Processing: move the open hand back along -Z_gcp until free of the depth points."""
+
+from shared.avpp.core import AvppConfig, AvppResult, avpp, depth_primitives, placed_hulls, shifted_pose
+
+__all__ = ["AvppConfig", "AvppResult", "avpp", "depth_primitives", "placed_hulls", "shifted_pose"]

@@ -1,0 +1,187 @@
+"""Approach Vector Post-Processing (paper section III-F).
+
+Every valid depth pixel becomes a small primitive in the camera frame; the open
+hand is placed at the inferred grasp ``T_cam_gcp``; while it collides with the
+primitives it is moved back along the GCP's negative Z axis (the inverted
+approach direction). Two methods:
+
+* ``"iterative"``: the paper's loop, shift by ``step`` metres and re-test until free
+  (or ``max_shift`` is passed);
+* ``"exact"``: the smallest collision-free shift from the union of per-(point, link)
+  collision intervals (see :mod:`shared.avpp.shift`).
+
+Links are tested as their convex hulls (:mod:`shared.avpp.hulls`), a conservative
+approximation of the hand's collision meshes.
+"""
+
+from __future__ import annotations
+
+import time
+import weakref
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from shared.avpp.hulls import Halfspaces, hand_hulls
+from shared.avpp.shift import IntervalHull, Primitive, collides_at, smallest_free_shift
+from shared.errors import InvalidInput
+from shared.geometry.camera import CameraIntrinsics
+
+Method = Literal["exact", "iterative"]
+_CLEARANCE = 1e-5  # metres added to an exact boundary shift so the primitives are strictly outside
+_EZ = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class AvppConfig:
+    """AVPP settings: ``method``, iterative ``step`` and ``max_shift`` (metres), ``primitive`` type."""
+
+    method: Method = "exact"
+    step: float = 0.005
+    max_shift: float = 0.5
+    primitive: Primitive = "cube"
+
+    def __post_init__(self) -> None:
+        if self.method not in ("exact", "iterative"):
+            raise InvalidInput(f"AVPP method must be 'exact' or 'iterative', got {self.method!r}")
+        if self.primitive not in ("cube", "sphere"):
+            raise InvalidInput(f"AVPP primitive must be 'cube' or 'sphere', got {self.primitive!r}")
+        if not (np.isfinite(self.step) and 1e-5 <= self.step <= 0.1):
+            raise InvalidInput(f"AVPP step must be between 1e-5 and 0.1 m, got {self.step}")
+        if not (np.isfinite(self.max_shift) and 0 < self.max_shift <= 5.0):
+            raise InvalidInput(f"AVPP max_shift must be in (0, 5] m, got {self.max_shift}")
+
+
+@dataclass(frozen=True)
+class AvppResult:
+    """Outcome of AVPP: ``T_cam_gcp`` (4, 4) after the shift, ``shift_m`` metres along -Z_gcp,
+    ``applied`` (a shift was needed), ``collision_free`` at the result, ``method``, ``iterations``."""
+
+    method: str
+    shift_m: float
+    applied: bool
+    collision_free: bool
+    T_cam_gcp: np.ndarray
+    iterations: int = 0
+    num_points: int = 0
+    elapsed_ms: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"method": self.method, "shift_m": self.shift_m, "applied": self.applied,
+                "collision_free": self.collision_free, "iterations": self.iterations}
+
+
+def depth_primitives(depth: np.ndarray, camera: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """Valid pixels of ``depth`` (H, W) metres -> points (n, 3) camera frame and half-sizes (n,) metres.
+
+    A pixel at depth ``z`` covers ``z / fx`` x ``z / fy`` metres; its primitive's
+    half-size is half the larger side.
+    """
+    points = camera.backproject(depth)
+    half = 0.5 * points[:, 2] / min(camera.fx, camera.fy)
+    return points, half
+
+
+def shifted_pose(T_cam_gcp: np.ndarray, shift: float) -> np.ndarray:
+    """``T_cam_gcp`` (4, 4) translated by ``-shift`` metres along its own Z axis."""
+    T = np.array(T_cam_gcp, dtype=float)
+    T[:3, 3] -= shift * T[:3, 2]
+    return T
+
+
+def placed_hulls(hand, T_cam_gcp: np.ndarray, q: np.ndarray | None = None) -> list[Halfspaces]:
+    """Convex hull of every collision shape of ``hand`` (open unless ``q``), GCP at ``T_cam_gcp`` (4, 4)."""
+    q = hand.open_config() if q is None else q
+    poses = hand.link_poses(np.asarray(T_cam_gcp, dtype=float), q)
+    return [hull.transformed(poses[name]) for name, hull in hand_hulls(hand) if name in poses]
+
+
+_gcp_cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def gcp_interval_hulls(hand) -> list[IntervalHull]:
+    """The open hand's hulls in its GCP frame, prepared for shifts along -Z (cached per hand)."""
+    try:
+        cached = _gcp_cache.get(hand)
+    except TypeError:
+        cached = None
+    if cached is None:
+        cached = [IntervalHull.build(h, _EZ) for h in placed_hulls(hand, np.eye(4))]
+        try:
+            _gcp_cache[hand] = cached
+        except TypeError:
+            pass
+    return cached
+
+
+def avpp(
+    hand,
+    T_cam_gcp: np.ndarray,
+    points: np.ndarray,
+    method: Method = "exact",
+    step: float = 0.005,
+    half_sizes: float | np.ndarray = 0.0,
+    config: AvppConfig | None = None,
+) -> AvppResult:
+    """Move the open ``hand`` back from ``T_cam_gcp`` (4, 4, camera frame, metres) until free.
+
+    ``points`` (n, 3) camera frame metres, ``half_sizes`` scalar or (n,) metres (the
+    primitive half-size, see :func:`depth_primitives`; cubes are axis-aligned in the
+    camera frame). ``config`` overrides ``method`` and ``step`` when given. The work is
+    done in the GCP frame, where the shift direction is -Z and the hand's hulls are fixed.
+    """
+    t0 = time.perf_counter()
+    cfg = config or AvppConfig(method=method, step=step)
+    T = np.asarray(T_cam_gcp, dtype=float)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise InvalidInput("grasp pose must be a finite 4 x 4 matrix")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
+        raise InvalidInput("grasp pose rotation must be orthonormal")
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    half = np.broadcast_to(np.asarray(half_sizes, dtype=np.float32), (points.shape[0],))
+    p_gcp = ((points - T[:3, 3]) @ R).astype(np.float32)  # (n, 3) GCP frame
+    reach = half * np.float32(np.sqrt(3.0) if cfg.primitive == "cube" else 1.0)
+    subsets = []
+    for ih in gcp_interval_hulls(hand):
+        idx = ih.candidates(p_gcp, reach)
+        subsets.append((ih, p_gcp[idx], half[idx]))
+
+    if cfg.method == "exact":
+        los, his = [], []
+        for ih, pts, hs in subsets:
+            lo, hi = ih.intervals(pts, hs, cfg.primitive, R)
+            los.append(lo)
+            his.append(hi)
+        lo = np.concatenate(los).astype(float)
+        hi = np.concatenate(his).astype(float)
+        initial = bool(((lo < 0) & (hi > 0)).any())
+        shift = smallest_free_shift(lo, hi)
+        if shift > 0:
+            shift += _CLEARANCE
+        free, iterations = True, 0
+    else:
+        shift, iterations, free, initial = 0.0, 0, False, False
+        while True:
+            hit = any(collides_at([ih.hull], p, s, _EZ, shift, cfg.primitive, R) for ih, p, s in subsets)
+            if iterations == 0:
+                initial = hit
+            if not hit:
+                free = True
+                break
+            if shift + cfg.step > cfg.max_shift + 1e-12:
+                break
+            iterations += 1
+            shift = iterations * cfg.step
+    return AvppResult(
+        method=cfg.method,
+        shift_m=float(shift),
+        applied=bool(initial),
+        collision_free=bool(free),
+        T_cam_gcp=shifted_pose(T, shift),
+        iterations=iterations,
+        num_points=int(points.shape[0]),
+        elapsed_ms=(time.perf_counter() - t0) * 1e3,
+    )
