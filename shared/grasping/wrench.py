@@ -79,9 +79,7 @@ def cone_edges(
         t2 = np.cross(n, t1)
     angles = 2.0 * np.pi * np.arange(num_edges) / num_edges
     c, s = np.cos(angles), np.sin(angles)
-    return -n[..., None, :] + mu * (
-        c[:, None] * t1[..., None, :] + s[:, None] * t2[..., None, :]
-    )
+    return -n[..., None, :] + mu * (c[:, None] * t1[..., None, :] + s[:, None] * t2[..., None, :])
 
 
 def contact_wrenches(
@@ -122,16 +120,23 @@ def contact_wrenches(
 def hull_epsilon(wrenches: np.ndarray) -> float:
     """Distance (wrench units) from the origin to the boundary of ``conv(wrenches (k, 6))``.
 
-    0.0 when the origin is not strictly inside (by :data:`INSIDE_TOLERANCE`),
-    and when the hull is degenerate (fewer than 7 points, flat, qhull fails).
+    0.0 when the origin is not strictly inside (by :data:`INSIDE_TOLERANCE`), and when the hull is
+    degenerate: fewer than 7 points, or points spanning less than 6 dimensions (checked by SVD,
+    relative tolerance 1e-9), or a qhull failure. Full-dimensional sets are hulled with qhull's
+    joggle ("QJ", deterministic): wrench sets of contact patches are highly degenerate (many
+    co-hyperplanar points) and joggling halves qhull's time; it moves the result by ~1e-11.
     """
     w = np.asarray(wrenches, dtype=float)
     if w.ndim != 2 or w.shape[1] != 6:
         raise InvalidInput(f"wrenches must be (k, 6), got {w.shape}")
     if len(w) < 7 or not np.all(np.isfinite(w)):
         return 0.0
+    centred = w - w.mean(axis=0)
+    s = np.linalg.svd(centred, compute_uv=False)
+    if s[0] <= 0 or s[-1] <= 1e-9 * s[0]:
+        return 0.0
     try:
-        hull = ConvexHull(w, qhull_options="Qt")
+        hull = ConvexHull(w, qhull_options="QJ")
     except (QhullError, ValueError):
         return 0.0
     # equations: unit normal a, offset b with a.x + b <= 0 inside; origin distance to the plane is -b.
@@ -209,6 +214,9 @@ def force_closure(
     tangents: np.ndarray | None = None,
 ) -> bool:
     """True when the origin is strictly inside the grasp wrench space (arguments as :func:`epsilon_l1`)."""
-    return epsilon_l1(
-        points, normals, center, mu, num_edges, torque_scale, soft_gamma=soft_gamma, tangents=tangents
-    ) > 0.0
+    return (
+        epsilon_l1(
+            points, normals, center, mu, num_edges, torque_scale, soft_gamma=soft_gamma, tangents=tangents
+        )
+        > 0.0
+    )

@@ -1,0 +1,163 @@
+"""Contacts of a closed hand with an object: points, outward normals and links, object frame.
+
+A finger that touches contributes, per pad of its contact links, the touching area found by rays
+cast from a grid on the pad along the pad normal plus the mesh vertices inside the pad's thin
+contact prism (gap <= ``contact_distance``). The area is reduced to at most ``max_patch_points``
+extreme points (in the pad plane, along the diagonals, then the axes): for a flat patch those are its
+polygon corners, whose wrench hull equals the whole patch's. A touching finger with no pad contact
+(a finger side or tip touched) gets one contact: the nearest object point to its links (fcl
+distance) with that face's normal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.grasping.closing import ClosingResult
+from shared.grasping.config import EvalConfig
+from shared.grasping.raycast import cast_rays, mesh_query, points_in_box_frame
+
+_EXTREME_DIRECTIONS = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1], [1, 0], [0, 1], [-1, 0], [0, -1]], float)
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """``points`` (n, 3) metres, ``normals`` (n, 3) unit outward object normals, ``links`` (n,) names."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    links: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    @classmethod
+    def empty(cls) -> Contacts:
+        return cls(np.zeros((0, 3)), np.zeros((0, 3)), ())
+
+    def to_list(self) -> list[dict]:
+        """JSON-ready ``[{"point": [x, y, z], "normal": [...], "link": name}, ...]``."""
+        return [
+            {
+                "point": [round(float(v), 6) for v in p],
+                "normal": [round(float(v), 6) for v in n],
+                "link": link,
+            }
+            for p, n, link in zip(self.points, self.normals, self.links, strict=True)
+        ]
+
+    @classmethod
+    def from_list(cls, items: list[dict]) -> Contacts:
+        if not items:
+            return cls.empty()
+        return cls(
+            np.array([c["point"] for c in items], dtype=float),
+            np.array([c["normal"] for c in items], dtype=float),
+            tuple(str(c["link"]) for c in items),
+        )
+
+
+def reduce_patch(local_xy: np.ndarray, max_points: int) -> np.ndarray:
+    """Indices (<= ``max_points``) of extreme points of a patch given in pad-plane coordinates (k, 2)."""
+    if len(local_xy) <= 1:
+        return np.arange(len(local_xy))
+    centred = local_xy - local_xy.mean(axis=0)
+    scores = centred @ _EXTREME_DIRECTIONS[: max(max_points, 1)].T  # (k, m)
+    chosen: list[int] = []
+    for j in range(scores.shape[1]):
+        i = int(np.argmax(scores[:, j]))
+        if i not in chosen and np.linalg.norm(centred[i]) > 1e-6:
+            chosen.append(i)
+        if len(chosen) >= max_points:
+            break
+    if not chosen:
+        chosen = [0]
+    return np.array(chosen, dtype=int)
+
+
+def pad_contacts(query, pad, config: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Touching area of one pad (``shared.hands.Pad``, object frame): (points (k, 3), normals (k, 3))."""
+    T = pad.T
+    sx, sy = pad.size / 2
+    g = config.pad_grid
+    u, v = np.meshgrid(np.linspace(-sx, sx, g), np.linspace(-sy, sy, g))
+    back = config.contact_distance
+    local = np.stack([u.ravel(), v.ravel(), np.full(u.size, -back)], axis=1)
+    origins = local @ T[:3, :3].T + T[:3, 3]
+    z = T[:3, 2]
+    dist, face = cast_rays(query, origins, z, back + config.contact_distance, facing="front")
+    hit = np.isfinite(dist)
+    pts = [origins[hit] + dist[hit, None] * z]
+    nrm = [query.face_normals[face[hit]]]
+    xy = [local[hit, :2]]
+    idx, vloc = points_in_box_frame(
+        query.vertices, T, np.array([-sx, -sy, -back]), np.array([sx, sy, config.contact_distance])
+    )
+    if idx.size:
+        vn = query.vertex_normals[idx]
+        facing = vn @ z < 0
+        pts.append(query.vertices[idx[facing]])
+        nrm.append(vn[facing])
+        xy.append(vloc[facing, :2])
+    points = np.concatenate(pts)
+    normals = np.concatenate(nrm)
+    if len(points) == 0:
+        return points, normals
+    keep = reduce_patch(np.concatenate(xy), config.max_patch_points)
+    normals = normals[keep]
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return points[keep], normals
+
+
+def _nearest_contact(obj, hand, T, q, links, query) -> tuple[np.ndarray, np.ndarray, str] | None:
+    import fcl
+
+    obj_co = obj.collision_object()
+    best = None
+    request = fcl.DistanceRequest(enable_nearest_points=True)
+    for link, co in hand.collision_objects(T, q, links=links):
+        result = fcl.DistanceResult()
+        d = fcl.distance(co, obj_co, request, result)
+        if best is None or d < best[0]:
+            best = (d, np.asarray(result.nearest_points[1], dtype=float), int(result.b2), link)
+    if best is None or not (0 <= best[2] < len(query.face_normals)):
+        return None
+    return best[1][None, :], query.face_normals[best[2]][None, :], best[3]
+
+
+def find_contacts(
+    obj, hand, T_obj_gcp: np.ndarray, closing: ClosingResult, config: EvalConfig | None = None
+) -> Contacts:
+    """Contacts (object frame) of the closed hand described by ``closing`` at ``T_obj_gcp`` (4, 4)."""
+    config = config or EvalConfig()
+    if not closing.valid or not closing.touching.any():
+        return Contacts.empty()
+    query = mesh_query(obj.mesh)
+    T = np.asarray(T_obj_gcp, dtype=float)
+    pads = hand.pads(closing.q, T)
+    points, normals, links = [], [], []
+    for k, finger in enumerate(hand.fingers):
+        if not closing.touching[k]:
+            continue
+        found = 0
+        for pad in pads:
+            if pad.finger != finger.name:
+                continue
+            p, n = pad_contacts(query, pad, config)
+            points.append(p)
+            normals.append(n)
+            links.extend([pad.link] * len(p))
+            found += len(p)
+        if found == 0:
+            near = _nearest_contact(
+                obj, hand, T, closing.q, list(finger.contact_links) or list(finger.links), query
+            )
+            if near is not None:
+                points.append(near[0])
+                normals.append(near[1])
+                links.append(near[2])
+    if not points:
+        return Contacts.empty()
+    return Contacts(np.concatenate(points), np.concatenate(normals), tuple(links))

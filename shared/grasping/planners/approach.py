@@ -1,0 +1,117 @@
+"""The ``approach`` planner (GraspStudio-like, any hand).
+
+Each attempt samples a surface point ``p`` (area-weighted) with outward normal ``n``, puts the GCP
+``depth`` (uniform in ``[0, max_depth]``) inside the object along the approach direction ``z = -n``
+with a random roll about ``z``, retreats along ``-z`` until the open hand is collision-free, closes
+the hand and evaluates the grasp from scratch (:func:`shared.grasping.evaluate.evaluate_grasp`).
+Force-closure grasps with epsilon >= ``min_quality`` are kept unless a kept grasp lies within
+``dedup_position`` metres and ``dedup_angle`` radians (near-duplicates in pose space).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from shared.geometry.pose import make_pose
+from shared.grasping.config import EvalConfig
+from shared.grasping.evaluate import evaluate_grasp
+from shared.grasping.grasp import Grasp
+from shared.grasping.planners.base import (
+    DuplicateFilter,
+    PlannerBase,
+    PlanResult,
+    frame_from_z,
+    retreat_until_free,
+)
+from shared.grasping.quality import object_wrench_epsilon, sample_surface
+
+
+class ApproachConfig(BaseModel):
+    """Settings of the approach planner (metres, radians)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    evaluation: EvalConfig = EvalConfig()
+    min_quality: float = Field(0.0, ge=0)
+    max_depth: float = Field(0.03, ge=0)
+    max_retreat: float = Field(0.2, gt=0)
+    retreat_step: float = Field(0.01, gt=0)
+    dedup_position: float = Field(0.005, ge=0)
+    dedup_angle: float = Field(np.deg2rad(10.0), ge=0)
+    max_attempts_per_grasp: int = Field(40, ge=1)
+    batch: int = Field(64, ge=1)
+
+
+class ApproachPlanner(PlannerBase):
+    name = "approach"
+
+    def __init__(self, config: ApproachConfig | None = None):
+        super().__init__(config or ApproachConfig())
+
+    def _run(self, obj, hand, count: int, rng: np.random.Generator) -> PlanResult:
+        cfg: ApproachConfig = self.config
+        obj_co = obj.collision_object()
+        dedup = DuplicateFilter(cfg.dedup_position, cfg.dedup_angle)
+        grasps: list[Grasp] = []
+        attempts = 0
+        stats = {"collision_free": 0, "force_closure": 0, "duplicates": 0, "low_quality": 0}
+        max_attempts = count * cfg.max_attempts_per_grasp
+        while len(grasps) < count and attempts < max_attempts:
+            pts, nrm = sample_surface(obj.mesh, cfg.batch, rng)
+            rolls = rng.uniform(0, 2 * np.pi, cfg.batch)
+            depths = rng.uniform(0, cfg.max_depth, cfg.batch)
+            for p, n, roll, depth in zip(pts, nrm, rolls, depths, strict=True):
+                if len(grasps) >= count or attempts >= max_attempts:
+                    break
+                attempts += 1
+                R = frame_from_z(-n, roll)
+                T = retreat_until_free(
+                    hand, obj_co, make_pose(R, p - n * depth), cfg.max_retreat, cfg.retreat_step
+                )
+                if T is None:
+                    continue
+                stats["collision_free"] += 1
+                ev = evaluate_grasp(obj, hand, T, cfg.evaluation, obj_co, normalize=False)
+                if not ev.force_closure:
+                    continue
+                stats["force_closure"] += 1
+                if ev.quality < cfg.min_quality:
+                    stats["low_quality"] += 1
+                    continue
+                if dedup.is_duplicate(T):
+                    stats["duplicates"] += 1
+                    continue
+                dedup.add(T)
+                grasps.append(_grasp(ev, T, self.name))
+        return PlanResult(_normalize(obj, grasps, cfg.evaluation), attempts, 0.0, stats)
+
+
+def _grasp(ev, T: np.ndarray, planner: str, extra: dict | None = None) -> Grasp:
+    meta = {
+        "planner": planner,
+        "torque_scale": ev.torque_scale,
+        "torque_scale_name": ev.torque_scale_name,
+        "closing": [round(float(t), 6) for t in ev.t],
+        "q": [round(float(v), 6) for v in ev.q],
+    }
+    meta.update(extra or {})
+    return Grasp(T, ev.quality, 0.0, ev.force_closure, ev.contacts, meta)
+
+
+def _normalize(obj, grasps: list[Grasp], config: EvalConfig) -> list[Grasp]:
+    """Fill ``quality_normalized`` (one object-wrench-space hull per object, cached)."""
+    if not grasps:
+        return grasps
+    ows = object_wrench_epsilon(obj, config)
+    return [
+        Grasp(
+            g.pose,
+            g.quality,
+            g.quality / ows if ows > 0 else 0.0,
+            g.force_closure,
+            g.contacts,
+            {**g.meta, "ows_epsilon": ows},
+        )
+        for g in grasps
+    ]
