@@ -66,8 +66,10 @@ class Predictor:
         return self.predict_batch(depth[None])[0]
 
 
-def load_pretrained(folder: Path = PRETRAINED_DIR) -> tuple[torch.nn.Module, ModelRecord] | None:
-    """The bundled model (``folder/model.pt`` + ``folder/record.json``), or None when not bundled."""
+def load_pretrained(folder: Path | None = None) -> tuple[torch.nn.Module, ModelRecord] | None:
+    """The bundled model (``folder/model.pt`` + ``folder/record.json``, default ``training/pretrained``),
+    or None when none is bundled."""
+    folder = PRETRAINED_DIR if folder is None else Path(folder)
     model, record = folder / MODEL, folder / RECORD
     if not (model.is_file() and record.is_file()):
         return None
