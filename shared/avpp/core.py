@@ -142,7 +142,10 @@ def avpp(
         raise InvalidInput("grasp pose rotation must be orthonormal")
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     half = np.broadcast_to(np.asarray(half_sizes, dtype=np.float32), (points.shape[0],))
-    p_gcp = ((points - T[:3, 3]) @ R).astype(np.float32)  # (n, 3) GCP frame
+    d = (points - T[:3, 3]).astype(np.float32)
+    Rf = R.astype(np.float32)
+    # (n, 3) GCP frame: d @ R written out (no BLAS call for a 3 x 3 product)
+    p_gcp = d[:, 0:1] * Rf[0] + d[:, 1:2] * Rf[1] + d[:, 2:3] * Rf[2]
     reach = half * np.float32(np.sqrt(3.0) if cfg.primitive == "cube" else 1.0)
     subsets = []
     for ih in gcp_interval_hulls(hand):

@@ -90,13 +90,14 @@ def warp_depth(depth: np.ndarray, camera: CameraIntrinsics, target: CameraIntrin
     depth = np.asarray(depth, dtype=np.float32)
     R = np.asarray(R_cam_V, dtype=float)
     sx, sy = target.pixel_rays()
-    rays_V = np.stack([sx, sy, np.ones_like(sx)], axis=-1)  # (h, w, 3)
-    rays_C = rays_V @ R.T
-    zc = rays_C[..., 2]
+    # ray of each virtual pixel in C: R @ (sx, sy, 1), written per component (h, w)
+    xc = R[0, 0] * sx + R[0, 1] * sy + R[0, 2]
+    yc = R[1, 0] * sx + R[1, 1] * sy + R[1, 2]
+    zc = R[2, 0] * sx + R[2, 1] * sy + R[2, 2]
     ahead = zc > 1e-9
     safe = np.where(ahead, zc, 1.0)
-    u = camera.fx * rays_C[..., 0] / safe + camera.cx
-    v = camera.fy * rays_C[..., 1] / safe + camera.cy
+    u = camera.fx * xc / safe + camera.cx
+    v = camera.fy * yc / safe + camera.cy
     ui = np.rint(u).astype(np.int64)
     vi = np.rint(v).astype(np.int64)
     inside = ahead & (ui >= 0) & (ui < camera.width) & (vi >= 0) & (vi < camera.height)

@@ -22,8 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
@@ -83,33 +81,63 @@ def remove_table(depth: np.ndarray, camera: CameraIntrinsics, table: TableSpec) 
     return np.where(keep, depth, np.float32(0)).astype(np.float32)
 
 
+def _continuous(a: np.ndarray, b: np.ndarray, tol_m: float, tol_rel: float) -> np.ndarray:
+    """Both pixels valid and their depths within ``max(tol_m, tol_rel * z)``."""
+    return (a > 0) & (b > 0) & (np.abs(a - b) < np.maximum(tol_m, tol_rel * np.minimum(a, b)))
+
+
+def _neighbour(img: np.ndarray, dv: int, du: int, fill) -> np.ndarray:
+    """``out[v, u] = img[v + dv, u + du]`` (``fill`` outside the image)."""
+    h, w = img.shape
+    out = np.full_like(img, fill)
+    out[max(-dv, 0):h + min(-dv, 0), max(-du, 0):w + min(-du, 0)] = img[max(dv, 0):h + min(dv, 0),
+                                                                        max(du, 0):w + min(du, 0)]
+    return out
+
+
 def depth_clusters(depth: np.ndarray, tol_m: float = 0.01, tol_rel: float = 0.03) -> tuple[int, np.ndarray]:
     """Label 4-connected depth-continuous regions of ``depth`` (H, W) metres.
 
-    Returns ``(count, labels)`` with labels (H, W) int, -1 on invalid pixels.
+    Pixels next to a depth jump (a valid 4-neighbour farther than the tolerance) are
+    labelled after the others: each joins the cluster of a continuous neighbour, so a
+    region is never bridged across a jump. Returns ``(count, labels)``, labels (H, W)
+    int, -1 on invalid pixels.
     """
+    from scipy import ndimage
+
     depth = np.asarray(depth, dtype=np.float32)
-    h, w = depth.shape
     valid = depth > 0
-    idx = np.arange(h * w).reshape(h, w)
-    rows, cols = [], []
-    for a, b, da, db in (
-        (idx[:, :-1], idx[:, 1:], depth[:, :-1], depth[:, 1:]),
-        (idx[:-1, :], idx[1:, :], depth[:-1, :], depth[1:, :]),
-    ):
-        ok = (da > 0) & (db > 0) & (np.abs(da - db) < np.maximum(tol_m, tol_rel * np.minimum(da, db)))
-        rows.append(a[ok])
-        cols.append(b[ok])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
-    graph = coo_matrix((np.ones(r.size, dtype=np.int8), (r, c)), shape=(h * w, h * w))
-    _, labels = connected_components(graph, directed=False)
-    labels = labels.reshape(h, w)
-    labels = np.where(valid, labels, -1)
-    uniq, inverse = np.unique(labels[valid], return_inverse=True)
-    out = np.full((h, w), -1, dtype=np.int64)
-    out[valid] = inverse
-    return int(uniq.size), out
+    jump = np.zeros_like(valid)
+    for axis in (0, 1):
+        a = depth[:-1, :] if axis == 0 else depth[:, :-1]
+        b = depth[1:, :] if axis == 0 else depth[:, 1:]
+        broken = (a > 0) & (b > 0) & ~_continuous(a, b, tol_m, tol_rel)
+        if axis == 0:
+            jump[:-1, :] |= broken
+            jump[1:, :] |= broken
+        else:
+            jump[:, :-1] |= broken
+            jump[:, 1:] |= broken
+    core = valid & ~jump
+    labels, count = ndimage.label(core)  # 4-connectivity; 0 = not core
+    labels = labels.astype(np.int64) - 1
+    labels[~core] = -1
+    # attach jump pixels to a depth-continuous labelled neighbour (a few sweeps reach thin seams)
+    pending = valid & jump
+    for _ in range(4):
+        if not pending.any():
+            break
+        for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            nb_lab = _neighbour(labels, dv, du, -1)
+            nb_dep = _neighbour(depth, dv, du, 0)
+            take = pending & (nb_lab >= 0) & _continuous(depth, nb_dep, tol_m, tol_rel)
+            labels[take] = nb_lab[take]
+            pending &= ~take
+    if pending.any():  # isolated jump pixels become clusters of their own
+        extra, n_extra = ndimage.label(pending)
+        labels[pending] = count + extra[pending] - 1
+        count += n_extra
+    return int(count), labels
 
 
 def select_cluster(depth: np.ndarray, config: SegmentationConfig = SegmentationConfig()) -> np.ndarray:
