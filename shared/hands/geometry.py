@@ -102,7 +102,7 @@ class LinkShape:
 
     @property
     def mesh(self) -> trimesh.Trimesh:
-        """The shape as a triangle mesh in the shape frame (metres)."""
+        """The shape as a triangle mesh in the shape frame (metres); shared, copy it before changing it."""
         if self._mesh is None:
             s = self.spec
             if isinstance(s, BoxShape):
@@ -114,7 +114,7 @@ class LinkShape:
             elif isinstance(s, CapsuleShape):
                 self._mesh = trimesh.creation.capsule(height=s.length, radius=s.radius, count=[16, 16])
             else:
-                self._mesh = _load_mesh(str(self.mesh_path), tuple(s.scale))
+                self._mesh = _load_mesh(str(self.mesh_path), tuple(s.scale)).copy()
         return self._mesh
 
     @property

@@ -247,7 +247,16 @@ class Hand:
         ]
 
     def collides(self, obj, T_world_gcp: np.ndarray, q=None, links=None) -> bool:
-        """True if a shape of ``links`` (default: all) intersects the fcl object ``obj`` (world frame)."""
+        """True if a shape of ``links`` (default: all) intersects the fcl object ``obj`` (world frame).
+
+        Mesh links are ``fcl.BVHModel`` surfaces (and a mesh object is one too), so this finds crossing
+        surfaces and primitive solids touching triangles; it does not report a mesh link wholly inside
+        the object or an object wholly inside a mesh link without any surface crossing. The links of
+        both shipped hands overlap at their joints, so a hand that is not entirely inside the object is
+        still caught through a neighbouring link (unless ``links`` leaves those out). The point test
+        (:meth:`collides_with_points`) treats links as solids. About 20 us per call for the open
+        panda against a 16k-face YCB scan (see bench/hands_bench.py).
+        """
         return bool(self.colliding_links(obj, T_world_gcp, q, links, first=True))
 
     def colliding_links(
