@@ -18,8 +18,9 @@ Optional (when ``k_best > 1``): ``kbest_grasp_pose`` (N, K, 4, 4) float32 and ``
 float32, sorted by penalty, padded with NaN when an object has fewer than K grasps.
 
 Sharding: ``depth`` uses the Zarr sharding codec, one shard = ``shard_size`` samples, one inner chunk per
-:data:`DEPTH_INNER_CHUNK` samples; the label arrays use one chunk per shard. One generation task writes one
-whole shard of every array in one assignment, then writes the completion marker
+:data:`DEPTH_INNER_CHUNK` samples (zstd; ``gcd(16, shard_size)`` as the sharding codec needs a divisor);
+the label arrays use one chunk per shard. One generation task writes one whole shard of every array in one
+assignment, then writes the completion marker
 ``shards/NNNNNN.json`` (a plain object next to the arrays) last.
 
 The coordinator stores the planned grasps of every object in the sub-group ``planning``:
@@ -35,12 +36,16 @@ shard, written by finalize; the markers are authoritative before finalize), ``fi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 SCHEMA_VERSION = 1
 DEPTH_UNIT = 1e-4  # metres per uint16 count (0.1 mm)
 DEPTH_MAX = 65535 * DEPTH_UNIT  # 6.5535 m, the largest encodable depth
-DEPTH_INNER_CHUNK = 1  # samples per inner chunk of the depth shard
+#: samples per inner chunk of the depth shard: 16 measured best (bench/results/generation.md): 1-sample chunks
+#: decode at ~1,000-1,700 samples/s per core (per-chunk overhead), 16 at ~4,000+, same size on disk
+DEPTH_INNER_CHUNK = 16
 
 DEPTH = "depth"
 GRASP = "grasp"
@@ -79,7 +84,7 @@ ATTR_KEYS = (
 def array_layout(num_samples: int, height: int, width: int, shard_size: int, k_best: int = 1) -> dict:
     """Shape, dtype, chunks and shards of every root array: ``{name: dict(shape, dtype, chunks, shards)}``."""
     n, s = num_samples, shard_size
-    inner = min(DEPTH_INNER_CHUNK, s)
+    inner = math.gcd(DEPTH_INNER_CHUNK, s)
     layout = {
         DEPTH: dict(shape=(n, height, width), dtype="uint16", chunks=(inner, height, width),
                     shards=(s, height, width)),
@@ -97,10 +102,14 @@ def array_layout(num_samples: int, height: int, width: int, shard_size: int, k_b
 
 
 def depth_compressors():
-    """Codecs of the ``depth`` inner chunks (lossless): blosc zstd with bit shuffle."""
-    from zarr.codecs import BloscCodec
+    """Codecs of the ``depth`` inner chunks (lossless): zstd level 3.
 
-    return [BloscCodec(cname="zstd", clevel=5, shuffle="bitshuffle", typesize=2)]
+    Measured on rendered samples: as small as blosc-zstd with bit shuffle (about 2.4 KB per 200 x 200
+    sample, mostly background zeros) and 2-3 times faster to write.
+    """
+    from zarr.codecs import ZstdCodec
+
+    return [ZstdCodec(level=3)]
 
 
 def label_compressors():
