@@ -23,11 +23,14 @@ class PredictorCache:
     """Thread-safe LRU of loaded :class:`Predictor` objects keyed by model id (None = default model).
 
     ``registry``: where model ids are looked up (None: ``DEPTHGRASP_HOME/models``);
+    ``default_id``: the default model (None: bundled, else the registry's newest complete one);
     ``max_models``: how many non-default models stay loaded.
     """
 
-    def __init__(self, registry: ModelRegistry | str | None = None, max_models: int = 4, device: str = "cpu"):
+    def __init__(self, registry: ModelRegistry | str | None = None, default_id: str | None = None,
+                 max_models: int = 4, device: str = "cpu"):
         self._registry_root = registry
+        self.default_id = default_id
         self.max_models = max_models
         self.device = device
         self._models: OrderedDict[str, Predictor] = OrderedDict()
@@ -48,7 +51,7 @@ class PredictorCache:
         """Load (once) the default model: the bundled one, else the registry's newest complete one."""
         with self._lock:
             if self._default is None:
-                self._default = load_predictor(None, self.registry, self.device)
+                self._default = load_predictor(self.default_id, self.registry, self.device)
             return self._default
 
     def get(self, model_id: str | None = None) -> Predictor:
@@ -78,6 +81,14 @@ def shared_cache() -> PredictorCache:
         if _shared_cache is None:
             _shared_cache = PredictorCache()
         return _shared_cache
+
+
+def set_torch_threads(n: int) -> None:
+    """Limit torch's intra-op threads (1 is fastest for single-image requests on a few busy cores)."""
+    import torch
+
+    if n > 0 and torch.get_num_threads() != n:
+        torch.set_num_threads(n)
 
 
 def predict_grasp(

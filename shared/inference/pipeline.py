@@ -33,7 +33,8 @@ RPY_CONVENTION_TEXT = (
     "roll, pitch, yaw in radians about the fixed camera axes X, then Y, then Z: "
     "R = Rz(yaw) Ry(pitch) Rx(roll)"
 )
-STAGES = ("decode", "intrinsics", "segmentation", "resample", "zcomp", "predict", "unresample", "avpp")
+STAGES = ("hand", "decode", "intrinsics", "segmentation", "resample", "zcomp", "predict", "unresample",
+          "avpp")
 
 
 @dataclass(frozen=True)
@@ -184,8 +185,9 @@ def run_grasp_pipeline(
     timer = _Timer()
     t_start = time.perf_counter()
     record = getattr(predictor, "record", None)
-    if hand is None:
-        hand = resolve_hand(options.hand, model_hand(record))
+    with timer.stage("hand"):
+        if hand is None:
+            hand = resolve_hand(options.hand, model_hand(record))
     with timer.stage("decode"):
         depth = decode_depth_upload(data, filename, options.depth_scale, None, limits)
     with timer.stage("intrinsics"):
