@@ -25,7 +25,7 @@ class EvalConfig(BaseModel):
 
     coarse_steps: int = Field(8, ge=1, le=200)
     bisection_steps: int = Field(7, ge=0, le=30)
-    contact_distance: float = Field(0.0015, gt=0, le=0.02)
+    contact_distance: float = Field(0.001, gt=0, le=0.02)
     pad_grid: int = Field(5, ge=2, le=20)
     max_patch_points: int = Field(4, ge=1, le=16)
     mu: float = Field(0.35, ge=0, le=5)

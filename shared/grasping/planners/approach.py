@@ -1,7 +1,8 @@
 """The ``approach`` planner (GraspStudio-like, any hand).
 
 Each attempt samples a surface point ``p`` (area-weighted) with outward normal ``n``, puts the GCP
-``depth`` (uniform in ``[0, max_depth]``) inside the object along the approach direction ``z = -n``
+``depth`` inside the object along the approach direction ``z = -n`` (a random fraction of the object's
+thickness along that line, so the fingers start around the middle of the material, see ``_depths``)
 with a random roll about ``z``, retreats along ``-z`` until the open hand is collision-free, closes
 the hand and evaluates the grasp from scratch (:func:`shared.grasping.evaluate.evaluate_grasp`).
 Force-closure grasps with epsilon >= ``min_quality`` are kept unless a kept grasp lies within
@@ -25,6 +26,7 @@ from shared.grasping.planners.base import (
     retreat_until_free,
 )
 from shared.grasping.quality import object_wrench_epsilon, sample_surface
+from shared.grasping.raycast import cast_rays, mesh_query
 
 
 class ApproachConfig(BaseModel):
@@ -34,7 +36,9 @@ class ApproachConfig(BaseModel):
 
     evaluation: EvalConfig = EvalConfig()
     min_quality: float = Field(0.0, ge=0)
-    max_depth: float = Field(0.03, ge=0)
+    max_depth: float = Field(0.1, ge=0)
+    depth_fraction_min: float = Field(0.2, ge=0, le=1)
+    depth_fraction_max: float = Field(0.8, ge=0, le=1)
     max_retreat: float = Field(0.2, gt=0)
     retreat_step: float = Field(0.01, gt=0)
     dedup_position: float = Field(0.005, ge=0)
@@ -60,7 +64,7 @@ class ApproachPlanner(PlannerBase):
         while len(grasps) < count and attempts < max_attempts:
             pts, nrm = sample_surface(obj.mesh, cfg.batch, rng)
             rolls = rng.uniform(0, 2 * np.pi, cfg.batch)
-            depths = rng.uniform(0, cfg.max_depth, cfg.batch)
+            depths = _depths(obj, pts, nrm, rng, cfg)
             for p, n, roll, depth in zip(pts, nrm, rolls, depths, strict=True):
                 if len(grasps) >= count or attempts >= max_attempts:
                     break
@@ -85,6 +89,24 @@ class ApproachPlanner(PlannerBase):
                 dedup.add(T)
                 grasps.append(_grasp(ev, T, self.name))
         return PlanResult(_normalize(obj, grasps, cfg.evaluation), attempts, 0.0, stats)
+
+
+def _depths(
+    obj, pts: np.ndarray, nrm: np.ndarray, rng: np.random.Generator, cfg: ApproachConfig
+) -> np.ndarray:
+    """Start depth (metres) of the GCP below each surface point along the approach ``-n``.
+
+    A uniform fraction in ``[depth_fraction_min, depth_fraction_max]`` of the object's thickness along
+    the approach line (first exit of a ray into the object), capped at ``max_depth``: the fingers start
+    around the middle of the material in front of them rather than at its rim.
+    """
+    query = mesh_query(obj.mesh)
+    thickness = np.empty(len(pts))
+    for i in range(len(pts)):
+        d, _ = cast_rays(query, pts[i : i + 1] - 1e-5 * nrm[i], -nrm[i], 1.0, facing="back")
+        thickness[i] = d[0] if np.isfinite(d[0]) else cfg.max_depth
+    frac = rng.uniform(cfg.depth_fraction_min, cfg.depth_fraction_max, len(pts))
+    return np.minimum(frac * thickness, cfg.max_depth)
 
 
 def _grasp(ev, T: np.ndarray, planner: str, extra: dict | None = None) -> Grasp:
