@@ -1,9 +1,90 @@
-"""`depthgrasp plan` (being written: registers nothing yet)."""
+"""`depthgrasp plan OBJECT`: plan force-closure grasps of one object for one hand.
+
+Thin adapter over :func:`shared.grasping.cache.planned_grasps` (cached under DEPTHGRASP_HOME) and
+:func:`shared.grasping.plot.plot_grasps`.
+"""
 
 from __future__ import annotations
 
+import json
+import time
+from pathlib import Path
+
 import typer
+
+from services.cli.common import console
+
+
+def load_object(spec: str):
+    """An ``ObjectModel`` from a catalogue id / name or a mesh file path."""
+    from shared.errors import InvalidInput
+    from shared.objects.catalogue import Catalogue
+
+    catalogue = Catalogue()
+    entries = catalogue.select(spec)
+    if len(entries) != 1:
+        raise InvalidInput(f"{spec!r} selects {len(entries)} objects; plan takes exactly one")
+    return catalogue.load(entries[0])
+
+
+def plan_payload(obj, hand, grasps) -> dict:
+    """The ``--out`` JSON: object, hand and the grasps (pose 4x4, quality, force_closure, contacts)."""
+    return {
+        "object": obj.id,
+        "hand": hand.name,
+        "grasps": [
+            {
+                "pose": g.to_dict()["pose"],
+                "quality": g.quality,
+                "quality_normalized": g.quality_normalized,
+                "force_closure": g.force_closure,
+                "contacts": g.contacts.to_list(),
+                "meta": g.meta,
+            }
+            for g in grasps
+        ],
+    }
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
+    """Add ``plan`` to ``app``."""
+
+    @app.command("plan")
+    def plan(
+        object_: str = typer.Argument(..., metavar="OBJECT", help="Catalogue id or name, or a mesh file."),
+        hand: str = typer.Option("panda", "--hand", help="Hand name or hand file."),
+        planner: str = typer.Option("approach", "--planner", help="approach | antipodal"),
+        count: int = typer.Option(250, "--count", help="Number of force-closure grasps wanted."),
+        seed: int = typer.Option(0, "--seed", help="Random seed."),
+        out: Path | None = typer.Option(None, "--out", help="Write the grasps as JSON here."),
+        png: Path | None = typer.Option(None, "--png", help="Write a picture of the grasps here."),
+    ) -> None:
+        """Plan force-closure grasps of OBJECT (cached per object, hand, planner, count, seed)."""
+        from shared.errors import InvalidInput
+        from shared.grasping.cache import planned_grasps
+        from shared.hands import load_hand
+
+        if count <= 0:
+            raise InvalidInput(f"--count must be positive, got {count}")
+        t0 = time.perf_counter()
+        h = load_hand(hand)
+        obj = load_object(object_)
+        grasps = planned_grasps(obj, h, planner=planner, count=count, seed=seed)
+        seconds = time.perf_counter() - t0
+        payload = plan_payload(obj, h, grasps)
+        if out is not None:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps(payload, indent=1))
+        if png is not None:
+            from shared.grasping.plot import plot_grasps
+
+            plot_grasps(obj, grasps, png, title=f"{obj.name}, {h.name}, {planner}: {len(grasps)} grasps")
+        q = [g.quality_normalized for g in grasps]
+        console.print(
+            f"{obj.id}: {len(grasps)} force-closure grasps for {h.name} ({planner}) in {seconds:.1f} s"
+            + (f", mean normalised quality {sum(q) / len(q):.3f}" if q else ""),
+            highlight=False,
+        )
+        if out is None:
+            typer.echo(json.dumps({"object": obj.id, "hand": h.name, "planner": planner,
+                                   "grasps": len(grasps), "seconds": round(seconds, 2)}))
