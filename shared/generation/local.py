@@ -17,8 +17,13 @@ from shared.store.writer import completed_shards, finalize
 
 def _context():
     # fsspec/s3fs and pybullet are not fork-safe: never fork a process that may hold them
-    methods = mp.get_all_start_methods()
-    return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" in mp.get_all_start_methods():
+        ctx = mp.get_context("forkserver")
+        # workers fork from a server that has already imported the generation stack (numpy, zarr, pybullet,
+        # trimesh): saves about a second of start-up per worker; no connection or file is opened by imports
+        ctx.set_forkserver_preload(["shared.generation.shard"])
+        return ctx
+    return mp.get_context("spawn")
 
 
 def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool = True,
