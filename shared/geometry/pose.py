@@ -122,14 +122,19 @@ def random_rotation(rng: np.random.Generator, size: int | None = None) -> np.nda
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
-    """Pose (4, 4) of a frame at ``eye`` whose +Z axis points at ``target``."""
+    """Pose ``T_world_cam`` (4, 4) of an optical frame at ``eye`` (3,) with +Z pointing at ``target`` (3,).
+
+    Camera convention (x right, y down): +X is horizontal (perpendicular to ``up``) and +Y points
+    away from ``up``, so ``up`` appears at the top of the image. When looking along ``up``, another
+    reference direction is used.
+    """
     eye = np.asarray(eye, dtype=float)
     z = np.asarray(target, dtype=float) - eye
     z /= np.linalg.norm(z)
     up = np.asarray(up, dtype=float)
     if abs(np.dot(up, z)) > 0.99:
         up = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(up, z)
+    x = np.cross(z, up)  # image right
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = np.cross(z, x)  # image down
     return make_pose(np.stack([x, y, z], axis=1), eye)
