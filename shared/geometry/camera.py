@@ -20,7 +20,7 @@ DEFAULT_VFOV_DEG = 45.0
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
-    """Pinhole intrinsics: image ``width`` x ``height`` pixels, focal lengths and principal point in pixels."""
+    """Pinhole intrinsics: image ``width`` x ``height`` pixels; focal lengths, principal point in pixels."""
 
     width: int = DEFAULT_SIZE
     height: int = DEFAULT_SIZE
@@ -43,13 +43,18 @@ class CameraIntrinsics:
     @classmethod
     def from_fov(cls, width: int, height: int, vfov_deg: float) -> CameraIntrinsics:
         """Square pixels, principal point at the image centre, vertical field of view in degrees."""
+        if not (math.isfinite(vfov_deg) and 0.0 < vfov_deg < 180.0):
+            raise InvalidInput(f"vertical field of view must lie in (0, 180) degrees, got {vfov_deg}")
         f = (height / 2) / math.tan(math.radians(vfov_deg) / 2)
         return cls(width, height, f, f, width / 2 - 0.5, height / 2 - 0.5)
 
     @classmethod
     def from_K(cls, width: int, height: int, K: np.ndarray | list[float]) -> CameraIntrinsics:
         """From a 3 x 3 matrix or 9 row-major numbers (ROS ``K``)."""
-        K = np.asarray(K, dtype=float).reshape(3, 3)
+        K = np.asarray(K, dtype=float)
+        if K.size != 9:
+            raise InvalidInput(f"camera matrix K needs 3 x 3 = 9 numbers, got {K.size}")
+        K = K.reshape(3, 3)
         return cls(width, height, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
 
     @property
@@ -99,11 +104,18 @@ class CameraIntrinsics:
         return np.stack([self.fx * points[:, 0] / z + self.cx, self.fy * points[:, 1] / z + self.cy], axis=1)
 
     def scaled(self, factor: float) -> CameraIntrinsics:
-        """Intrinsics of the image resized by ``factor`` (pixel-centre convention kept)."""
+        """Intrinsics of the image resized by ``factor`` (pixel-centre convention kept).
+
+        The new size is rounded to whole pixels, and each axis is scaled by the factor that rounding
+        really gives (``new_width / width``, ``new_height / height``), as an image resize does.
+        """
+        if not (math.isfinite(factor) and factor > 0):
+            raise InvalidInput(f"scale factor must be a positive number, got {factor}")
         w = max(1, round(self.width * factor))
         h = max(1, round(self.height * factor))
+        sx, sy = w / self.width, h / self.height
         return CameraIntrinsics(
-            w, h, self.fx * factor, self.fy * factor, (self.cx + 0.5) * factor - 0.5, (self.cy + 0.5) * factor - 0.5
+            w, h, self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5, (self.cy + 0.5) * sy - 0.5
         )
 
     def cropped(self, u0: int, v0: int, width: int, height: int) -> CameraIntrinsics:
