@@ -80,3 +80,33 @@ def planned_grasps(
     tmp.write_text(json.dumps(payload))
     tmp.replace(path)
     return result.grasps
+
+
+def plan_object(
+    object_id: str,
+    hand: str = "panda",
+    planner: str = "approach",
+    count: int = 250,
+    seed: int = 0,
+    config=None,
+) -> dict:
+    """Plan (or read from the cache) the grasps of catalogue object ``object_id`` for hand ``hand``.
+
+    The entry point of the ``depthgrasp.plan_object`` task; returns a JSON-ready summary
+    ``{"object", "hand", "planner", "count", "seed", "grasps", "cache"}`` (``grasps``: how many).
+    """
+    from shared.hands import load_hand
+    from shared.objects.catalogue import Catalogue
+
+    h = load_hand(hand)
+    obj = Catalogue().load(object_id)
+    grasps = planned_grasps(obj, h, planner=planner, count=count, seed=seed, config=config)
+    return {
+        "object": obj.id,
+        "hand": h.name,
+        "planner": planner,
+        "count": int(count),
+        "seed": int(seed),
+        "grasps": len(grasps),
+        "cache": cache_path(obj, h, planner, count, seed, config).name,
+    }
