@@ -52,7 +52,9 @@ def build_app() -> typer.Typer:
 def main() -> None:
     try:
         app = build_app()
-        app(standalone_mode=False)
+        rc = app(standalone_mode=False)  # click returns (does not raise) typer.Exit codes in this mode
+        if isinstance(rc, int) and rc != 0:
+            raise SystemExit(rc)
     except DepthgraspError as exc:
         console.print(f"[bold red]error:[/] {exc.message}", highlight=False)
         raise SystemExit(2) from None
