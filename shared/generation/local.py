@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -24,6 +25,17 @@ def _context():
         ctx.set_forkserver_preload(["shared.generation.shard"])
         return ctx
     return mp.get_context("spawn")
+
+
+def _worker_env() -> dict[str, str]:
+    """The settings a worker needs from this process (forkserver children inherit the server's old env)."""
+    return {k: v for k, v in os.environ.items() if k.startswith(("DEPTHGRASP_", "AWS_"))}
+
+
+def _init_worker(env: dict[str, str]) -> None:
+    for key in [k for k in os.environ if k.startswith(("DEPTHGRASP_", "AWS_")) and k not in env]:
+        del os.environ[key]
+    os.environ.update(env)
 
 
 def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool = True,
@@ -51,7 +63,8 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool
                 generate_shard(location.url, i)
                 bar.advance(sizes[i])
         else:
-            with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_context()) as pool:
+            with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_context(),
+                                     initializer=_init_worker, initargs=(_worker_env(),)) as pool:
                 futures = {pool.submit(generate_shard, location.url, i): i for i in pending}
                 for fut in as_completed(futures):
                     fut.result()
