@@ -1,7 +1,8 @@
 """Built-in training objects, read from the ``pybullet_data`` package (a dependency).
 
-* ``rnd-000`` ... ``rnd-999``: the 1,000 procedurally generated ``random_urdfs`` objects at the
-  scale their URDFs give (largest extents about 9-18 cm), named ``random_000`` ...
+* ``rnd-000`` ... ``rnd-999``: the procedurally generated ``random_urdfs`` objects at the scale
+  their URDFs give (largest extents about 9-18 cm), named ``random_000`` ...; the ones in
+  ``BROKEN_RANDOM_URDFS`` (unreadable source data) are left out, so 999 of the 1,000 are listed.
 * ``pb-*``: the named graspable meshes of ``pybullet_data``, each scaled to hand size (largest
   extent 6-15 cm for a parallel-jaw hand with an ~8 cm opening). The extents after scaling are
   given next to each entry.
@@ -19,6 +20,8 @@ from pathlib import Path
 from shared.objects.entry import ObjectEntry
 
 NUM_RANDOM_URDFS = 1000
+#: random_urdfs that cannot be imported, left out of the catalogue (their ids stay unused)
+BROKEN_RANDOM_URDFS: dict[int, str] = {168: "every vertex of 168.obj is NaN (pybullet_data 3.2.7)"}
 
 # id, name, file relative to pybullet_data, scale            largest extents after scaling (m)
 NAMED_OBJECTS: tuple[tuple[str, str, str, float], ...] = (
@@ -69,6 +72,7 @@ def builtin_entries() -> tuple[ObjectEntry, ...]:
             origin=None,
         )
         for i in range(NUM_RANDOM_URDFS)
+        if i not in BROKEN_RANDOM_URDFS
     ]
     entries += [
         ObjectEntry(id=oid, name=name, source="pybullet_data", split="train", path=root / rel, scale=scale)

@@ -7,9 +7,10 @@ Pipeline (each step recorded in ``ObjectModel.report``):
 2. units check: the largest extent must lie in [5 mm, 2 m], otherwise MeshError suggesting ``--scale``;
 3. merge duplicate vertices, drop degenerate and duplicate faces and unreferenced vertices;
 4. split into connected bodies, fill holes where trimesh can, fix winding and outward normals;
-5. union overlapping closed bodies (manifold3d) so volume and inside tests are right (the
+5. drop tiny disconnected fragments: bodies smaller than ``FRAGMENT_EXTENT_FRACTION`` of the
+   object's size, and open bodies with less than ``FRAGMENT_AREA_FRACTION`` of its surface area;
+6. union the closed bodies (manifold3d) so volume and inside tests are right (the
    ``random_urdfs`` objects and V-HACD meshes are made of several overlapping convex bodies);
-6. drop tiny disconnected fragments (< ``FRAGMENT_AREA_FRACTION`` of the surface area);
 7. watertightness; a surface that encloses no volume (flat, a single sheet) is rejected;
 8. mass properties (unit density) and, lazily, the fcl BVH.
 
@@ -33,9 +34,10 @@ from shared.objects.urdf import UrdfGeometry, read_urdf_geometry
 
 MIN_EXTENT = 0.005  # metres; smaller largest-extent -> probably not metres
 MAX_EXTENT = 2.0  # metres; larger -> probably millimetres or centimetres
-FRAGMENT_AREA_FRACTION = 0.002  # a body with less of the total surface area is debris
+FRAGMENT_AREA_FRACTION = 0.002  # an open body with less of the total surface area is debris
+FRAGMENT_EXTENT_FRACTION = 0.01  # a body smaller than this fraction of the object's size is debris
 MIN_VOLUME = 1e-9  # m^3 (1 mm^3): less is "no volume"
-PIPELINE_VERSION = 1  # bump when the cleaning changes: invalidates caches
+PIPELINE_VERSION = 2  # bump when the cleaning changes: invalidates caches
 
 
 def import_mesh(
@@ -109,8 +111,13 @@ def read_triangles(path: Path, scale: float = 1.0) -> tuple[np.ndarray, np.ndarr
         vertices, faces = _load_mesh_file(path)
     vertices = vertices * float(scale)
     info["faces_read"] = int(len(faces))
-    if not np.all(np.isfinite(vertices)):
-        raise MeshError(f"{path.name} has non-finite (NaN or infinite) vertex coordinates")
+    finite = np.all(np.isfinite(vertices), axis=1)
+    if not finite.all():
+        good = finite[faces].all(axis=1)
+        if not good.any():
+            raise MeshError(f"{path.name}: every vertex has non-finite (NaN or infinite) coordinates")
+        info["nonfinite_faces_removed"] = int((~good).sum())
+        faces = faces[good]
     check_units(vertices[np.unique(faces)], path.name, scale)
     return vertices, faces, info
 
@@ -210,7 +217,7 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
     if pool:
         pooled = _clean_body(_submesh(vertices, np.concatenate(pool)), counts)
         if len(pooled.faces):
-            bodies += pooled.split(only_watertight=False, repair=False)
+            bodies += split_bodies(pooled)
     if not bodies:
         raise MeshError(f"{label}: every face is degenerate, no surface left")
     report: dict[str, Any] = dict(counts)
@@ -223,15 +230,24 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
     report["bodies"] = len(bodies)
     report["bodies_with_holes_filled"] = holes_filled
 
-    # tiny fragments: relative to the total area of all bodies
-    areas = np.array([b.area for b in bodies])
-    keep = areas >= FRAGMENT_AREA_FRACTION * areas.sum()
-    report["fragments_removed"] = int((~keep).sum())
-    bodies = [b for b, k in zip(bodies, keep, strict=True) if k]
+    # Debris: an open body with a tiny share of the surface area, or any body whose size is a tiny
+    # fraction of the object's. Small closed bodies are otherwise kept: the random_urdfs and V-HACD
+    # objects are made of closed pieces that overlap, touch or float apart, all part of the object.
+    total_area = float(sum(b.area for b in bodies))
+    size = float(np.ptp(np.vstack([b.bounds for b in bodies]), axis=0).max())
+
+    def speck(body: trimesh.Trimesh) -> bool:
+        return float(body.extents.max()) < FRAGMENT_EXTENT_FRACTION * size
 
     solid = [_is_solid(b) for b in bodies]
     closed = [b for b, ok in zip(bodies, solid, strict=True) if ok]
     open_ = [b for b, ok in zip(bodies, solid, strict=True) if not ok]
+    n_before = len(closed) + len(open_)
+    open_ = [b for b in open_ if b.area >= FRAGMENT_AREA_FRACTION * total_area and not speck(b)]
+    closed = [b for b in closed if not speck(b)]
+    fragments = n_before - len(closed) - len(open_)
+    if not closed and not open_:
+        raise MeshError(f"{label}: nothing but tiny fragments")
     report["bodies_unioned"] = 0
     if len(closed) > 1:
         try:
@@ -242,6 +258,7 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
             raise MeshError(f"{label}: the union of its {len(closed)} closed bodies is empty")
         report["bodies_unioned"] = len(closed)
         closed = [union]
+    report["fragments_removed"] = int(fragments)
     parts = closed + open_
     mesh = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts)
     mesh.remove_unreferenced_vertices()
@@ -286,7 +303,7 @@ def _clean_body(mesh: trimesh.Trimesh, counts: dict[str, int]) -> trimesh.Trimes
     mesh.update_faces(mesh.nondegenerate_faces(height=1e-12))
     counts["degenerate_faces_removed"] += int(n_faces - len(mesh.faces))
     n_faces = len(mesh.faces)
-    mesh.update_faces(mesh.unique_faces())
+    mesh.update_faces(_unique_oriented_faces(mesh.faces))
     counts["duplicate_faces_removed"] += int(n_faces - len(mesh.faces))
     mesh.remove_unreferenced_vertices()
     return mesh
@@ -318,3 +335,89 @@ def _mass(mesh: trimesh.Trimesh, report: dict, label: str) -> tuple[MassProperti
         ),
         False,
     )
+
+
+def _unique_oriented_faces(faces: np.ndarray) -> np.ndarray:
+    """Mask (m,) keeping the first of faces that repeat with the *same* orientation.
+
+    Two faces on the same three vertices with opposite winding are kept: they are the touching
+    faces of two closed bodies (V-HACD pieces), each needed to close its body.
+    """
+    faces = np.asarray(faces)
+    roll = np.argmin(faces, axis=1)
+    idx = (roll[:, None] + np.arange(3)) % 3
+    canonical = np.take_along_axis(faces, idx, axis=1)
+    _, first = np.unique(canonical, axis=0, return_index=True)
+    mask = np.zeros(len(faces), dtype=bool)
+    mask[first] = True
+    return mask
+
+
+def split_bodies(mesh: trimesh.Trimesh) -> list[trimesh.Trimesh]:
+    """Split ``mesh`` into bodies across *manifold* pairings of its edges.
+
+    An edge shared by two faces joins them. An edge shared by 2k > 2 faces (closed bodies touching
+    or overlapping along it, e.g. a V-HACD STL soup after vertex merging) joins each face running
+    one way along the edge to one running the other way such that the two bound a solid wedge
+    (their inner sides face each other, narrower than pi), preferring a face of the same
+    manifold patch and then the nearest in face order: writers emit the triangles of a body
+    together, and overlapping bodies make the angular rule alone ambiguous. Faces are not modified.
+    """
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    m = len(faces)
+    directed = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
+    face_of = np.repeat(np.arange(m), 3)
+    key = np.sort(directed, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    order = np.argsort(inverse, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    two = counts == 2
+    pairs = [np.stack([face_of[order[starts[two]]], face_of[order[starts[two] + 1]]], axis=1)]
+    # patches joined by manifold edges alone: a face pairs with a face of its own patch first
+    patch = _components(pairs[0], m)
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    third = np.roll(faces, -2, axis=1).reshape(-1)  # the vertex opposite each directed edge
+    for g in np.flatnonzero(counts > 2):
+        members = order[starts[g]: starts[g] + counts[g]]
+        lo, hi = key[members[0]]
+        forward = directed[members, 0] == lo
+        theta = _angles_around_edge(vertices[lo], vertices[hi], vertices[third[members]])
+        ahead, back = face_of[members[forward]], face_of[members[~forward]]
+        # a face running lo -> hi has its inside towards decreasing angle, one running back towards
+        # increasing angle: a pair bounds a solid wedge of width (theta_ahead - theta_back) mod 2 pi,
+        # which for convex pieces lies strictly between 0 and pi
+        width = np.mod(theta[forward][:, None] - theta[~forward][None, :], 2 * np.pi)
+        bad_wedge = (width < 1e-9) | (width > np.pi - 1e-9)
+        other_patch = patch[ahead][:, None] != patch[back][None, :]
+        gap = np.abs(ahead[:, None] - back[None, :]) + m * other_patch + 2 * m * bad_wedge
+        used_a, used_b = set(), set()
+        for flat in np.argsort(gap, axis=None, kind="stable"):
+            i, j = divmod(int(flat), len(back))
+            if i not in used_a and j not in used_b:
+                used_a.add(i)
+                used_b.add(j)
+                pairs.append(np.array([[ahead[i], back[j]]]))
+    labels = _components(np.concatenate(pairs), m)
+    order = np.argsort(labels, kind="stable")
+    bounds = np.flatnonzero(np.diff(labels[order])) + 1
+    return [_submesh(vertices, faces[group]) for group in np.split(order, bounds)]
+
+
+def _angles_around_edge(start: np.ndarray, end: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Angle (k,) in [0, 2 pi) of ``points`` (k, 3) around the edge start -> end (right-handed)."""
+    axis = (end - start) / np.linalg.norm(end - start)
+    radial = points - start
+    radial = radial - np.outer(radial @ axis, axis)
+    x = radial[0] / np.linalg.norm(radial[0])
+    y = np.cross(axis, x)
+    return np.mod(np.arctan2(radial @ y, radial @ x), 2 * np.pi)
+
+
+def _components(pairs: np.ndarray, n: int) -> np.ndarray:
+    """Connected-component label (n,) of n nodes joined by index ``pairs`` (k, 2)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1]

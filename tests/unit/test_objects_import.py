@@ -28,7 +28,7 @@ def test_stl_soup_vertices_merged(tmp_path):
 
 def test_tiny_fragment_removed_degenerate_and_duplicate_faces_dropped(tmp_path):
     box = _box()
-    speck = trimesh.creation.box(extents=(0.001, 0.001, 0.001))
+    speck = trimesh.creation.box(extents=(0.0005, 0.0005, 0.0005))  # 0.5 % of the box size
     speck.apply_translation([0.3, 0.0, 0.0])
     v = np.vstack([box.vertices, speck.vertices, [[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.02, 0.0, 0.0]]])
     nb, ns = len(box.vertices), len(speck.vertices)
@@ -208,3 +208,32 @@ def test_random_urdf_bodies_unioned_not_stripped():
     raw = trimesh.load(path.with_suffix(".obj"), force="mesh")
     raw.apply_scale(0.015)
     assert model.mass.volume <= sum(b.volume for b in raw.split()) + 1e-12
+
+
+def test_stl_soup_of_touching_and_overlapping_bodies(tmp_path):
+    # three closed boxes in one STL triangle soup: a and b share a face, c overlaps b and shares
+    # an edge line with it, so vertex merging creates edges with 4 faces
+    a = _box((0.04, 0.04, 0.04))
+    b = _box((0.04, 0.04, 0.04), offset=(0.04, 0.0, 0.0))
+    c = _box((0.04, 0.04, 0.04), offset=(0.06, 0.0, 0.0))
+    path = tmp_path / "soup.stl"
+    trimesh.util.concatenate([a, b, c]).export(path)
+    model = import_mesh(path)
+    assert model.report["bodies"] == 3 and model.report["bodies_unioned"] == 3
+    assert model.watertight
+    assert model.mass.volume == pytest.approx(0.04 * 0.04 * 0.10, rel=1e-5)
+    np.testing.assert_allclose(model.extents, [0.12 - 0.02, 0.04, 0.04], atol=1e-6)
+
+
+def test_nonfinite_vertices_dropped(tmp_path):
+    box = _box()
+    v = np.vstack([box.vertices, [[np.nan, 0.0, 0.0]]])
+    f = np.vstack([box.faces, [[0, 1, len(v) - 1]]])
+    path = tmp_path / "nan.obj"
+    lines = [f"v {x} {y} {z}" for x, y, z in v] + [f"f {i + 1} {j + 1} {k + 1}" for i, j, k in f]
+    path.write_text("\n".join(lines) + "\n")
+    model = import_mesh(path)
+    assert model.report["nonfinite_faces_removed"] == 1 and model.watertight
+    path.write_text("v nan nan nan\nv nan 0 0\nv 0 nan 0\nf 1 2 3\n")
+    with pytest.raises(MeshError, match="non-finite"):
+        import_mesh(path)

@@ -32,18 +32,20 @@ def test_box_mass_properties_closed_form(tmp_path, a, b, c, seed, fmt):
     t = rng.uniform(-0.5, 0.5, 3)
     box = trimesh.creation.box(extents=(a, b, c), transform=make_pose(R, t))
     model = import_mesh(_write(box, tmp_path, f"box.{fmt}"))
+    rel = 1e-4 if fmt == "stl" else 1e-6  # STL stores float32, OBJ ~8 significant digits
     volume = a * b * c
     assert model.watertight
-    assert model.mass.volume == pytest.approx(volume, rel=1e-6)
+    assert model.mass.volume == pytest.approx(volume, rel=rel)
     np.testing.assert_allclose(model.mass.center_of_mass, t, atol=1e-6)
     moments = volume / 12.0 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
-    np.testing.assert_allclose(model.mass.principal_moments, np.sort(moments), rtol=1e-5, atol=1e-14)
-    assert model.mass.max_radius == pytest.approx(0.5 * np.sqrt(a * a + b * b + c * c), rel=1e-6)
+    np.testing.assert_allclose(model.mass.principal_moments, np.sort(moments), rtol=10 * rel)
+    assert model.mass.max_radius == pytest.approx(0.5 * np.sqrt(a * a + b * b + c * c), rel=rel)
     axes = model.mass.principal_axes
     np.testing.assert_allclose(axes.T @ axes, np.eye(3), atol=1e-9)
     assert np.linalg.det(axes) == pytest.approx(1.0)
     # the inertia tensor is frame-correct: R diag(I_box) R^T
-    np.testing.assert_allclose(model.mass.inertia(), R @ np.diag(moments) @ R.T, rtol=1e-5, atol=1e-12)
+    atol = 10 * rel * moments.max()
+    np.testing.assert_allclose(model.mass.inertia(), R @ np.diag(moments) @ R.T, rtol=10 * rel, atol=atol)
     # sorted moments with distinct values -> each axis is a box axis (up to sign)
     order = np.argsort(moments)
     if np.min(np.diff(np.sort(moments))) > 1e-3 * moments.max():
