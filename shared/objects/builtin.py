@@ -1,8 +1,9 @@
 """Built-in training objects, read from the ``pybullet_data`` package (a dependency).
 
 * ``rnd-000`` ... ``rnd-999``: the procedurally generated ``random_urdfs`` objects at the scale
-  their URDFs give (largest extents about 9-18 cm), named ``random_000`` ...; the ones in
-  ``BROKEN_RANDOM_URDFS`` (unreadable source data) are left out, so 999 of the 1,000 are listed.
+  their URDFs give (largest extents 6-21 cm, median 12 cm), named ``random_000`` ...; the ones in
+  ``BROKEN_RANDOM_URDFS`` (unreadable data or millimetre-thin wafers, nothing a hand can grasp
+  or a depth camera see) are left out, so 995 of the 1,000 are listed.
 * ``pb-*``: the named graspable meshes of ``pybullet_data``, each scaled to hand size (largest
   extent 6-15 cm for a parallel-jaw hand with an ~8 cm opening). The extents after scaling are
   given next to each entry.
@@ -21,7 +22,13 @@ from shared.objects.entry import ObjectEntry
 
 NUM_RANDOM_URDFS = 1000
 #: random_urdfs that cannot be imported, left out of the catalogue (their ids stay unused)
-BROKEN_RANDOM_URDFS: dict[int, str] = {168: "every vertex of 168.obj is NaN (pybullet_data 3.2.7)"}
+BROKEN_RANDOM_URDFS: dict[int, str] = {
+    168: "every vertex of 168.obj is NaN",
+    295: "a 1 mm thin wafer, 17 mm across",
+    297: "a 1 mm thin wafer, 17 mm across",
+    602: "a 2 mm thin wafer, 15 mm across",
+    824: "a 0.1 mm thin wafer, 8 mm across",
+}  # measured on pybullet_data 3.2.7; the other 995 have largest extents of 6-21 cm
 
 # id, name, file relative to pybullet_data, scale            largest extents after scaling (m)
 NAMED_OBJECTS: tuple[tuple[str, str, str, float], ...] = (

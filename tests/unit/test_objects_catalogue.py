@@ -10,7 +10,7 @@ import trimesh
 from pydantic import ValidationError
 
 from shared.errors import InvalidInput, MeshError, NotFound
-from shared.objects.builtin import NAMED_OBJECTS
+from shared.objects.builtin import BROKEN_RANDOM_URDFS, NAMED_OBJECTS
 from shared.objects.catalogue import Catalogue, ObjectEntry
 
 
@@ -31,6 +31,7 @@ def test_builtin_training_objects(catalogue):
     ids = [e.id for e in entries]
     assert len(set(ids)) == len(ids) and len({e.name for e in entries}) == len(entries)
     assert ids[:3] == ["rnd-000", "rnd-001", "rnd-002"] and "rnd-999" in ids
+    assert not {f"rnd-{i:03d}" for i in BROKEN_RANDOM_URDFS} & set(ids)  # unusable sources left out
     assert {oid for oid, *_ in NAMED_OBJECTS} <= set(ids)
     assert all(e.source == "pybullet_data" and e.split == "train" for e in train)
     assert not any("ycb" in str(e.path).lower() for e in entries)
