@@ -31,15 +31,9 @@ def plan_grasps(obj, hand, spec: DatasetSpec) -> np.ndarray:
     """Planned grasps ``T_obj_gcp`` (n, 4, 4) of ``obj`` for ``hand`` (planned once, cached on disk)."""
     from shared.grasping.cache import planned_grasps
 
-    grasps = planned_grasps(obj, hand, _planner_config(spec), spec.grasps_per_object, spec.seed)
-    poses = np.asarray([g.pose for g in grasps], dtype=float).reshape(-1, 4, 4)
-    return poses
-
-
-def _planner_config(spec: DatasetSpec):
-    from shared.grasping.planners import planner_config
-
-    return planner_config(spec.planner, spec.planner_config)
+    grasps = planned_grasps(obj, hand, spec.planner, spec.grasps_per_object, spec.seed,
+                            config=spec.planner_config or None)
+    return np.asarray([g.pose for g in grasps], dtype=float).reshape(-1, 4, 4)
 
 
 def create_store(spec: DatasetSpec, url: str, overwrite: bool = False, progress=None) -> dict:
