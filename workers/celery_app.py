@@ -16,7 +16,9 @@ TASK_MODULES = ["workers.tasks", "workers.train_task"]
 
 def create_app(settings: WorkerSettings | None = None) -> Celery:
     settings = settings or get_settings()
-    app = Celery("depthgrasp", broker=settings.broker_url, backend=settings.result_backend, include=TASK_MODULES)
+    app = Celery(
+        "depthgrasp", broker=settings.broker_url, backend=settings.result_backend, include=TASK_MODULES
+    )
     app.conf.update(
         task_acks_late=True,
         task_reject_on_worker_lost=True,

@@ -1,0 +1,46 @@
+"""Celery tasks for planning and sample generation, named in ``shared.contract``.
+
+Each task validates its payload and calls one library function. All are
+idempotent (a completed shard is a no-op, planned grasps are cached), so
+``acks_late`` redelivery after a worker died is safe.
+"""
+
+from __future__ import annotations
+
+from shared.contract import (
+    QUEUE_GENERATE,
+    QUEUE_PLAN,
+    TASK_GENERATE_SHARD,
+    TASK_PLAN_OBJECT,
+    GenerateShardPayload,
+    PlanObjectPayload,
+)
+from workers.celery_app import app
+
+
+def _parse(model, payload: dict):
+    """Validate ``payload`` against ``model``; a bad payload fails the task with a readable ValueError."""
+    from pydantic import ValidationError
+
+    try:
+        return model.model_validate(payload)
+    except ValidationError as exc:
+        raise ValueError(f"invalid {model.__name__}: {exc}") from None
+
+
+@app.task(name=TASK_GENERATE_SHARD, acks_late=True, queue=QUEUE_GENERATE)
+def generate_shard_task(payload: dict) -> dict:
+    """Write one whole shard of a created store; returns the shard summary."""
+    from shared.generation.shard import generate_shard
+
+    p = _parse(GenerateShardPayload, payload)
+    return generate_shard(p.store_url, p.shard_index).to_dict()
+
+
+@app.task(name=TASK_PLAN_OBJECT, acks_late=True, queue=QUEUE_PLAN)
+def plan_object_task(payload: dict) -> dict:
+    """Plan (or read from the cache) the grasps of one object; returns how many there are."""
+    from shared.grasping.cache import plan_object
+
+    p = _parse(PlanObjectPayload, payload)
+    return plan_object(p.object_id, p.hand, p.planner, p.count, p.seed)
