@@ -149,3 +149,19 @@ def shard_bounds(shard_index: int, shard_size: int, num_samples: int) -> tuple[i
 
 def num_shards_for(num_samples: int, shard_size: int) -> int:
     return -(-num_samples // shard_size)
+
+
+def open_store(url: str, mode: str = "r"):
+    """The zarr group of the store at ``url`` (local path or ``s3://bucket/prefix``).
+
+    ``mode`` is zarr's (``"r"``, ``"r+"``, ``"a"``, ``"w"``, ``"w-"``); read-only modes use the consolidated
+    metadata of a finalized store. Prefer :class:`shared.store.reader.SampleStore` for reading samples.
+    """
+    import zarr
+
+    from shared.store.location import StoreLocation
+
+    location = StoreLocation.parse(url)
+    read_only = mode == "r"
+    return zarr.open_group(location.zarr_store(read_only=read_only), mode=mode,
+                           use_consolidated=None if read_only else False)
