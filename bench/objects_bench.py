@@ -88,6 +88,18 @@ def bench_loads(home: Path, ycb: Path | None) -> None:
     print()
 
 
+def bench_cli_show(home: Path) -> None:
+    print("## `depthgrasp objects show` (whole command, interpreter start and trimesh import included)\n")
+    for oid in ("rnd-417", "pb-teddy"):
+        first, t1 = cli(home, "objects", "show", oid, "--json")
+        second, t2 = cli(home, "objects", "show", oid, "--json")
+        assert first.returncode == 0 and second.returncode == 0, first.stderr + second.stderr
+        inner1, inner2 = json.loads(first.stdout)["seconds"], json.loads(second.stdout)["seconds"]
+        print(f"- `{oid}`: first {ms(t1)} (load {ms(inner1)}, cache miss), "
+              f"second {ms(t2)} (load {ms(inner2)}, cache hit)")
+    print()
+
+
 def bench_ycb_add(home: Path, ycb: Path) -> None:
     print("## `depthgrasp objects add` of every YCB mesh\n")
     print("| file | exit | watertight | faces | extents (m) | import | command wall time |")
@@ -171,6 +183,7 @@ def main() -> None:
     bench_listing(home)
     ycb = args.ycb if args.ycb.is_dir() else None
     bench_loads(home, ycb)
+    bench_cli_show(home)
     if ycb is not None:
         bench_ycb_add(home, ycb)
     else:

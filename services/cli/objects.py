@@ -109,6 +109,8 @@ def add_object(
     as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
 ) -> None:
     """Import a mesh into the catalogue (nothing is added when the import fails)."""
+    import shared.objects.mesh_import  # noqa: F401  (imports trimesh outside the timed import)
+
     catalogue = _catalogue()
     start = time.perf_counter()
     entry = catalogue.add(path, name=name, scale=scale, split=split)
@@ -126,6 +128,8 @@ def show_object(
     as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
 ) -> None:
     """Mass properties, extents, faces and watertightness of one object."""
+    import shared.objects.mesh_import  # noqa: F401  (imports trimesh outside the timed load)
+
     catalogue = _catalogue()
     entry = catalogue.get(object_id)
     start = time.perf_counter()

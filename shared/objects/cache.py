@@ -13,6 +13,7 @@ import hashlib
 import json
 import os
 import re
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -74,13 +75,14 @@ def read_cached(object_id: str, key: str, home: Path | None = None) -> dict | No
 def write_cached(model: ObjectModel, key: str, home: Path | None = None) -> None:
     """Store ``model``'s derived data under ``(model.id, key)`` atomically; drop older keys."""
     folder = cache_dir(model.id, home)
-    tmp_npz = folder / f".{key}.{os.getpid()}.tmp.npz"
+    tag = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"  # unique per writer (processes and threads)
+    tmp_npz = folder / f".{key}.{tag}.tmp.npz"
     np.savez(
         tmp_npz,
         vertices=np.asarray(model.mesh.vertices, dtype=np.float64),
         faces=np.asarray(model.mesh.faces, dtype=np.int32),
     )
-    tmp_json = folder / f".{key}.{os.getpid()}.tmp.json"
+    tmp_json = folder / f".{key}.{tag}.tmp.json"
     tmp_json.write_text(
         json.dumps({"mass": model.mass.to_dict(), "watertight": model.watertight, "report": model.report})
     )

@@ -29,6 +29,7 @@ import fnmatch
 import json
 import os
 import re
+import uuid
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -183,7 +184,7 @@ class Catalogue:
             if object_id in taken:
                 raise InvalidInput(f"an object with id {object_id!r} already exists; choose another --name")
             mesh_path = self.mesh_dir / f"{object_id}.ply"
-            tmp = self.mesh_dir / f".{object_id}.{os.getpid()}.tmp.ply"
+            tmp = self.mesh_dir / f".{object_id}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp.ply"
             try:
                 model.mesh.export(tmp, file_type="ply")
                 os.replace(tmp, mesh_path)
@@ -239,7 +240,7 @@ class Catalogue:
 
     def _write_records(self, records: list[dict]) -> None:
         self.dir.mkdir(parents=True, exist_ok=True)
-        tmp = self.dir / f".objects.{os.getpid()}.tmp.json"
+        tmp = self.dir / f".objects.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp.json"
         tmp.write_text(json.dumps({"version": _CATALOGUE_VERSION, "objects": records}, indent=2))
         os.replace(tmp, self.file)
 
