@@ -163,15 +163,19 @@ def test_entry_is_frozen():
         ObjectEntry(id="x", name="x", source="user", split="user", path="x.obj", scale=0.0)
 
 
+@pytest.mark.slow
 def test_every_ycb_mesh_adds_watertight(catalogue, ycb_dir):
-    meshes = sorted(ycb_dir.glob("*.obj"))
-    assert len(meshes) >= 20
-    for path in meshes:
+    scans = sorted(ycb_dir.glob("*.obj"))
+    proxies = sorted(ycb_dir.glob("*.stl"))  # V-HACD collision meshes: STL soups of convex pieces
+    assert len(scans) >= 20
+    for path in scans + proxies:
         entry = catalogue.add(path, split="ycb")
         model = catalogue.load(entry)
         assert model.watertight, path.name
-        assert model.report["faces"] >= 10000 and 0.005 < model.extents.max() < 0.5
-    assert len(catalogue.select("ycb")) == len(meshes)
+        assert model.mass.volume > 0 and 0.005 < model.extents.max() < 0.5
+        if path.suffix == ".obj":
+            assert model.report["faces"] >= 10000
+    assert len(catalogue.select("ycb")) == len(scans) + len(proxies)
     assert not any(e.split == "train" for e in catalogue.select("ycb"))
-    folder = catalogue.select(str(ycb_dir))
-    assert len(folder) == len(meshes) and all(e.split == "test" for e in folder)
+    folder = catalogue.select(str(ycb_dir))  # the scans only, the proxies are skipped
+    assert [e.name for e in folder] == [p.stem for p in scans] and all(e.split == "test" for e in folder)
