@@ -16,7 +16,7 @@ from typing import Any
 
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from shared.errors import InvalidInput
+from shared.errors import InvalidInput, StoreError
 
 
 class S3Settings(BaseSettings):
@@ -77,6 +77,8 @@ class StoreLocation:
         if text.startswith("file://"):
             text = text[len("file://") :]
         path = Path(text).expanduser().absolute()
+        if path.exists() and not path.is_dir():
+            raise InvalidInput(f"store location {path} is a file, not a directory")
         return cls(str(path), "local", str(path))
 
     @property
@@ -112,8 +114,11 @@ class StoreLocation:
         return "/".join([self.root.rstrip("/"), *parts])
 
     def exists(self) -> bool:
-        """True when the store's root group metadata exists."""
+        """True when the store's root group metadata exists; StoreError when the location is unreachable."""
         try:
-            return self.filesystem().exists(self.join("zarr.json"))
-        except (OSError, PermissionError):
+            return bool(self.filesystem().exists(self.join("zarr.json")))
+        except FileNotFoundError:
             return False
+        except Exception as exc:  # credentials, network, permissions: report, never a traceback
+            raise StoreError(f"cannot access the store location {self.url}: "
+                             f"{type(exc).__name__}: {exc}") from exc

@@ -42,6 +42,8 @@ def create_store_arrays(
         group = zarr.open_group(store, mode="w" if overwrite else "w-", zarr_format=3)
     except (FileExistsError, zarr.errors.ContainsGroupError, zarr.errors.ContainsArrayError) as exc:
         raise StoreError(f"{location.url} already holds data; choose another location or overwrite") from exc
+    except OSError as exc:  # missing bucket, read-only folder, ...
+        raise StoreError(f"cannot create a store at {location.url}: {exc}") from exc
     for name, spec in schema.array_layout(num_samples, height, width, shard_size, k_best).items():
         group.create_array(
             name,
