@@ -24,7 +24,7 @@ class EvalConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     coarse_steps: int = Field(8, ge=1, le=200)
-    bisection_steps: int = Field(7, ge=0, le=30)
+    bisection_steps: int = Field(6, ge=0, le=30)
     contact_distance: float = Field(0.001, gt=0, le=0.02)
     pad_grid: int = Field(5, ge=2, le=20)
     max_patch_points: int = Field(4, ge=1, le=16)

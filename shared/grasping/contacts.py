@@ -93,7 +93,7 @@ def pad_contacts(query, pad, config: EvalConfig) -> tuple[np.ndarray, np.ndarray
     nrm = [query.face_normals[face[hit]]]
     xy = [local[hit, :2]]
     idx, vloc = points_in_box_frame(
-        query.vertices, T, np.array([-sx, -sy, -back]), np.array([sx, sy, config.contact_distance])
+        query, T, np.array([-sx, -sy, -back]), np.array([sx, sy, config.contact_distance])
     )
     if idx.size:
         vn = query.vertex_normals[idx]

@@ -46,8 +46,12 @@ def plot_grasps(obj, grasps, path: str | Path, title: str | None = None, max_fac
         for a, b, c in zip(pos, back, qn, strict=True):
             ax.plot([a[0], b[0]], [a[1], b[1]], [a[2], b[2]], color=cmap(c), linewidth=0.8, alpha=0.8)
         sc = ax.scatter(pos[:, 0], pos[:, 1], pos[:, 2], c=q, cmap=cmap, s=14, depthshade=False)
-        fig.colorbar(sc, ax=ax, shrink=0.6, label="quality (normalised)" if grasps[0].quality_normalized
-                     else "quality (epsilon)")
+        fig.colorbar(
+            sc,
+            ax=ax,
+            shrink=0.6,
+            label="quality (normalised)" if grasps[0].quality_normalized else "quality (epsilon)",
+        )
     centre = (lo + hi) / 2
     half = 0.5 * span * 1.3
     ax.set_xlim(centre[0] - half, centre[0] + half)

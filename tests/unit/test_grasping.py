@@ -213,3 +213,27 @@ def test_ycb_object_plans_force_closure_grasps(panda, ycb_dir):
     )
     assert len(grasps) == 5
     assert all(evaluate_grasp(obj, panda, g.pose, FAST, normalize=False).force_closure for g in grasps)
+
+
+def test_ray_casts_match_trimesh():
+    from shared.grasping.raycast import cast_rays, mesh_query, points_in_box_frame
+
+    mesh = trimesh.creation.icosphere(3, 0.05)
+    rng = np.random.default_rng(0)
+    origins = rng.uniform(-0.08, 0.08, (200, 3))
+    dirs = rng.standard_normal((200, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    q = mesh_query(mesh)
+    dist, face = cast_rays(q, origins, dirs, 1.0, facing="any")
+    loc, ray, tri = mesh.ray.intersects_location(origins, dirs, multiple_hits=True)
+    for i in range(200):
+        hits = np.linalg.norm(loc[ray == i] - origins[i], axis=1)
+        if hits.size:
+            assert dist[i] == pytest.approx(hits.min(), abs=1e-9)
+        else:
+            assert not np.isfinite(dist[i]) and face[i] == -1
+    T = make_pose(np.eye(3), [0.0, 0.0, 0.04])
+    idx, local = points_in_box_frame(q, T, np.array([-0.02, -0.02, -0.01]), np.array([0.02, 0.02, 0.01]))
+    v = mesh.vertices - [0, 0, 0.04]
+    expected = np.flatnonzero(np.all((v >= [-0.02, -0.02, -0.01]) & (v <= [0.02, 0.02, 0.01]), axis=1))
+    assert sorted(idx.tolist()) == expected.tolist()

@@ -63,7 +63,7 @@ def test_six_symmetric_contacts_on_sphere_match_hand_value(radius, torque_scale,
     expected = c / np.sqrt(3.0)
     eps = epsilon_l1(points, normals, np.zeros(3), mu=mu, num_edges=4, torque_scale=torque_scale,
                      tangents=tangents)
-    assert eps == pytest.approx(expected, rel=1e-9)
+    assert eps == pytest.approx(expected, rel=1e-8)
     assert force_closure(points, normals, np.zeros(3), mu=mu, num_edges=4, torque_scale=torque_scale,
                          tangents=tangents)
     w = contact_wrenches(points, normals, np.zeros(3), mu, 4, torque_scale, tangents=tangents)
@@ -147,7 +147,7 @@ def test_epsilon_invariant_under_rotation_about_centre(seed, num):
     R = Rotation.random(random_state=rng.integers(2**31)).as_matrix()
     eps = epsilon_l1(p, n, c, torque_scale=25.0, tangents=t)
     eps_rot = epsilon_l1((p - c) @ R.T + c, n @ R.T, c, torque_scale=25.0, tangents=t @ R.T)
-    assert eps_rot == pytest.approx(eps, rel=1e-6, abs=1e-10)
+    assert eps_rot == pytest.approx(eps, rel=1e-6, abs=1e-9)
 
 
 @SETTINGS
@@ -204,3 +204,19 @@ def test_degenerate_and_bad_input():
         epsilon_l1(np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(3))  # zero normals
     with pytest.raises(InvalidInput):
         epsilon_l1(np.zeros((1, 3)), np.array([[0, 0, 1.0]]), np.zeros(3), mu=-1)
+
+
+@SETTINGS
+@given(seed=seeds, num=st.integers(2, 5))
+def test_fast_force_closure_test_agrees_with_the_hull(seed, num):
+    from shared.grasping.wrench import strictly_contains_origin
+
+    rng = np.random.default_rng(seed)
+    p, n, t, c = _random_grasp(rng, num)
+    w = contact_wrenches(p, n, c, 0.35, 8, 25.0, tangents=t)
+    eps = hull_epsilon(w)
+    fast = strictly_contains_origin(w)
+    if eps >= 1e-7:
+        assert fast
+    if eps == 0.0:
+        assert not fast

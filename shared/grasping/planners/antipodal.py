@@ -21,7 +21,7 @@ from shared.grasping.grasp import Grasp
 from shared.grasping.planners.approach import _grasp, _normalize
 from shared.grasping.planners.base import DuplicateFilter, PlannerBase, PlanResult, retreat_until_free
 from shared.grasping.quality import sample_surface
-from shared.grasping.raycast import cast_rays, mesh_query
+from shared.grasping.raycast import cast_ray, mesh_query
 
 
 class AntipodalConfig(BaseModel):
@@ -80,8 +80,9 @@ class AntipodalPlanner(PlannerBase):
             dist = np.full(len(p1), np.inf)
             face = np.full(len(p1), -1)
             for i in range(len(p1)):  # one short ray per sample (their boxes differ)
-                d, f = cast_rays(query, p1[i : i + 1] - 1e-5 * n1[i], -n1[i], width_max + 1e-5, facing="back")
-                dist[i], face[i] = d[0], f[0]
+                dist[i], face[i] = cast_ray(
+                    query, p1[i] - 1e-5 * n1[i], -n1[i], width_max + 1e-5, facing="back"
+                )
             for i in np.flatnonzero(np.isfinite(dist)):
                 if len(grasps) >= count or attempts >= max_attempts:
                     break

@@ -26,7 +26,7 @@ from shared.grasping.planners.base import (
     retreat_until_free,
 )
 from shared.grasping.quality import object_wrench_epsilon, sample_surface
-from shared.grasping.raycast import cast_rays, mesh_query
+from shared.grasping.raycast import cast_ray, mesh_query
 
 
 class ApproachConfig(BaseModel):
@@ -102,9 +102,10 @@ def _depths(
     """
     query = mesh_query(obj.mesh)
     thickness = np.empty(len(pts))
+    reach = cfg.max_depth / max(cfg.depth_fraction_min, 1e-3)
     for i in range(len(pts)):
-        d, _ = cast_rays(query, pts[i : i + 1] - 1e-5 * nrm[i], -nrm[i], 1.0, facing="back")
-        thickness[i] = d[0] if np.isfinite(d[0]) else cfg.max_depth
+        d, _ = cast_ray(query, pts[i] - 1e-5 * nrm[i], -nrm[i], reach, facing="back")
+        thickness[i] = d if np.isfinite(d) else reach
     frac = rng.uniform(cfg.depth_fraction_min, cfg.depth_fraction_max, len(pts))
     return np.minimum(frac * thickness, cfg.max_depth)
 
