@@ -81,6 +81,9 @@ def hull_halfspaces(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
 
 
 _PLANE_CHUNKS = (4, 12, 48, 1 << 30)  # planes tested per round of the shrinking-candidate test
+_GRID_CELLS = 96  # inside-voxel grid of a mesh hull: cells along its longest side ...
+_GRID_MAX_VOXELS = 250_000  # ... at most this many voxels
+_GRID_MIN_POINTS = 256  # below this many candidates the plane test alone is cheaper
 
 
 @dataclass
@@ -95,6 +98,7 @@ class LinkShape:
     _mesh: trimesh.Trimesh | None = field(default=None, repr=False)
     _halfspaces: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     _bounds: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    _grid: tuple[np.ndarray, float, np.ndarray] | None = field(default=None, repr=False)
 
     @property
     def kind(self) -> str:
@@ -191,6 +195,16 @@ class LinkShape:
         cand = np.flatnonzero(
             (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
         )
+        out = np.zeros(x.shape, dtype=bool)
+        if cand.size > _GRID_MIN_POINTS:
+            # Points in voxels wholly inside the hull are inside: accept them without the plane test.
+            g0, h, inside = self.inner_grid
+            ijk = np.stack([np.floor((v[cand] - g0[i]) / h).astype(np.intp) for i, v in enumerate((x, y, z))])
+            valid = np.all((ijk >= 0) & (ijk < np.array(inside.shape)[:, None]), axis=0)
+            sure = np.zeros(cand.size, dtype=bool)
+            sure[valid] = inside[ijk[0, valid], ijk[1, valid], ijk[2, valid]]
+            out[cand[sure]] = True
+            cand = cand[~sure]
         # Shrinking candidate set: a few large facets first reject most outside points cheaply.
         k = 0
         for chunk in _PLANE_CHUNKS:
@@ -200,9 +214,42 @@ class LinkShape:
             ok = np.logical_and.reduce(A[k : k + chunk] @ sub <= (b[k : k + chunk] + radius)[:, None], axis=0)
             cand = cand[ok]
             k += chunk
-        out = np.zeros(x.shape, dtype=bool)
         out[cand] = True
         return out
+
+    @property
+    def inner_grid(self) -> tuple[np.ndarray, float, np.ndarray]:
+        """Voxels wholly inside the convex hull: ``(origin (3,), cell size h, inside (nx, ny, nz) bool)``.
+
+        Built once per mesh shape (shape frame): a voxel is inside when its 8 corners satisfy every
+        hull half-space (exact for a convex hull). Points in inside voxels are inside the shape for any
+        radius >= 0, so only the points near the hull surface need the full plane test.
+        """
+        if self._grid is None:
+            A, b = self.halfspaces
+            lo, hi = self.local_bounds
+            extent = hi - lo
+            h = float(max(extent.max() / _GRID_CELLS, (np.prod(extent) / _GRID_MAX_VOXELS) ** (1 / 3)))
+            dims = np.maximum(np.ceil(extent / h).astype(int), 1)
+            gx, gy, gz = (lo[i] + h * np.arange(dims[i] + 1) for i in range(3))
+            ok = np.ones(tuple(dims + 1), dtype=bool)
+            for a, offset in zip(A, b, strict=True):  # separable per plane: a.p = ax x + ay y + az z
+                ok &= ((a[0] * gx)[:, None, None] + (a[1] * gy)[None, :, None]) + (a[2] * gz)[
+                    None, None, :
+                ] <= offset
+            c = ok
+            inside = (
+                c[:-1, :-1, :-1]
+                & c[1:, :-1, :-1]
+                & c[:-1, 1:, :-1]
+                & c[:-1, :-1, 1:]
+                & c[1:, 1:, :-1]
+                & c[1:, :-1, 1:]
+                & c[:-1, 1:, 1:]
+                & c[1:, 1:, 1:]
+            )
+            self._grid = (lo.copy(), h, inside)
+        return self._grid
 
     @property
     def local_bounds(self) -> tuple[np.ndarray, np.ndarray]:

@@ -237,7 +237,7 @@ class Hand:
         """
         import fcl
 
-        T = np.einsum("ij,kjl->kil", np.asarray(T_world_gcp, dtype=float), self.shape_poses_gcp(q))
+        T = np.asarray(T_world_gcp, dtype=float) @ self.shape_poses_gcp(q)
         return [
             (
                 self.shapes[i].link,
@@ -266,14 +266,15 @@ class Hand:
         import fcl
 
         objects = self._fcl()
-        T = np.einsum("ij,kjl->kil", np.asarray(T_world_gcp, dtype=float), self.shape_poses_gcp(q))
+        T = np.asarray(T_world_gcp, dtype=float) @ self.shape_poses_gcp(q)
         hits: list[str] = []
         for i in self._select(links):
             link = self.shapes[i].link
             if link in hits:
                 continue
             o = objects[i]
-            o.setTransform(fcl.Transform(T[i, :3, :3], T[i, :3, 3]))
+            o.setRotation(T[i, :3, :3])  # cheaper than building an fcl.Transform
+            o.setTranslation(T[i, :3, 3])
             if fcl.collide(o, obj, self._fcl_request, fcl.CollisionResult()):
                 hits.append(link)
                 if first:

@@ -215,14 +215,18 @@ def test_collides_and_collides_with_points_agree(hand_name):
     assert disagree / n < 0.05
 
 
-def test_points_in_hand_batch_equals_single_point_tests(three):
+@pytest.mark.parametrize("hand_name", ["panda", "three_finger"])
+def test_points_in_hand_batch_equals_single_point_tests(hand_name):
+    """Large batches take the inside-voxel shortcut for mesh hulls; single points the plane test only."""
+    three = load_hand(hand_name)
     rng = np.random.default_rng(9)
     T = pos_rpy_to_pose(np.array([0.1, -0.2, 0.3, 0.3, -0.2, 1.0]))
-    q = three.config_at([0.2, 0.6, 1.0], preshape={"f1_spread": 1.0})
+    preshape = {"f1_spread": 1.0} if hand_name == "three_finger" else None
+    q = three.config_at(rng.uniform(0, 1, three.num_fingers), preshape=preshape)
     lo, hi = three.mesh(T, q).bounds
-    pts = rng.uniform(lo, hi, (300, 3))
+    pts = rng.uniform(lo, hi, (1500, 3))
     mask = three.points_in_hand(pts, 0.004, T, q)
-    assert 0 < mask.sum() < len(pts)
+    assert 0.1 < mask.mean() < 0.9
     singles = [three.collides_with_points(p[None], 0.004, T, q) for p in pts]
     np.testing.assert_array_equal(mask, singles)
     with pytest.raises(InvalidInput, match=r"shape \(n, 3\)"):
