@@ -237,3 +237,23 @@ def test_cli_bad_input_exits_2(home, tmp_path, monkeypatch, capsys):
         err = capsys.readouterr().err
         assert exc.value.code == 2, (extra, err)
         assert message in err.lower(), err
+
+
+def test_dataset_spec_validation_and_seeds():
+    from shared.errors import InvalidInput
+    from shared.generation.spec import shard_seed_sequence
+
+    spec = _spec()
+    assert DatasetSpec.from_json_dict(spec.to_json_dict()) == spec
+    np.testing.assert_array_equal(spec.phi_matrix()[:3, 3], [0, 0, 0.42])
+    bad_phi = np.eye(4)
+    bad_phi[0, 0] = 2.0
+    for kw in ({"phi": bad_phi.tolist()}, {"phi": [[1, 0], [0, 1]]}, {"samples_per_object": 0},
+               {"shard_size": 0}, {"renderer": "povray"}, {"theta": -1.0}):
+        with pytest.raises((InvalidInput, ValueError)):
+            _spec(**kw)
+    a = np.random.default_rng(shard_seed_sequence(1, 0)).random(4)
+    b = np.random.default_rng(shard_seed_sequence(1, 1)).random(4)
+    c = np.random.default_rng(shard_seed_sequence(2, 0)).random(4)
+    assert not np.array_equal(a, b) and not np.array_equal(a, c)
+    np.testing.assert_array_equal(a, np.random.default_rng(shard_seed_sequence(1, 0)).random(4))

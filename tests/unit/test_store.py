@@ -180,3 +180,10 @@ def test_reader_errors(tmp_path):
     with pytest.raises(NotFound):
         store.read([20])
     assert not verify_store(str(tmp_path / "nothing")).ok
+
+
+def test_location_errors(tmp_path):
+    f = tmp_path / "file.txt"
+    f.write_text("x")
+    with pytest.raises(InvalidInput, match="is a file"):
+        StoreLocation.parse(str(f))
