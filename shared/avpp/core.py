@@ -74,13 +74,22 @@ class AvppResult:
 
 
 def depth_primitives(depth: np.ndarray, camera: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """Valid pixels of ``depth`` (H, W) metres -> points (n, 3) camera frame and half-sizes (n,) metres.
+    """Valid pixels of ``depth`` (H, W) metres -> points (n, 3) float32 camera frame, half-sizes (n,) metres.
 
     A pixel at depth ``z`` covers ``z / fx`` x ``z / fy`` metres; its primitive's
-    half-size is half the larger side.
+    half-size is half the larger side. Same points as ``camera.backproject`` (in float32).
     """
-    points = camera.backproject(depth)
-    half = 0.5 * points[:, 2] / min(camera.fx, camera.fy)
+    depth = np.asarray(depth)
+    if depth.shape != (camera.height, camera.width):
+        h, w = depth.shape[:2] if depth.ndim >= 2 else (0, 0)
+        raise InvalidInput(f"depth is {w} x {h}, camera is {camera.width} x {camera.height}")
+    v, u = np.nonzero(np.isfinite(depth) & (depth > 0))
+    z = depth[v, u].astype(np.float32)
+    points = np.empty((z.size, 3), np.float32)
+    points[:, 0] = (u.astype(np.float32) - np.float32(camera.cx)) * (z / np.float32(camera.fx))
+    points[:, 1] = (v.astype(np.float32) - np.float32(camera.cy)) * (z / np.float32(camera.fy))
+    points[:, 2] = z
+    half = z * np.float32(0.5 / min(camera.fx, camera.fy))
     return points, half
 
 
@@ -140,9 +149,12 @@ def avpp(
     R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
         raise InvalidInput("grasp pose rotation must be orthonormal")
-    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    points = np.asarray(points)
+    if points.dtype not in (np.float32, np.float64):
+        points = points.astype(np.float64)
+    points = points.reshape(-1, 3)
     half = np.broadcast_to(np.asarray(half_sizes, dtype=np.float32), (points.shape[0],))
-    d = (points - T[:3, 3]).astype(np.float32)
+    d = points.astype(np.float32, copy=False) - T[:3, 3].astype(np.float32)
     Rf = R.astype(np.float32)
     # (n, 3) GCP frame: d @ R written out (no BLAS call for a 3 x 3 product)
     p_gcp = d[:, 0:1] * Rf[0] + d[:, 1:2] * Rf[1] + d[:, 2:3] * Rf[2]

@@ -181,11 +181,17 @@ def collides_at(
 
     A direct point-in-polytope test (the hull is moved, then every face checked).
     """
-    half = np.broadcast_to(np.asarray(half, dtype=float), (len(points),))
+    P = np.ascontiguousarray(points, dtype=np.float32).T  # (3, m)
+    h = np.broadcast_to(np.asarray(half, dtype=np.float32), (P.shape[1],))
     for hull in hulls:
-        offsets = hull.offsets - shift * (hull.normals @ direction)
-        k = growth_factor(hull.normals, primitive, R_cube)
-        r = offsets[None, :] + half[:, None] * k[None, :] - points @ hull.normals.T
-        if (r > 0).all(axis=1).any():
+        N = hull.normals.astype(np.float32)
+        offsets = (hull.offsets - shift * (hull.normals @ direction)).astype(np.float32)
+        k = growth_factor(hull.normals, primitive, R_cube).astype(np.float32)
+        # r (F, m) = b_f + h_i k_f - N_f . p_i, accumulated elementwise (no BLAS threads)
+        r = offsets[:, None] + k[:, None] * h
+        r -= N[:, 0:1] * P[0]
+        r -= N[:, 1:2] * P[1]
+        r -= N[:, 2:3] * P[2]
+        if (r > 0).all(axis=0).any():
             return True
     return False

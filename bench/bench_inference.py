@@ -1,0 +1,260 @@
+"""Benchmark of the inference service (issue 6 targets).
+
+    .venv/bin/python -m bench.bench_inference [--requests 300] [--concurrent 4] [--json out.json]
+
+Starts a real uvicorn (``services.api.app:create_app``) in a subprocess and talks to it with a real
+HTTP client (httpx, keep-alive), as a robot would:
+
+* ``POST /grasp`` with a 200 x 200 16-bit PNG and the ``lite`` model at 1 client: p50 (target <= 30 ms)
+  and p99 (target <= 80 ms) of the client-side latency;
+* throughput (requests/s) at ``--concurrent`` clients (4), each with its own connection;
+* ``POST /grasp`` with a 640 x 480 PNG end to end (p50 / p99);
+* AVPP alone, in-process, on the 200 x 200 image's depth points (target <= 5 ms), exact and iterative,
+  for a grasp that needs no shift, one that needs a shift, and a worst case where all 40,000 pixels are
+  valid and lie in front of the hand.
+
+The model is the bundled one when ``training/pretrained/`` holds it, else an untrained LiteNet registered in
+a temporary registry (the same network, so the same compute). Uses a temporary DEPTHGRASP_HOME.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _percentiles(ms: list[float]) -> dict:
+    a = np.asarray(ms)
+    return {"n": int(a.size), "p50_ms": float(np.percentile(a, 50)), "p90_ms": float(np.percentile(a, 90)),
+            "p99_ms": float(np.percentile(a, 99)), "mean_ms": float(a.mean()), "max_ms": float(a.max())}
+
+
+def _scene_depths():
+    """A pybullet_data object at a sampled pose, rendered by the training camera and a 640 x 480 one."""
+    from shared.geometry.camera import CameraIntrinsics
+    from shared.objects.catalogue import Catalogue
+    from shared.rendering.poses import PoseSamplerConfig, sample_object_pose
+    from shared.rendering.pybullet_renderer import PyBulletRenderer
+
+    obj = Catalogue().load("rnd-000")
+    train, kinect = CameraIntrinsics(), CameraIntrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
+    T = sample_object_pose(obj.mesh.convex_hull.vertices, obj.mass.center_of_mass, train, PoseSamplerConfig(),
+                           np.random.default_rng(0))
+    d_train = PyBulletRenderer(train).render(obj, T)
+    d_kinect = PyBulletRenderer(kinect).render(obj, T)
+    return obj, T, (train, d_train), (kinect, d_kinect)
+
+
+def _model_setup(home: Path) -> str:
+    from training.predictor import PRETRAINED_DIR
+
+    if (PRETRAINED_DIR / "model.pt").is_file():
+        return "bundled pretrained model (training/pretrained/)"
+    import torch
+
+    from training.nets import build_net
+    from training.registry import ModelRecord, ModelRegistry, new_model_id, now_iso
+
+    torch.manual_seed(0)
+    reg = ModelRegistry(home / "models")
+    rec = ModelRecord(id=new_model_id("lite"), arch="lite", status="complete", created=now_iso(),
+                      config={"hand": "panda", "note": "untrained, benchmark only"})
+    reg.save_model(rec, build_net("lite").state_dict())
+    reg.save_record(rec)
+    return f"untrained LiteNet {rec.id} (no bundled model yet; same network, same compute)"
+
+
+class Server:
+    def __init__(self, home: Path):
+        import httpx
+
+        self.port = _free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        env = dict(os.environ, DEPTHGRASP_HOME=str(home))
+        self.log = open(home / "uvicorn.log", "wb")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "uvicorn", "services.api.app:create_app", "--factory",
+             "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning", "--no-access-log"],
+            cwd=REPO, env=env, stdout=self.log, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise SystemExit(f"uvicorn exited: {Path(self.log.name).read_text()[-2000:]}")
+            try:
+                if httpx.get(self.url + "/readyz", timeout=1).status_code == 200:
+                    return
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.2)
+        raise SystemExit("uvicorn did not become ready")
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        self.log.close()
+
+
+def _form(camera) -> dict:
+    return {"fx": str(camera.fx), "fy": str(camera.fy), "cx": str(camera.cx), "cy": str(camera.cy)}
+
+
+def _run_sequential(url: str, png: bytes, form: dict, n: int, warmup: int = 20) -> tuple[dict, dict]:
+    import httpx
+
+    lat, stages = [], {}
+    with httpx.Client(base_url=url, timeout=30) as client:
+        for i in range(warmup + n):
+            t0 = time.perf_counter()
+            r = client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
+            dt = (time.perf_counter() - t0) * 1e3
+            if r.status_code != 200:
+                raise SystemExit(f"POST /grasp failed: {r.status_code} {r.text}")
+            if i >= warmup:
+                lat.append(dt)
+                for k, v in r.json()["timings_ms"].items():
+                    stages.setdefault(k, []).append(v)
+    return _percentiles(lat), {k: float(np.median(v)) for k, v in stages.items()}
+
+
+def _run_concurrent(url: str, png: bytes, form: dict, clients: int, per_client: int) -> dict:
+    import httpx
+
+    lat: list[float] = []
+    lock = threading.Lock()
+    start = threading.Barrier(clients)
+
+    def worker() -> None:
+        with httpx.Client(base_url=url, timeout=60) as client:
+            for _ in range(5):  # warm the connection
+                client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
+            start.wait()
+            for _ in range(per_client):
+                t0 = time.perf_counter()
+                r = client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
+                dt = (time.perf_counter() - t0) * 1e3
+                assert r.status_code == 200, r.text
+                with lock:
+                    lat.append(dt)
+
+    t0 = time.perf_counter()
+    with concurrent.futures.ThreadPoolExecutor(clients) as pool:
+        futures = [pool.submit(worker) for _ in range(clients)]
+        for f in futures:
+            f.result()
+    wall = time.perf_counter() - t0
+    out = _percentiles(lat)
+    out["clients"] = clients
+    out["throughput_rps"] = len(lat) / wall  # includes each client's 5 warm-up requests in the wall time
+    return out
+
+
+def _time(fn, n: int) -> list[float]:
+    fn()
+    out = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
+def _avpp_bench(obj, T_cam_obj, camera, depth, n: int) -> dict:
+    """AVPP alone on the 200 x 200 image (primitives from depth included in the time)."""
+    from shared.avpp import avpp, depth_primitives
+    from shared.geometry.pose import make_pose
+    from shared.hands import load_hand
+
+    hand = load_hand("panda")
+    com = T_cam_obj[:3, :3] @ obj.mass.center_of_mass + T_cam_obj[:3, 3]
+    z = com / np.linalg.norm(com)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    R = np.stack([x, np.cross(z, x), z], axis=1)
+    cases = {
+        "free (GCP 25 cm before the object)": make_pose(R, com - 0.25 * z),
+        "collides (GCP 5 cm beyond the COM)": make_pose(R, com + 0.05 * z),
+    }
+    full = np.where(depth > 0, depth, np.float32(com[2] + 0.15)).astype(np.float32)
+    out = {}
+    for label, T in cases.items():
+        for method in ("exact", "iterative"):
+            def run(T=T, method=method, d=depth):
+                pts, half = depth_primitives(d, camera)
+                return avpp(hand, T, pts, method=method, half_sizes=half)
+
+            res = run()
+            stats = _percentiles(_time(run, n))
+            stats.update(points=int((depth > 0).sum()), shift_m=res.shift_m, iterations=res.iterations)
+            out[f"{label}, {method}"] = stats
+
+    def run_full():
+        pts, half = depth_primitives(full, camera)
+        return avpp(hand, cases["collides (GCP 5 cm beyond the COM)"], pts, method="exact", half_sizes=half)
+
+    res = run_full()
+    stats = _percentiles(_time(run_full, n))
+    stats.update(points=int((full > 0).sum()), shift_m=res.shift_m, iterations=0)
+    out["worst case: all 40,000 pixels valid (wall 15 cm behind), collides, exact"] = stats
+    return out
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--requests", type=int, default=300)
+    ap.add_argument("--concurrent", type=int, default=4)
+    ap.add_argument("--avpp-repeats", type=int, default=300)
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+
+    home = Path(tempfile.mkdtemp(prefix="dg-bench-inference-"))
+    os.environ["DEPTHGRASP_HOME"] = str(home)
+    from shared.inference.depth_io import encode_png16
+
+    model = _model_setup(home)
+    obj, T_cam_obj, (cam200, d200), (cam640, d640) = _scene_depths()
+    png200, png640 = encode_png16(d200), encode_png16(d640)
+    results: dict = {"model": model, "machine": f"{os.cpu_count()} CPUs, load {os.getloadavg()}",
+                     "object": obj.name, "object_pixels_200": int((d200 > 0).sum()),
+                     "object_pixels_640": int((d640 > 0).sum())}
+    server = Server(home)
+    try:
+        results["grasp_200_1client"], results["stages_200_median_ms"] = _run_sequential(
+            server.url, png200, _form(cam200), args.requests)
+        results["grasp_200_concurrent"] = _run_concurrent(
+            server.url, png200, _form(cam200), args.concurrent, max(10, args.requests // args.concurrent))
+        results["grasp_640x480_1client"], results["stages_640_median_ms"] = _run_sequential(
+            server.url, png640, _form(cam640), max(50, args.requests // 3))
+    finally:
+        server.stop()
+    results["avpp_alone_200"] = _avpp_bench(obj, T_cam_obj, cam200, d200, args.avpp_repeats)
+    results["load_after"] = os.getloadavg()
+    print(json.dumps(results, indent=2))
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2))
+    return results
+
+
+if __name__ == "__main__":
+    main()
