@@ -177,23 +177,25 @@ def main() -> None:
     t0 = time.perf_counter()
     for T in Ts:
         for k, o in enumerate(objects):
-            o.setTransform(fcl.Transform(T[k, :3, :3], T[k, :3, 3]))
+            o.setRotation(T[k, :3, :3])
+            o.setTranslation(T[k, :3, 3])
     t_tf = (time.perf_counter() - t0) / n
     request = fcl.CollisionRequest()
     t0 = time.perf_counter()
     for T in Ts:
         for k, o in enumerate(objects):
-            o.setTransform(fcl.Transform(T[k, :3, :3], T[k, :3, 3]))
+            o.setRotation(T[k, :3, :3])
+            o.setTranslation(T[k, :3, 3])
             fcl.collide(o, obj, request, fcl.CollisionResult())
     t_collide = (time.perf_counter() - t0) / n - t_tf
-    times, _ = time_calls(hand.collides, [(obj, T) for T in poses], repeat=1)
+    times, _ = time_calls(hand.collides, [(obj, T) for T in poses], repeat=3)
     print("| step | per call |")
     print("|---|---|")
     print(f"| FK / shape poses (cached for the open hand) | {us(t_fk)} |")
     print(f"| GCP pose x shape poses | {us(t_mul)} |")
-    print(f"| fcl.Transform + setTransform, {len(objects)} shapes | {us(t_tf)} |")
+    print(f"| setRotation + setTranslation, {len(objects)} shapes | {us(t_tf)} |")
     print(f"| fcl.collide, all {len(objects)} shapes (no early exit) | {us(t_collide)} |")
-    print(f"| Hand.collides total (early exit at the first hit) | {us(times.mean())} |")
+    print(f"| Hand.collides total (early exit at the first hit), mean of best of 3 | {us(times.mean())} |")
 
 
 if __name__ == "__main__":

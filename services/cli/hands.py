@@ -36,18 +36,17 @@ def register(app: typer.Typer) -> None:
             emit_json(rows)
             return
         from rich.console import Console
-        from rich.table import Table
+        from rich.table import Column, Table
 
-        table = Table(
-            "name", "fingers", "closing joints", "GCP position (m)", "GCP quaternion xyzw", "aperture (m)"
-        )
+        table = Table("fingers", "closing joints", "GCP xyz (m)", "GCP quat xyzw", "aperture (m)")
+        table.columns.insert(0, Column("name", no_wrap=True))
         for r in rows:
             table.add_row(
                 r["name"],
                 str(r["num_fingers"]),
                 str(r["num_closing_joints"]),
-                " ".join(f"{v:.4f}" for v in r["gcp"]["position"]),
-                " ".join(f"{v:.3f}" for v in r["gcp"]["quaternion_xyzw"]),
+                " ".join(f"{v:.4g}" for v in r["gcp"]["position"]),
+                " ".join(f"{v:.3g}" for v in r["gcp"]["quaternion_xyzw"]),
                 f"{r['max_aperture']:.3f}",
             )
         Console().print(table)
