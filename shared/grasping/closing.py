@@ -5,6 +5,10 @@ The object sits at the identity of the world (= object) frame; the hand's GCP is
 ``t_k`` in [0, 1]; fingers close independently (a finger that touches stops, the others go on).
 Contact is found with fcl collision tests of the finger's links: coarse steps, then bisection, so the
 returned ``t_k`` is the last collision-free value (within ``1 / (coarse_steps 2^bisection_steps)``).
+When a link that is not the finger's last touches first (a proximal phalanx), the joints beyond it
+keep closing (linearly from their values to their closed values, same coarse + bisection search)
+until the links beyond it touch too or reach their limits, so every closing link ends touching the
+object or at its limit (GraspIt's auto-grasp behaviour for coupled fingers).
 """
 
 from __future__ import annotations
@@ -55,6 +59,7 @@ def close_hand(
         return ClosingResult(False, np.zeros(nf), np.zeros(nf, dtype=bool), q_open, hits)
     t_final = np.zeros(nf)
     touching = np.zeros(nf, dtype=bool)
+    distal: dict[int, np.ndarray] = {}
     n = config.coarse_steps
     for k, finger in enumerate(hand.fingers):
         links = list(finger.links)
@@ -78,4 +83,65 @@ def close_hand(
                 lo = mid
         t_final[k] = lo
         touching[k] = True
-    return ClosingResult(True, t_final, touching, hand.config_at(t_final))
+        t_vec[k] = hi
+        first = hand.colliding_links(obj_co, T, hand.config_at(t_vec), links=links)
+        if first:
+            t_vec[k] = lo
+            q_final = _close_beyond(hand, obj_co, T, finger, first[0], hand.config_at(t_vec), config)
+            if q_final is not None:
+                distal[k] = q_final
+    q = hand.config_at(t_final)
+    for k, q_k in distal.items():
+        for name in hand.fingers[k].joints:
+            i = hand.joint_names.index(name)
+            q[i] = q_k[i]
+    return ClosingResult(True, t_final, touching, q)
+
+
+def _descendants(hand, link: str) -> set[str]:
+    children: dict[str, list[str]] = {}
+    for j in hand.chain.joints:
+        children.setdefault(j.parent, []).append(j.child)
+    out, stack = set(), [link]
+    while stack:
+        for c in children.get(stack.pop(), []):
+            out.add(c)
+            stack.append(c)
+    return out
+
+
+def _close_beyond(hand, obj_co, T, finger, touched: str, q0: np.ndarray, config: EvalConfig):
+    """Close the joints of ``finger`` beyond link ``touched`` from ``q0``; the final q or None."""
+    below = _descendants(hand, touched)
+    by_name = {j.name: j for j in hand.chain.joints}
+    joints = [(n, c) for n, c in zip(finger.joints, finger.closed, strict=True) if by_name[n].child in below]
+    links = [link for link in finger.links if link in below]
+    if not joints or not links:
+        return None
+    idx = np.array([hand.joint_names.index(n) for n, _ in joints])
+    start = q0[idx]
+    goal = np.array([c for _, c in joints], dtype=float)
+
+    def at(s: float) -> np.ndarray:
+        q = q0.copy()
+        q[idx] = start + s * (goal - start)
+        return q
+
+    def hits(s: float) -> bool:
+        return bool(hand.colliding_links(obj_co, T, at(s), links=links, first=True))
+
+    n = config.coarse_steps
+    lo, hi = 0.0, None
+    for i in range(1, n + 1):
+        if hits(i / n):
+            hi = i / n
+            break
+        lo = i / n
+    if hi is not None:
+        for _ in range(config.bisection_steps):
+            mid = 0.5 * (lo + hi)
+            if hits(mid):
+                hi = mid
+            else:
+                lo = mid
+    return at(lo)

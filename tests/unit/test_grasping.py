@@ -237,3 +237,19 @@ def test_ray_casts_match_trimesh():
     v = mesh.vertices - [0, 0, 0.04]
     expected = np.flatnonzero(np.all((v >= [-0.02, -0.02, -0.01]) & (v <= [0.02, 0.02, 0.01]), axis=1))
     assert sorted(idx.tolist()) == expected.tolist()
+
+
+def test_three_finger_distal_links_keep_closing_after_proximal_contact():
+    from shared.grasping.closing import close_hand
+
+    hand = load_hand("three_finger")
+    ball = _model(trimesh.creation.icosphere(3, 0.045), "ball45")
+    closing = close_hand(ball, hand, np.eye(4), FAST)  # ball centred on the GCP: proximal links touch first
+    assert closing.valid and closing.touching.all()
+    coupled = hand.config_at(closing.t)
+    distal = [hand.joint_names.index(f"f{i}_distal_joint") for i in (1, 2, 3)]
+    assert np.all(closing.q[distal] > coupled[distal] + 0.1)  # the distal joints went on closing
+    obj_co = ball.collision_object()
+    assert not hand.collides(obj_co, np.eye(4), closing.q)
+    ev = evaluate_grasp(ball, hand, np.eye(4), FAST, normalize=False)
+    assert ev.force_closure and len({link[:2] for link in ev.contacts.links}) == 3
