@@ -56,6 +56,7 @@ def draw_hand_png(
     light /= np.linalg.norm(light)
     for k, (label, q) in enumerate(configs):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        ax.computed_zorder = False  # draw the GCP axes and pad normals on top of the hand
         poses = hand.shape_poses_gcp(q)
         triangles, colours = [], []
         for shape, T in zip(hand.shapes, poses, strict=True):
@@ -69,12 +70,17 @@ def draw_hand_png(
         poly = Poly3DCollection(
             np.concatenate(triangles), facecolors=np.concatenate(colours), edgecolors="none"
         )
+        poly.set_zorder(1)
         ax.add_collection3d(poly)
         for vec, colour in zip(np.eye(3), ("red", "green", "blue"), strict=True):
-            ax.quiver(0, 0, 0, *(vec * axis_len), color=colour, linewidth=2.5, arrow_length_ratio=0.18)
+            ax.quiver(
+                0, 0, 0, *(vec * axis_len), color=colour, linewidth=2.5, arrow_length_ratio=0.18, zorder=5
+            )
         for pad in hand.pads(q):
             c, n = pad.center, pad.normal
-            ax.quiver(*c, *(n * 0.3 * axis_len), color="black", linewidth=1.0, arrow_length_ratio=0.3)
+            ax.quiver(
+                *c, *(n * 0.3 * axis_len), color="black", linewidth=1.0, arrow_length_ratio=0.3, zorder=4
+            )
         ax.set_xlim(centre[0] - half, centre[0] + half)
         ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_zlim(centre[2] - half, centre[2] + half)
