@@ -87,7 +87,9 @@ def run_job(args: tuple) -> dict:
     t0 = time.perf_counter()
     ows = object_wrench_epsilon(obj)
     ows_s = time.perf_counter() - t0
+    c0 = time.process_time()
     result = get_planner(planner).run(obj, hand, count, np.random.default_rng(0))
+    cpu = time.process_time() - c0
     grasps = result.grasps
     not_fc = sum(not evaluate_grasp(obj, hand, g.pose, normalize=False).force_closure for g in grasps)
     row = {
@@ -97,6 +99,7 @@ def run_job(args: tuple) -> dict:
         "grasps": len(grasps),
         "attempts": result.attempts,
         "seconds": round(result.seconds, 2),
+        "cpu_seconds": round(cpu, 2),
         "grasps_per_s": round(len(grasps) / max(result.seconds, 1e-9), 2),
         "ows_seconds": round(ows_s, 2),
         "ows_epsilon": round(ows, 5),
@@ -109,10 +112,13 @@ def run_job(args: tuple) -> dict:
     }
     if robust and grasps:
         picks = np.random.default_rng(0).choice(len(grasps), size=min(robust, len(grasps)), replace=False)
+        c0 = time.process_time()
         rs = [
             robust_force_closure(obj, hand, grasps[i].pose, n=300, rng=np.random.default_rng(int(i)))
             for i in picks
         ]
+        row["robust_cpu_s_per_grasp"] = round((time.process_time() - c0) / len(picks), 3)
+        row["robust_valid"] = round(float(np.mean([r.fraction_valid for r in rs])), 3)
         row["robust_s_per_grasp"] = round(float(np.mean([r.seconds for r in rs])), 3)
         row["robust_fc"] = round(float(np.mean([r.fraction_fc for r in rs])), 3)
         row["robust_profile_ms"] = _profile_robust(obj, hand, grasps[int(picks[0])].pose, 100)
@@ -176,18 +182,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# machine: {machine}; {len(jobs)} jobs, {a.jobs} at a time", flush=True)
     header = (
         f"{'object':28s} {'hand':13s} {'planner':9s} {'grasps':>6s} {'attempts':>8s} {'seconds':>8s} "
-        f"{'grasps/s':>8s} {'ows_s':>6s} {'robust_s':>8s} {'robust_fc':>9s} {'not_fc':>6s}"
+        f"{'cpu_s':>7s} {'grasps/s':>8s} {'ows_s':>6s} {'robust_s':>8s} {'rob_cpu':>7s} {'robust_fc':>9s} "
+        f"{'not_fc':>6s}"
     )
     print(header, flush=True)
     rows = []
     with ProcessPoolExecutor(max_workers=max(a.jobs, 1)) as pool:
         for row in pool.map(run_job, jobs):
             rows.append(row)
+            nan = float("nan")
             print(
                 f"{row['object']:28s} {row['hand']:13s} {row['planner']:9s} {row['grasps']:6d} "
-                f"{row['attempts']:8d} {row['seconds']:8.1f} {row['grasps_per_s']:8.2f} "
-                f"{row['ows_seconds']:6.1f} {row.get('robust_s_per_grasp', float('nan')):8.3f} "
-                f"{row.get('robust_fc', float('nan')):9.3f} "
+                f"{row['attempts']:8d} {row['seconds']:8.1f} {row['cpu_seconds']:7.1f} "
+                f"{row['grasps_per_s']:8.2f} {row['ows_seconds']:6.1f} "
+                f"{row.get('robust_s_per_grasp', nan):8.3f} "
+                f"{row.get('robust_cpu_s_per_grasp', nan):7.3f} {row.get('robust_fc', nan):9.3f} "
                 f"{row['reeval_not_fc']:6d}",
                 flush=True,
             )
@@ -197,15 +206,16 @@ def main(argv: list[str] | None = None) -> int:
         lines = [
             f"Machine: {machine}.",
             "",
-            "| object | hand | planner | grasps | attempts | seconds | grasps/s | OWS hull s | "
-            "robust s/grasp | robust FC | mean q (norm.) | re-eval not FC |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "| object | hand | planner | grasps | attempts | seconds | CPU s | grasps/s | OWS hull s | "
+            "robust s/grasp | robust CPU s/grasp | robust FC | mean q (norm.) | re-eval not FC |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in rows:
             lines.append(
                 f"| {r['object']} | {r['hand']} | {r['planner']} | {r['grasps']} | {r['attempts']} | "
-                f"{r['seconds']} | {r['grasps_per_s']} | {r['ows_seconds']} | "
-                f"{r.get('robust_s_per_grasp', '-')} | {r.get('robust_fc', '-')} | "
+                f"{r['seconds']} | {r['cpu_seconds']} | {r['grasps_per_s']} | {r['ows_seconds']} | "
+                f"{r.get('robust_s_per_grasp', '-')} | {r.get('robust_cpu_s_per_grasp', '-')} | "
+                f"{r.get('robust_fc', '-')} | "
                 f"{r['mean_quality_normalized']} | {r['reeval_not_fc']} |"
             )
         a.md.write_text("\n".join(lines) + "\n")

@@ -104,7 +104,7 @@ def _depths(
     thickness = np.empty(len(pts))
     reach = cfg.max_depth / max(cfg.depth_fraction_min, 1e-3)
     for i in range(len(pts)):
-        d, _ = cast_ray(query, pts[i] - 1e-5 * nrm[i], -nrm[i], reach, facing="back")
+        d, _ = cast_ray(query, pts[i] - 1e-5 * nrm[i], -nrm[i], reach, facing="back", segment=0.04)
         thickness[i] = d if np.isfinite(d) else reach
     frac = rng.uniform(cfg.depth_fraction_min, cfg.depth_fraction_max, len(pts))
     return np.minimum(frac * thickness, cfg.max_depth)
