@@ -203,9 +203,13 @@ class Catalogue:
                     mesh_path.unlink(missing_ok=True)
                 raise
         entry = self._entry_from_record(record)
-        # prime the cache: the stored PLY holds exactly model.mesh, so this is what load() would build
-        stored = replace(model, id=entry.id, source=entry.source, split=entry.split)
-        cache.write_cached(stored, cache.cache_key(entry.path, entry.scale), self.home)
+        # prime the cache with what load() builds from the stored copy (PLY keeps float32
+        # coordinates), keeping the report of the import of the original file
+        stored = import_mesh(entry.path, entry.scale, entry.name, id=entry.id, source="user", split=split)
+        report = {**model.report, "stored_as": "ply", "faces": stored.report["faces"],
+                  "vertices": stored.report["vertices"]}
+        key = cache.cache_key(entry.path, entry.scale)
+        cache.write_cached(replace(stored, report=report), key, self.home)
         return entry
 
     def remove(self, id_or_name: str) -> ObjectEntry:

@@ -85,7 +85,11 @@ def read_triangles(path: Path, scale: float = 1.0) -> tuple[np.ndarray, np.ndarr
     Checks the file, the format, finiteness and the units (see module docstring).
     """
     path = Path(path)
-    if not isinstance(scale, int | float) or not np.isfinite(scale) or scale <= 0:
+    try:
+        scale = float(scale)
+    except (TypeError, ValueError):
+        raise MeshError(f"scale must be a positive number, got {scale!r}") from None
+    if not np.isfinite(scale) or scale <= 0:
         raise MeshError(f"scale must be a positive number, got {scale!r}")
     if not path.exists():
         raise MeshError(f"mesh file {path} does not exist")
