@@ -21,11 +21,11 @@ def healthz() -> dict:
 
 
 def _check_store(url: str) -> None:
-    import fsspec
+    """The sample store at ``url`` (local path or s3://, the store's own S3 settings) exists and answers."""
+    from shared.store.location import StoreLocation
 
-    fs, path = fsspec.core.url_to_fs(url)
-    if not fs.exists(path):
-        raise FileNotFoundError(f"{url} does not exist")
+    if not StoreLocation.parse(url).exists():
+        raise FileNotFoundError(f"no sample store at {url}")
 
 
 def _check_broker(url: str, timeout: float) -> None:
