@@ -170,14 +170,24 @@ def _run_concurrent(url: str, png: bytes, form: dict, clients: int, per_client: 
     return out
 
 
-def _time(fn, n: int) -> list[float]:
+def _time(fn, n: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU (this thread) milliseconds of ``n`` calls of ``fn``. On a shared machine the CPU time
+    is what the code costs; the wall time adds waiting for a core."""
     fn()
-    out = []
+    wall, cpu = [], []
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         fn()
-        out.append((time.perf_counter() - t0) * 1e3)
-    return out
+        cpu.append((time.thread_time() - c0) * 1e3)
+        wall.append((time.perf_counter() - t0) * 1e3)
+    return wall, cpu
+
+
+def _timed_stats(fn, n: int) -> dict:
+    wall, cpu = _time(fn, n)
+    stats = _percentiles(wall)
+    stats.update(cpu_p50_ms=float(np.percentile(cpu, 50)), cpu_p99_ms=float(np.percentile(cpu, 99)))
+    return stats
 
 
 def _avpp_bench(obj, T_cam_obj, camera, depth, n: int) -> dict:
@@ -205,7 +215,7 @@ def _avpp_bench(obj, T_cam_obj, camera, depth, n: int) -> dict:
                 return avpp(hand, T, pts, method=method, half_sizes=half)
 
             res = run()
-            stats = _percentiles(_time(run, n))
+            stats = _timed_stats(run, n)
             stats.update(points=int((depth > 0).sum()), shift_m=res.shift_m, iterations=res.iterations)
             out[f"{label}, {method}"] = stats
 
@@ -214,7 +224,7 @@ def _avpp_bench(obj, T_cam_obj, camera, depth, n: int) -> dict:
         return avpp(hand, cases["collides (GCP 5 cm beyond the COM)"], pts, method="exact", half_sizes=half)
 
     res = run_full()
-    stats = _percentiles(_time(run_full, n))
+    stats = _timed_stats(run_full, n)
     stats.update(points=int((full > 0).sum()), shift_m=res.shift_m, iterations=0)
     out["worst case: all 40,000 pixels valid (wall 15 cm behind), collides, exact"] = stats
     return out

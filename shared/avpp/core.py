@@ -154,13 +154,22 @@ def avpp(
         points = points.astype(np.float64)
     points = points.reshape(-1, 3)
     half = np.broadcast_to(np.asarray(half_sizes, dtype=np.float32), (points.shape[0],))
-    d = points.astype(np.float32, copy=False) - T[:3, 3].astype(np.float32)
+    ihulls = gcp_interval_hulls(hand)
+    reach_factor = np.float32(np.sqrt(3.0) if cfg.primitive == "cube" else 1.0)
     Rf = R.astype(np.float32)
-    # (n, 3) GCP frame: d @ R written out (no BLAS call for a 3 x 3 product)
+    tf = T[:3, 3].astype(np.float32)
+    pts = points.astype(np.float32, copy=False)
+    # broad phase 1: only points not beyond the hand's top along the GCP's Z can ever touch it
+    z_top = max(float(ih.hi_xyz[2]) for ih in ihulls)
+    z_gcp = (pts[:, 0] - tf[0]) * Rf[0, 2] + (pts[:, 1] - tf[1]) * Rf[1, 2] + (pts[:, 2] - tf[2]) * Rf[2, 2]
+    near = np.flatnonzero(z_gcp <= z_top + half * reach_factor)
+    d = pts[near] - tf
+    half = half[near]
+    # (m, 3) GCP frame: d @ R written out (no BLAS call for a 3 x 3 product)
     p_gcp = d[:, 0:1] * Rf[0] + d[:, 1:2] * Rf[1] + d[:, 2:3] * Rf[2]
-    reach = half * np.float32(np.sqrt(3.0) if cfg.primitive == "cube" else 1.0)
+    reach = half * reach_factor
     subsets = []
-    for ih in gcp_interval_hulls(hand):
+    for ih in ihulls:
         idx = ih.candidates(p_gcp, reach)
         subsets.append((ih, p_gcp[idx], half[idx]))
 
