@@ -32,7 +32,7 @@ def test_box_mass_properties_closed_form(tmp_path, a, b, c, seed, fmt):
     t = rng.uniform(-0.5, 0.5, 3)
     box = trimesh.creation.box(extents=(a, b, c), transform=make_pose(R, t))
     model = import_mesh(_write(box, tmp_path, f"box.{fmt}"))
-    rel = 1e-4 if fmt == "stl" else 1e-6  # STL stores float32, OBJ ~8 significant digits
+    rel = 1e-5 if fmt == "obj" else 1e-4  # OBJ: 8 decimals; STL and binary PLY: float32
     volume = a * b * c
     assert model.watertight
     assert model.mass.volume == pytest.approx(volume, rel=rel)
@@ -110,3 +110,23 @@ def test_fcl_geometry_cached_and_collision_object_placed(tmp_path):
     assert hit(model.collision_object(make_pose(np.eye(3), [0.3, 0.0, 0.045])), probe_far)
     with pytest.raises(ValueError):
         model.collision_object(np.eye(3))
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(scale=st.floats(min_value=1e-3, max_value=1e3).map(lambda x: float(np.float32(x))))
+def test_scale_units_check_and_scaling_laws(tmp_path, scale):
+    from shared.errors import MeshError
+
+    path = tmp_path / "unit_box.ply"
+    trimesh.creation.box(extents=(0.1, 0.05, 0.02)).export(path)
+    largest = 0.1 * scale
+    if not 0.005 <= largest <= 2.0:
+        with pytest.raises(MeshError, match="--scale"):
+            import_mesh(path, scale=scale)
+        return
+    model = import_mesh(path, scale=scale)
+    assert model.extents.max() == pytest.approx(largest, rel=1e-6)
+    assert model.mass.volume == pytest.approx(1e-4 * scale**3, rel=1e-5)
+    assert model.mass.max_radius == pytest.approx(0.5 * np.sqrt(0.1**2 + 0.05**2 + 0.02**2) * scale, rel=1e-6)
+    largest_moment = 1e-4 * (0.1**2 + 0.05**2) / 12 * scale**5  # density 1: m^5 scaling
+    assert model.mass.principal_moments[-1] == pytest.approx(largest_moment, rel=1e-5)
