@@ -17,11 +17,13 @@ and closed values ``c_j``. Its closing fraction ``t`` in [0, 1] drives all of th
 
 so each joint moves at its rate and stops at its closed value; at ``t = 1`` every joint is closed.
 
-Not thread-safe: ``collides`` moves fcl objects owned by the hand. Use one ``Hand`` per thread.
+Thread-safe: ``collides`` moves fcl objects that each thread owns (shared geometry); the caches
+are filled idempotently. A ``Hand`` pickles as its description (for process pools).
 """
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,6 +80,7 @@ class Hand:
     def __init__(self, desc: HandDescription, base_dir: Path | None = None, source: str | None = None):
         self.description = desc
         self.source = source
+        self.base_dir = base_dir
         self.name = desc.name
         self.chain = Chain.from_description(desc)
         self.joint_names: list[str] = list(self.chain.joint_names)
@@ -108,7 +111,7 @@ class Hand:
         self._finger_S = [
             float(np.max(np.abs(s) / r)) for s, r in zip(self._finger_span, self._finger_rates, strict=True)
         ]
-        self._fcl_objects = None
+        self._local = threading.local()  # per-thread fcl objects (collides moves them)
         self._pose_cache: dict[bytes, np.ndarray] = {}
         self._open_q = self.config_at(0.0)
 
@@ -139,11 +142,12 @@ class Hand:
         ``preshape`` overrides the default value of non-closing joints (e.g. the spread of a
         three-finger hand), within their limits.
         """
-        t = (
-            np.broadcast_to(np.asarray(t, dtype=float), (self.num_fingers,))
-            if np.ndim(t) == 0
-            else np.asarray(t, dtype=float)
-        )
+        try:
+            t = np.asarray(t, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInput(f"closing fraction t must be numbers, got {t!r}") from None
+        if t.size == 1:
+            t = np.full(self.num_fingers, float(t.reshape(-1)[0]))
         if t.shape != (self.num_fingers,):
             raise InvalidInput(
                 f"hand {self.name}: t needs 1 or {self.num_fingers} values, got shape {t.shape}"
@@ -222,12 +226,19 @@ class Hand:
         return [i for i, s in enumerate(self.shapes) if s.link in links]
 
     def _fcl(self):
-        if self._fcl_objects is None:
+        """This thread's fcl objects, one per shape, sharing the geometry built once per hand."""
+        objects = getattr(self._local, "objects", None)
+        if objects is None:
             import fcl
 
-            self._fcl_objects = [fcl.CollisionObject(s.fcl_geometry, fcl.Transform()) for s in self.shapes]
+            objects = [fcl.CollisionObject(s.fcl_geometry, fcl.Transform()) for s in self.shapes]
+            self._local.objects = objects
             self._fcl_request = fcl.CollisionRequest()
-        return self._fcl_objects
+        return objects
+
+    def __reduce__(self):
+        """Pickle as the description (fcl objects are rebuilt where the hand is unpickled)."""
+        return (Hand, (self.description, self.base_dir, self.source))
 
     def collision_objects(self, T_world_gcp: np.ndarray, q=None, links=None) -> list[tuple[str, object]]:
         """New ``(link name, fcl.CollisionObject)`` per collision shape, placed in the world frame.

@@ -253,6 +253,9 @@ def test_three_finger_structure_and_coupling(three):
         three.config_at(1.5)
     with pytest.raises(InvalidInput, match="t needs"):
         three.config_at([0.1, 0.2])
+    with pytest.raises(InvalidInput, match="must be numbers"):
+        three.config_at("half")
+    np.testing.assert_array_equal(three.config_at([0.3]), three.config_at(0.3))
     with pytest.raises(InvalidInput, match="outside"):
         three.config_at(0.0, preshape={"f1_spread": 4.0})
     with pytest.raises(InvalidInput, match="not a preshape joint"):
@@ -316,3 +319,20 @@ def test_bad_configuration_is_rejected(panda):
         panda.link_poses(np.eye(4), [0.01])
     with pytest.raises(InvalidInput, match="finite"):
         panda.collides_with_points(np.zeros((1, 3)), 0.0, np.eye(4), [np.nan, 0.0])
+
+
+def test_hand_pickles_and_is_thread_safe(panda):
+    """Process pools get a working copy; threads checking different poses do not disturb each other."""
+    import pickle
+    from concurrent.futures import ThreadPoolExecutor
+
+    copy = pickle.loads(pickle.dumps(panda))
+    box = _box_object((0.015, 0.1, 0.015))
+    assert copy.collides(box, np.eye(4)) and copy.name == "panda"
+    rng = np.random.default_rng(4)
+    poses = [make_pose(random_rotation(rng), rng.uniform(-0.12, 0.12, 3)) for _ in range(400)]
+    expected = [panda.collides(box, T) for T in poses]
+    assert 0 < sum(expected) < len(poses)
+    with ThreadPoolExecutor(4) as pool:
+        for _ in range(3):
+            assert list(pool.map(lambda T: panda.collides(box, T), poses)) == expected
