@@ -22,6 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
@@ -63,6 +65,7 @@ class SegmentationConfig:
     cluster: bool = True
     tol_m: float = 0.01
     tol_rel: float = 0.03
+    merge_gap_m: float = 0.05
     min_cluster_fraction: float = 0.1
     min_pixels: int = 10
 
@@ -140,9 +143,36 @@ def depth_clusters(depth: np.ndarray, tol_m: float = 0.01, tol_rel: float = 0.03
     return int(count), labels
 
 
+def merge_touching(depth: np.ndarray, labels: np.ndarray, count: int, gap_m: float) -> tuple[int, np.ndarray]:
+    """Merge clusters that touch in the image across a depth step smaller than ``gap_m`` metres.
+
+    A part of an object that occludes another part (a handle before a mug) is split off by
+    :func:`depth_clusters` at a step of a few centimetres; a background is usually farther.
+    Returns ``(count, labels)`` relabelled 0..count-1 (-1 stays invalid).
+    """
+    if count <= 1:
+        return count, labels
+    pairs = []
+    for a, b, da, db in (
+        (labels[:, :-1], labels[:, 1:], depth[:, :-1], depth[:, 1:]),
+        (labels[:-1, :], labels[1:, :], depth[:-1, :], depth[1:, :]),
+    ):
+        touch = (a >= 0) & (b >= 0) & (a != b) & (np.abs(da - db) < gap_m)
+        pairs.append(np.stack([a[touch], b[touch]], axis=1))
+    edges = np.concatenate(pairs)
+    if edges.size == 0:
+        return count, labels
+    graph = coo_matrix((np.ones(len(edges), np.int8), (edges[:, 0], edges[:, 1])), shape=(count, count))
+    merged_count, mapping = connected_components(graph, directed=False)
+    out = np.where(labels >= 0, mapping[np.maximum(labels, 0)], -1)
+    return int(merged_count), out
+
+
 def select_cluster(depth: np.ndarray, config: SegmentationConfig = SegmentationConfig()) -> np.ndarray:
-    """Mask (H, W) bool of the nearest significant depth cluster of ``depth`` (H, W) metres."""
+    """Mask (H, W) bool of the nearest significant depth cluster of ``depth`` (H, W) metres
+    (clusters touching across a step below ``config.merge_gap_m`` count as one)."""
     count, labels = depth_clusters(depth, config.tol_m, config.tol_rel)
+    count, labels = merge_touching(depth, labels, count, config.merge_gap_m)
     if count == 0:
         raise InvalidInput("depth image has no valid (non-zero) pixels: no object to grasp")
     flat = labels[labels >= 0]

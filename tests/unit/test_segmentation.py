@@ -62,6 +62,14 @@ def test_nearest_cluster_wins_over_background():
     assert np.array_equal(seg > 0, depth == 0.45)
 
 
+def test_occluding_part_stays_with_its_object_background_goes():
+    depth = np.full((60, 60), 0.90, np.float32)  # a wall 45 cm behind the object
+    depth[10:50, 10:40] = 0.45  # the object's body
+    depth[20:40, 35:50] = 0.42  # a handle 3 cm in front of it, overlapping the body's edge
+    seg = segment_object(depth, CameraIntrinsics(60, 60, 60, 60, 29.5, 29.5))
+    assert np.array_equal(seg > 0, (depth > 0) & (depth < 0.5))
+
+
 def test_clusters_split_at_depth_jumps_only():
     depth = np.zeros((10, 10), np.float32)
     depth[:, :5] = np.linspace(0.40, 0.41, 5)[None, :]
