@@ -30,6 +30,8 @@ from shared.geometry.camera import CameraIntrinsics
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 NPY_MAGIC = b"\x93NUMPY"
 DEFAULT_DEPTH_SCALE = 1000.0
+MAX_DEPTH_M = 100.0  # anything farther is a unit mistake (millimetres sent as metres, a wrong depth_scale)
+DEPTH_SCALE_RANGE = (0.01, 1e6)
 
 _PNG_COLOUR_TYPES = {0: "greyscale", 2: "RGB", 3: "palette", 4: "greyscale+alpha", 6: "RGBA"}
 _EXPECTED = (
@@ -172,6 +174,9 @@ def check_depth_scale(depth_scale: float) -> float:
         raise InvalidInput(
             f"depth_scale must be a positive number of units per metre (e.g. 1000), got {value}"
         )
+    lo, hi = DEPTH_SCALE_RANGE
+    if not lo <= value <= hi:
+        raise InvalidInput(f"depth_scale {value} is outside [{lo:g}, {hi:g}] units per metre (1000 = mm)")
     return value
 
 
@@ -190,6 +195,10 @@ def decode_depth_upload(
     depth_scale = check_depth_scale(depth_scale)
     fmt = detect_format(data, filename)
     depth = decode_png(data, depth_scale, limits) if fmt == "png" else decode_npy(data, limits)
+    far = float(depth.max(initial=0.0))
+    if far > MAX_DEPTH_M:
+        hint = "check depth_scale" if fmt == "png" else "the .npy must hold metres"
+        raise InvalidInput(f"depth reaches {far:.4g} m, beyond {MAX_DEPTH_M:g} m: {hint}")
     if camera is not None and depth.shape != (camera.height, camera.width):
         raise InvalidInput(
             f"depth image is {depth.shape[1]} x {depth.shape[0]} pixels but the intrinsics are for "

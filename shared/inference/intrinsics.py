@@ -11,6 +11,9 @@ import numpy as np
 from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
 
+MIN_FOCAL_PX = 1e-2
+MAX_FOCAL_PX = 1e6
+
 
 def parse_numbers(text: str | Sequence[float] | None, count: int, name: str) -> np.ndarray | None:
     """Parse ``count`` finite numbers from a JSON list or a comma / space separated string."""
@@ -78,6 +81,10 @@ def intrinsics_for_image(
     for name, value in (("fx", fx), ("fy", fy)):
         if value <= 0:
             raise InvalidInput(f"focal length {name} must be positive (pixels), got {value}")
+        if not MIN_FOCAL_PX <= value <= MAX_FOCAL_PX:
+            raise InvalidInput(
+                f"focal length {name} = {value} px is outside [{MIN_FOCAL_PX:g}, {MAX_FOCAL_PX:g}]"
+            )
     if not (-0.5 <= cx <= width - 0.5) or not (-0.5 <= cy <= height - 0.5):
         raise InvalidInput(
             f"principal point (cx={cx}, cy={cy}) lies outside the {width} x {height} depth image: "

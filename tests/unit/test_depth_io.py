@@ -59,7 +59,7 @@ def test_encode_decode_png16_property(w, h, scale, seed):
     depth[rng.random((h, w)) < 0.2] = 0
     out = decode_depth_upload(encode_png16(depth, scale), "x.png", depth_scale=scale)
     assert out.shape == (h, w)
-    assert np.all(np.abs(out - depth) <= 0.5 / scale + 1e-6)
+    assert np.all(np.abs(out - depth) <= 0.5 / scale + 2e-7 * depth)  # rounding + float32 resolution
     assert np.array_equal(out == 0, np.round(depth * scale) == 0)
 
 
@@ -125,9 +125,16 @@ def test_bomb_rejected_before_decoding():
         decode_depth_upload(data, "bomb.png", limits=limits)
 
 
+def test_depth_beyond_100_m_is_a_unit_mistake():
+    with pytest.raises(InvalidInput, match="check depth_scale"):
+        decode_depth_upload(png_bytes(np.full((3, 3), 500, np.uint16)), "d.png", depth_scale=1.0)
+    with pytest.raises(InvalidInput, match="must hold metres"):
+        decode_depth_upload(npy_bytes(np.full((3, 3), 420.0, np.float32)), "d.npy")
+
+
 def test_bad_depth_scale():
     data = png_bytes(np.ones((3, 3), np.uint16))
-    for bad in (0, -1, float("nan"), float("inf")):
+    for bad in (0, -1, float("nan"), float("inf"), 1e-300, 1e9):
         with pytest.raises(InvalidInput, match="depth_scale"):
             decode_depth_upload(data, "d.png", depth_scale=bad)
 
@@ -154,6 +161,8 @@ def test_intrinsics_from_fields_and_K():
         ({"fx": 500, "fy": 500, "cx": 100}, "missing cy"),
         ({"fx": -500, "fy": 500, "cx": 100, "cy": 100}, "positive"),
         ({"fx": 0, "fy": 500, "cx": 100, "cy": 100}, "positive"),
+        ({"fx": 1e-300, "fy": 500, "cx": 100, "cy": 100}, "outside"),
+        ({"fx": 500, "fy": 1e300, "cx": 100, "cy": 100}, "outside"),
         ({"fx": 500, "fy": 500, "cx": 319.5, "cy": 239.5}, "do not match the image size"),
         ({"fx": float("nan"), "fy": 500, "cx": 100, "cy": 100}, "finite"),
         ({"K": "1 2 3"}, "9 numbers"),
