@@ -6,6 +6,8 @@ strategy is driven directly.
 
 from __future__ import annotations
 
+import os
+
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
@@ -15,7 +17,7 @@ from services.api import create_app
 from services.api.settings import ApiSettings
 from tests.integration.test_api_support import register_lite
 
-MAX_EXAMPLES = 50
+MAX_EXAMPLES = int(os.environ.get("DEPTHGRASP_FUZZ_EXAMPLES", "50"))  # raise for a deeper run by hand
 
 
 @pytest.fixture(scope="module")
