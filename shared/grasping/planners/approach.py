@@ -3,7 +3,10 @@
 Each attempt samples a surface point ``p`` (area-weighted) with outward normal ``n``, puts the GCP
 ``depth`` inside the object along the approach direction ``z = -n`` (a random fraction of the object's
 thickness along that line, so the fingers start around the middle of the material, see ``_depths``)
-with a random roll about ``z``, retreats along ``-z`` until the open hand is collision-free, closes
+with a random roll about ``z``, centres the object between the fingers (``centre``: the start point
+moves to the middle of the object's chord along the hand's closing axis, see ``closing_axis``; without
+it a parallel jaw only fits around a box when the sampled point happens to lie within a few mm of the
+box's mid-plane), retreats along ``-z`` until the open hand is collision-free, closes
 the hand and evaluates the grasp from scratch (:func:`shared.grasping.evaluate.evaluate_grasp`).
 Force-closure grasps with epsilon >= ``min_quality`` are kept unless a kept grasp lies within
 ``dedup_position`` metres and ``dedup_angle`` radians (near-duplicates in pose space).
@@ -45,6 +48,34 @@ class ApproachConfig(BaseModel):
     dedup_angle: float = Field(np.deg2rad(10.0), ge=0)
     max_attempts_per_grasp: int = Field(40, ge=1)
     batch: int = Field(64, ge=1)
+    centre: bool = True
+
+
+def closing_axis(hand) -> np.ndarray | None:
+    """Unit axis (3,) in the GCP XY plane along which the fingers close onto each other, or None.
+
+    From the pads: the last finger's pads against the mean of the other fingers' pads (the two jaws
+    of a parallel gripper; the thumb against the opposing fingers of a three-finger hand).
+    """
+    pads = hand.pads()
+    fingers = [f.name for f in hand.fingers]
+    last = [p.center for p in pads if p.finger == fingers[-1]]
+    rest = [p.center for p in pads if p.finger != fingers[-1]]
+    if not last or not rest:
+        return None
+    a = np.mean(last, axis=0) - np.mean(rest, axis=0)
+    a[2] = 0.0
+    n = np.linalg.norm(a)
+    return a / n if n > 1e-6 else None
+
+
+def _centre_on_chord(query, point: np.ndarray, axis: np.ndarray, reach: float = 0.3) -> np.ndarray:
+    """Move ``point`` (inside the object) to the middle of the object's chord through it along ``axis``."""
+    d_plus, _ = cast_ray(query, point, axis, reach, facing="back", segment=0.04)
+    d_minus, _ = cast_ray(query, point, -axis, reach, facing="back", segment=0.04)
+    if not (np.isfinite(d_plus) and np.isfinite(d_minus)):
+        return point
+    return point + axis * 0.5 * (d_plus - d_minus)
 
 
 class ApproachPlanner(PlannerBase):
@@ -56,6 +87,8 @@ class ApproachPlanner(PlannerBase):
     def _run(self, obj, hand, count: int, rng: np.random.Generator) -> PlanResult:
         cfg: ApproachConfig = self.config
         obj_co = obj.collision_object()
+        query = mesh_query(obj.mesh)
+        axis = closing_axis(hand)
         dedup = DuplicateFilter(cfg.dedup_position, cfg.dedup_angle)
         grasps: list[Grasp] = []
         attempts = 0
@@ -70,9 +103,10 @@ class ApproachPlanner(PlannerBase):
                     break
                 attempts += 1
                 R = frame_from_z(-n, roll)
-                T = retreat_until_free(
-                    hand, obj_co, make_pose(R, p - n * depth), cfg.max_retreat, cfg.retreat_step
-                )
+                start = p - n * depth
+                if cfg.centre and axis is not None:
+                    start = _centre_on_chord(query, start, R @ axis)
+                T = retreat_until_free(hand, obj_co, make_pose(R, start), cfg.max_retreat, cfg.retreat_step)
                 if T is None:
                     continue
                 stats["collision_free"] += 1
