@@ -8,6 +8,8 @@ import base64
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from services.api import create_app
 from services.api.schemas import GraspPublic
@@ -141,3 +143,33 @@ def test_upload_limit_default_16_mib(client):
     r = client.post("/grasp", content=chunks(), headers={"content-type": "multipart/form-data; boundary=x"})
     assert r.status_code == 413
     assert client.get("/healthz").status_code == 200
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+@given(
+    w=st.integers(1, 48),
+    h=st.integers(1, 48),
+    fill=st.floats(0.0, 1.0),
+    near=st.floats(0.05, 3.0),
+    spread=st.floats(0.0, 1.0),
+    f=st.floats(1.0, 2000.0),
+    cxf=st.floats(0.0, 1.0),
+    cyf=st.floats(0.0, 1.0),
+    seed=st.integers(0, 10_000),
+    method=st.sampled_from(["exact", "iterative"]),
+)
+def test_odd_but_valid_images_never_500(client, w, h, fill, near, spread, f, cxf, cyf, seed, method):
+    """Random 16-bit depth images of any small size and odd intrinsics: a grasp (200) or a clear 4xx."""
+    rng = np.random.default_rng(seed)
+    depth = near + spread * rng.random((h, w))
+    depth[rng.random((h, w)) > fill] = 0
+    from shared.inference.depth_io import encode_png16
+
+    form = {"fx": str(f), "fy": str(f * 1.1), "cx": str(cxf * (w - 1)), "cy": str(cyf * (h - 1)),
+            "avpp_method": method}
+    r = client.post("/grasp", files={"depth": ("d.png", encode_png16(depth), "image/png")}, data=form)
+    assert r.status_code in (200, 422), r.text
+    if r.status_code == 422:
+        assert r.json()["error"]["message"]
+    else:
+        assert r.json()["avpp"]["collision_free"] or method == "iterative"
