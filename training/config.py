@@ -57,7 +57,7 @@ class TrainConfig(BaseModel):
     device: Literal["auto", "cpu", "cuda"] = "auto"
     workers: int = Field(0, ge=0)
     threads: int | None = Field(None, gt=0)
-    shuffle_shards: int = Field(4, gt=0)
+    shuffle_shards: int = Field(16, gt=0)
     noise: AugmentConfig | None = None
     init_output_bias: bool = True
     out: str | None = None

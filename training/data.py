@@ -22,6 +22,7 @@ read as far as it is complete).
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -88,7 +89,7 @@ class StoreDataset(IterableDataset):
 
     ``val_fraction`` and ``split_seed`` choose the held-out objects (identical for
     "train" and "val" with the same arguments). ``seed`` + the epoch (see
-    :meth:`set_epoch`) fix the shuffle and the noise. ``noise`` (train only) adds
+    :meth:`set_epoch`) fix the shuffle and the noise. ``noise`` (never on "val") adds
     sensor noise (``shared.rendering.noise``).
     Yields ``(depth (1, H, W) float32, grasp (6,) float32)``; samples
     without a valid pixel are skipped.
@@ -117,10 +118,12 @@ class StoreDataset(IterableDataset):
         self.seed = int(seed)
         self.shuffle = (split == "train") if shuffle is None else bool(shuffle)
         self.shuffle_shards = max(1, int(shuffle_shards))
-        self.noise = noise if split == "train" else None
+        self.noise = None if split == "val" else noise
         self.z_target = float(z_target)
         self.epoch = 0
         self._stores: list | None = None
+        # the store settings of this process, re-applied in workers (a forkserver started earlier lacks them)
+        self._env = {k: v for k, v in os.environ.items() if k.startswith(("DEPTHGRASP_", "AWS_"))}
         stores = [_open(u) for u in self.urls]
         self.datasets = []
         keys_per_store, index_per_store = [], []
@@ -174,6 +177,8 @@ class StoreDataset(IterableDataset):
 
     def _store(self, i: int):
         if self._stores is None:
+            if get_worker_info() is not None:
+                os.environ.update(self._env)
             self._stores = [None] * len(self.urls)
         if self._stores[i] is None:
             self._stores[i] = _open(self.urls[i])

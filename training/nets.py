@@ -129,15 +129,16 @@ def _conv_bn(cin: int, cout: int, kernel: int, stride: int) -> nn.Sequential:
 
 
 class LiteNet(nn.Module):
-    """CPU-fast grasp regressor (about 1.1 M parameters with the defaults).
+    """CPU-fast grasp regressor (about 1.0 M parameters with the defaults, ~3 ms per image on 2 cores).
 
     Input normalisation inside the net: two channels, ``(depth - 0.42) * 10`` on
-    valid pixels (0 elsewhere) and the validity mask. Two fixed coordinate
-    channels (pixel x and y in [-1, 1], "CoordConv") let global pooling keep
-    where the object is. Trunk: five strided 3x3 conv + BatchNorm + ReLU stages
-    (the first 5x5), halving the resolution each time (200 -> 7 px). Head: global
-    average pooling and global max pooling, concatenated -> FC ``hidden`` -> linear
-    6 (or 9 with ``rotation="6d"``).
+    valid pixels (0 elsewhere) and the validity mask, plus two fixed coordinate
+    channels (pixel x and y in [-1, 1], "CoordConv"). Trunk: strided 3x3 conv +
+    BatchNorm + ReLU stages (the first 5x5), halving the resolution five times
+    (200 -> 7 px), with a stride-1 conv at 50, 25 and 13 px. Head: a 1x1 conv to
+    ``reduce`` channels, flattened (the 7 x 7 layout is kept: global pooling alone
+    trained much slower, since the position must be regressed), FC ``hidden`` ->
+    linear 6 (or 9 with ``rotation="6d"``).
     """
 
     def __init__(
@@ -145,18 +146,20 @@ class LiteNet(nn.Module):
         rotation: str = "rpy",
         width: int = 32,
         hidden: int = 256,
+        reduce: int = 32,
         image_size: int = IMAGE_SIZE,
     ):
         super().__init__()
         self.rotation = rotation
         self.output_dim = _output_dim(rotation)
         self.image_size = image_size
-        if width < 4:
-            raise InvalidInput(f"LiteNet width must be >= 4, got {width}")
+        if width < 4 or reduce < 1 or hidden < 1:
+            raise InvalidInput(
+                f"LiteNet needs width >= 4, reduce >= 1, hidden >= 1; got {width}, {reduce}, {hidden}"
+            )
         w = width
-        ys, xs = torch.meshgrid(
-            torch.linspace(-1, 1, image_size), torch.linspace(-1, 1, image_size), indexing="ij"
-        )
+        lin = torch.linspace(-1, 1, image_size)
+        ys, xs = torch.meshgrid(lin, lin, indexing="ij")
         self.register_buffer("coords", torch.stack([xs, ys])[None], persistent=False)
         self.trunk = nn.Sequential(
             _conv_bn(4, w // 2, 5, 2),  # 100
@@ -167,9 +170,13 @@ class LiteNet(nn.Module):
             _conv_bn(2 * w, 4 * w, 3, 2),  # 13
             _conv_bn(4 * w, 4 * w, 3, 1),
             _conv_bn(4 * w, 8 * w, 3, 2),  # 7
+            _conv_bn(8 * w, reduce, 1, 1),
         )
+        side = image_size
+        for _ in range(5):
+            side = math.ceil(side / 2)
         self.head = nn.Sequential(
-            nn.Linear(16 * w, hidden),
+            nn.Linear(reduce * side * side, hidden),
             nn.ReLU(inplace=True),
             nn.Linear(hidden, self.output_dim),
         )
@@ -179,9 +186,7 @@ class LiteNet(nn.Module):
         x = depth.unsqueeze(1) if depth.dim() == 3 else depth
         valid = (x > 0).to(x.dtype)
         x = torch.cat([(x - Z_TARGET_M) * 10.0 * valid, valid, self.coords.expand(x.shape[0], -1, -1, -1)], 1)
-        x = self.trunk(x)
-        x = torch.cat([x.mean(dim=(2, 3)), x.amax(dim=(2, 3))], 1)
-        return self.head(x)
+        return self.head(torch.flatten(self.trunk(x), 1))
 
 
 NETS: dict[str, type[nn.Module]] = {"paper": PaperNet, "lite": LiteNet}

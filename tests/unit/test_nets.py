@@ -95,7 +95,7 @@ def test_lite_net_is_small_and_shapes():
 
 
 def test_lite_net_sees_where_the_object_is():
-    """Global pooling alone would be translation invariant; the coordinate channels must break that."""
+    """The output depends on where the object is in the image."""
     net = LiteNet(width=8).eval()
     a = torch.zeros(1, 1, 200, 200)
     b = torch.zeros(1, 1, 200, 200)
