@@ -10,9 +10,11 @@ Two mechanisms, applied in this order:
    table give ``height = -0.30``.
 2. **Cluster selection**: valid pixels are grouped into 4-connected components
    whose neighbouring depths differ by less than ``max(tol_m, tol_rel * z)``;
-   among the significant components (at least ``min_cluster_fraction`` of the
-   largest and ``min_pixels``) the one nearest the camera (smallest median depth)
-   is kept.
+   components touching across a smaller step than ``merge_gap_m`` are merged (an
+   occluding part of an object stays with it); among the components large enough
+   to be an object (a visible area of at least ``min_area_m2``, from each pixel's
+   footprint ``z^2 / (fx fy)``, and ``min_pixels``) the one nearest the camera
+   (smallest median depth) is kept; when none is, the largest.
 
 An image without valid object pixels raises :class:`shared.errors.InvalidInput` (422).
 """
@@ -66,7 +68,7 @@ class SegmentationConfig:
     tol_m: float = 0.01
     tol_rel: float = 0.03
     merge_gap_m: float = 0.05
-    min_cluster_fraction: float = 0.1
+    min_area_m2: float = 4e-4
     min_pixels: int = 10
 
 
@@ -87,15 +89,6 @@ def remove_table(depth: np.ndarray, camera: CameraIntrinsics, table: TableSpec) 
 def _continuous(a: np.ndarray, b: np.ndarray, tol_m: float, tol_rel: float) -> np.ndarray:
     """Both pixels valid and their depths within ``max(tol_m, tol_rel * z)``."""
     return (a > 0) & (b > 0) & (np.abs(a - b) < np.maximum(tol_m, tol_rel * np.minimum(a, b)))
-
-
-def _neighbour(img: np.ndarray, dv: int, du: int, fill) -> np.ndarray:
-    """``out[v, u] = img[v + dv, u + du]`` (``fill`` outside the image)."""
-    h, w = img.shape
-    out = np.full_like(img, fill)
-    out[max(-dv, 0):h + min(-dv, 0), max(-du, 0):w + min(-du, 0)] = img[max(dv, 0):h + min(dv, 0),
-                                                                        max(du, 0):w + min(du, 0)]
-    return out
 
 
 def depth_clusters(depth: np.ndarray, tol_m: float = 0.01, tol_rel: float = 0.03) -> tuple[int, np.ndarray]:
@@ -127,16 +120,22 @@ def depth_clusters(depth: np.ndarray, tol_m: float = 0.01, tol_rel: float = 0.03
     labels[~core] = -1
     # attach jump pixels to a depth-continuous labelled neighbour (a few sweeps reach thin seams)
     pending = valid & jump
+    pv, pu = np.nonzero(pending)  # only the (few) jump pixels are visited
+    h, w = depth.shape
     for _ in range(4):
-        if not pending.any():
+        if pv.size == 0:
             break
         for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-            nb_lab = _neighbour(labels, dv, du, -1)
-            nb_dep = _neighbour(depth, dv, du, 0)
-            take = pending & (nb_lab >= 0) & _continuous(depth, nb_dep, tol_m, tol_rel)
-            labels[take] = nb_lab[take]
-            pending &= ~take
-    if pending.any():  # isolated jump pixels become clusters of their own
+            nv, nu = pv + dv, pu + du
+            inside = (nv >= 0) & (nv < h) & (nu >= 0) & (nu < w)
+            nv, nu = np.clip(nv, 0, h - 1), np.clip(nu, 0, w - 1)
+            nb_lab = np.where(inside, labels[nv, nu], -1)
+            take = (nb_lab >= 0) & _continuous(depth[pv, pu], depth[nv, nu], tol_m, tol_rel)
+            labels[pv[take], pu[take]] = nb_lab[take]
+            pv, pu = pv[~take], pu[~take]
+    pending = np.zeros_like(valid)
+    pending[pv, pu] = True
+    if pv.size:  # isolated jump pixels become clusters of their own
         extra, n_extra = ndimage.label(pending)
         labels[pending] = count + extra[pending] - 1
         count += n_extra
@@ -168,7 +167,9 @@ def merge_touching(depth: np.ndarray, labels: np.ndarray, count: int, gap_m: flo
     return int(merged_count), out
 
 
-def select_cluster(depth: np.ndarray, config: SegmentationConfig = SegmentationConfig()) -> np.ndarray:
+def select_cluster(
+    depth: np.ndarray, camera: CameraIntrinsics, config: SegmentationConfig = SegmentationConfig()
+) -> np.ndarray:
     """Mask (H, W) bool of the nearest significant depth cluster of ``depth`` (H, W) metres
     (clusters touching across a step below ``config.merge_gap_m`` count as one)."""
     count, labels = depth_clusters(depth, config.tol_m, config.tol_rel)
@@ -177,11 +178,11 @@ def select_cluster(depth: np.ndarray, config: SegmentationConfig = SegmentationC
         raise InvalidInput("depth image has no valid (non-zero) pixels: no object to grasp")
     flat = labels[labels >= 0]
     sizes = np.bincount(flat, minlength=count)
-    threshold = max(config.min_pixels, config.min_cluster_fraction * sizes.max())
-    significant = np.nonzero(sizes >= threshold)[0]
+    z = depth[labels >= 0].astype(np.float64)
+    area = np.bincount(flat, weights=z * z / (camera.fx * camera.fy), minlength=count)  # m^2 seen
+    significant = np.nonzero((sizes >= config.min_pixels) & (area >= config.min_area_m2))[0]
     if significant.size == 0:
         significant = np.array([int(np.argmax(sizes))])
-    z = depth[labels >= 0]
     medians = np.array([np.median(z[flat == k]) for k in significant])
     best = significant[int(np.argmin(medians))]
     return labels == best
@@ -206,6 +207,6 @@ def segment_object(
         if not (depth > 0).any():
             raise InvalidInput("no depth pixels remain above the table: check the table height / transform")
     if config.cluster:
-        mask = select_cluster(depth, config)
+        mask = select_cluster(depth, camera, config)
         depth = np.where(mask, depth, np.float32(0)).astype(np.float32)
     return depth

@@ -57,9 +57,17 @@ def test_nearest_cluster_wins_over_background():
     depth = np.zeros((50, 60), np.float32)
     depth[:, :] = 1.5  # a wall behind
     depth[10:30, 10:30] = 0.45  # the object
-    depth[35:40, 40:45] = 0.30  # a small speck nearer than the object
+    depth[35:37, 40:42] = 0.30  # a speck (4 pixels, 0.1 cm^2) nearer than the object
     seg = segment_object(depth, CameraIntrinsics(60, 50, 60, 60, 29.5, 24.5))
     assert np.array_equal(seg > 0, depth == 0.45)
+
+
+def test_small_object_before_a_large_wall_is_kept():
+    cam = CameraIntrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
+    depth = np.full((480, 640), 1.2, np.float32)  # 300,000 wall pixels
+    depth[200:240, 300:330] = 0.5  # 1,200 object pixels (about 4 x 3 cm)
+    seg = segment_object(depth, cam)
+    assert np.array_equal(seg > 0, depth == 0.5)
 
 
 def test_occluding_part_stays_with_its_object_background_goes():
