@@ -167,7 +167,7 @@ class Catalogue:
         Raises MeshError for a bad mesh, InvalidInput for a bad or taken name.
         """
         from shared.objects import cache
-        from shared.objects.mesh_import import import_mesh
+        from shared.objects.mesh_import import import_mesh, write_ply
 
         path = Path(path).expanduser()
         name = check_label(name if name is not None else _slug(path.stem), "object name")
@@ -186,7 +186,7 @@ class Catalogue:
             mesh_path = self.mesh_dir / f"{object_id}.ply"
             tmp = self.mesh_dir / f".{object_id}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp.ply"
             try:
-                model.mesh.export(tmp, file_type="ply")
+                write_ply(model.mesh, tmp)
                 os.replace(tmp, mesh_path)
                 record = {
                     "id": object_id,
@@ -203,8 +203,8 @@ class Catalogue:
                     mesh_path.unlink(missing_ok=True)
                 raise
         entry = self._entry_from_record(record)
-        # prime the cache with what load() builds from the stored copy (PLY keeps float32
-        # coordinates), keeping the report of the import of the original file
+        # prime the cache with what load() builds from the stored copy, keeping the report of
+        # the import of the original file
         stored = import_mesh(entry.path, entry.scale, entry.name, id=entry.id, source="user", split=split)
         report = {**model.report, "stored_as": "ply", "faces": stored.report["faces"],
                   "vertices": stored.report["vertices"]}

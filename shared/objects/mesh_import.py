@@ -5,7 +5,9 @@ Pipeline (each step recorded in ``ObjectModel.report``):
 1. read the triangles (URDF: collision geometry preferred, see :mod:`shared.objects.urdf`),
    apply the URDF origin and scale, then the user ``scale``; textures and normals are dropped;
 2. units check: the largest extent must lie in [5 mm, 2 m], otherwise MeshError suggesting ``--scale``;
-3. merge duplicate vertices, drop degenerate and duplicate faces and unreferenced vertices;
+3. merge duplicate vertices, drop degenerate and duplicate faces and unreferenced vertices
+   (a body that is already closed by its own vertex indices is kept as it is: welding or
+   dropping a zero-area sliver could only break it);
 4. split into connected bodies, fill holes where trimesh can, fix winding and outward normals;
 5. drop tiny disconnected fragments: bodies smaller than ``FRAGMENT_EXTENT_FRACTION`` of the
    object's size, and open bodies with less than ``FRAGMENT_AREA_FRACTION`` of its surface area;
@@ -37,7 +39,7 @@ MAX_EXTENT = 2.0  # metres; larger -> probably millimetres or centimetres
 FRAGMENT_AREA_FRACTION = 0.002  # an open body with less of the total surface area is debris
 FRAGMENT_EXTENT_FRACTION = 0.01  # a body smaller than this fraction of the object's size is debris
 MIN_VOLUME = 1e-9  # m^3 (1 mm^3): less is "no volume"
-PIPELINE_VERSION = 2  # bump when the cleaning changes: invalidates caches
+PIPELINE_VERSION = 3  # bump when the cleaning changes: invalidates caches
 
 
 def import_mesh(
@@ -191,6 +193,27 @@ def check_units(vertices: np.ndarray, label: str, scale: float = 1.0) -> None:
     )
 
 
+def write_ply(mesh: trimesh.Trimesh, path: str | Path) -> None:
+    """Write ``mesh`` as binary PLY with float64 vertices (trimesh's exporter writes float32).
+
+    Exact coordinates keep a re-import of a cleaned mesh identical in topology and volume.
+    """
+    vertices = np.ascontiguousarray(mesh.vertices, dtype="<f8")
+    faces = np.asarray(mesh.faces)
+    header = (
+        "ply\nformat binary_little_endian 1.0\ncomment depthgrasp cleaned mesh, metres\n"
+        f"element vertex {len(vertices)}\nproperty double x\nproperty double y\nproperty double z\n"
+        f"element face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    records = np.zeros(len(faces), dtype=[("n", "u1"), ("index", "<i4", (3,))])
+    records["n"] = 3
+    records["index"] = faces
+    with open(path, "wb") as handle:
+        handle.write(header.encode("ascii"))
+        handle.write(vertices.tobytes())
+        handle.write(records.tobytes())
+
+
 # ----------------------------------------------------------------------------- cleaning
 
 
@@ -211,7 +234,14 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
         if len(group) < 4:  # fewer than 4 triangles cannot close a volume (STL soups: 1 each)
             pool.append(faces[group])
             continue
-        body = _clean_body(_submesh(vertices, faces[group]), counts)
+        body = _submesh(vertices, faces[group])
+        if body.is_watertight:
+            # closed by its own indices (a union result, a V-HACD piece): welding coincident
+            # vertices could only pinch it into non-manifold edges, and dropping a zero-area
+            # sliver would open it, so it is kept as it is
+            bodies.append(body)
+            continue
+        body = _clean_body(body, counts)
         if len(body.faces) == 0:
             continue
         if body.is_watertight:
@@ -230,9 +260,9 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
         if not body.is_watertight:
             trimesh.repair.fill_holes(body)
             holes_filled += int(body.is_watertight)
-        trimesh.repair.fix_normals(body)
     report["bodies"] = len(bodies)
     report["bodies_with_holes_filled"] = holes_filled
+    bodies, report["cavities"] = _orient_bodies(bodies)
 
     # Debris: an open body with a tiny share of the surface area, or any body whose size is a tiny
     # fraction of the object's. Small closed bodies are otherwise kept: the random_urdfs and V-HACD
@@ -271,6 +301,39 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
     return mesh, report
 
 
+def _orient_bodies(bodies: list[trimesh.Trimesh]) -> tuple[list[trimesh.Trimesh], int]:
+    """Fix winding and outward normals, keeping cavities.
+
+    A closed, consistently wound body with negative signed volume that lies inside a positive
+    closed body is a cavity of it (the inner shells of a union result): it keeps its inward
+    orientation and is joined to that body, so the pair is one solid. Every other body is made
+    consistent and outward. Returns the bodies and the number of cavities.
+    """
+    positive, cavities, rest = [], [], []
+    for body in bodies:
+        consistent = body.is_watertight and body.is_winding_consistent
+        if consistent and body.volume > 0:
+            positive.append(body)
+        elif consistent and body.volume < 0:
+            cavities.append(body)
+        else:
+            rest.append(body)
+    outer_of: dict[int, list[trimesh.Trimesh]] = {}
+    for cavity in cavities:
+        point = cavity.vertices[:1]
+        owner = next((i for i, b in enumerate(positive) if b.contains(point)[0]), None)
+        if owner is None:
+            rest.append(cavity)  # an inside-out body on its own: flipped below
+        else:
+            outer_of.setdefault(owner, []).append(cavity)
+    for body in rest:
+        trimesh.repair.fix_normals(body)
+    joined = [
+        trimesh.util.concatenate([b, *outer_of[i]]) if i in outer_of else b for i, b in enumerate(positive)
+    ]
+    return joined + rest, sum(len(v) for v in outer_of.values())
+
+
 def _is_solid(mesh: trimesh.Trimesh) -> bool:
     return bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0)
 
@@ -299,7 +362,8 @@ def _submesh(vertices: np.ndarray, faces: np.ndarray) -> trimesh.Trimesh:
 
 
 def _clean_body(mesh: trimesh.Trimesh, counts: dict[str, int]) -> trimesh.Trimesh:
-    """Merge duplicate vertices, drop degenerate / duplicate faces and unreferenced vertices (in place)."""
+    """Merge duplicate vertices, drop degenerate / duplicate faces and unreferenced vertices
+    (in place); ``counts`` accumulates what was removed."""
     n_vertices = len(mesh.vertices)
     mesh.merge_vertices(merge_tex=True, merge_norm=True)
     counts["vertices_merged"] += int(n_vertices - len(mesh.vertices))

@@ -237,3 +237,32 @@ def test_nonfinite_vertices_dropped(tmp_path):
     path.write_text("v nan nan nan\nv nan 0 0\nv 0 nan 0\nf 1 2 3\n")
     with pytest.raises(MeshError, match="non-finite"):
         import_mesh(path)
+
+
+def test_hollow_solid_keeps_its_cavity(tmp_path):
+    outer = _box((0.1, 0.1, 0.1))
+    inner = _box((0.05, 0.05, 0.05))
+    inner.invert()  # an inward-facing inner shell: a closed cavity
+    path = tmp_path / "hollow.ply"
+    trimesh.util.concatenate([outer, inner]).export(path)
+    model = import_mesh(path)
+    assert model.report["cavities"] == 1 and model.watertight
+    assert model.mass.volume == pytest.approx(0.1**3 - 0.05**3)
+    assert not model.mesh.contains([[0.0, 0.0, 0.0]])[0] and model.mesh.contains([[0.04, 0.0, 0.0]])[0]
+
+
+def test_reimport_of_a_cleaned_mesh_is_stable(tmp_path):
+    from shared.objects.mesh_import import write_ply
+
+    a = _box((0.1, 0.04, 0.04))
+    b = _box((0.04, 0.1, 0.04))
+    soup = tmp_path / "cross.stl"
+    trimesh.util.concatenate([a, b]).export(soup)
+    sources = [soup, pybullet_data_dir() / "random_urdfs" / "000" / "000.urdf"]
+    for source in sources:
+        first = import_mesh(source)
+        write_ply(first.mesh, tmp_path / "stored.ply")
+        again = import_mesh(tmp_path / "stored.ply")
+        assert again.watertight and again.report["vertices_merged"] == 0
+        assert again.mass.volume == pytest.approx(first.mass.volume, rel=1e-9)
+        np.testing.assert_allclose(again.mass.center_of_mass, first.mass.center_of_mass, atol=1e-12)
