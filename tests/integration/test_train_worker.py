@@ -1,0 +1,63 @@
+"""The train task in a real Celery worker thread (solo pool) against the real Redis at 127.0.0.1:6379."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+
+from shared.contract import QUEUE_TRAIN, TASK_TRAIN
+from tests.integration.train_store import write_tiny_store
+
+pytestmark = pytest.mark.redis
+
+
+def _redis_up() -> bool:
+    try:
+        with socket.create_connection(("127.0.0.1", 6379), timeout=1):
+            return True
+    except OSError:
+        return False
+
+
+@pytest.fixture(scope="module")
+def train_worker_app():
+    if not _redis_up():
+        pytest.skip("Redis is not running at 127.0.0.1:6379")
+    from celery.contrib.testing.worker import start_worker
+
+    import workers.train_task  # noqa: F401  (registers the task)
+    from workers.celery_app import app
+
+    app.conf.update(broker_url="redis://127.0.0.1:6379/13", result_backend="redis://127.0.0.1:6379/14")
+    with start_worker(app, pool="solo", perform_ping_check=False, queues=[QUEUE_TRAIN], loglevel="WARNING"):
+        yield app
+
+
+def test_train_task_reports_progress_and_registers_the_model(train_worker_app, tmp_path):
+    from training.registry import ModelRegistry
+
+    url = write_tiny_store(str(tmp_path / "tiny.zarr"), 8, 8, num_objects=3, rotate="tabletop")
+    config = {"data": [url], "arch": "lite", "net_kwargs": {"width": 8}, "epochs": 2, "batch_size": 8,
+              "threads": 1, "out": str(tmp_path / "models"), "val_fraction": 0.34, "log_every": 1}
+    result = train_worker_app.send_task(TASK_TRAIN, args=[{"config": config}], queue=QUEUE_TRAIN)
+    states = set()
+    t0 = time.time()
+    while not result.ready() and time.time() - t0 < 300:
+        if result.state == "PROGRESS":
+            states.add(result.info["event"])
+        time.sleep(0.05)
+    out = result.get(timeout=10)
+    assert out["model_id"] == f"lite-task-{result.id}"
+    assert states & {"start", "step", "epoch"}, "no progress seen in the task state"
+    rec = ModelRegistry(config["out"]).get(out["model_id"])
+    assert rec.status == "complete" and rec.epochs_done == 2
+    assert out["metrics"]["val_pos_mm"] == pytest.approx(rec.metrics["val_pos_mm"])
+
+
+def test_train_task_rejects_bad_payload(train_worker_app):
+    result = train_worker_app.send_task(TASK_TRAIN, args=[{"config": {"data": ["x"], "epochs": 0}}],
+                                        queue=QUEUE_TRAIN)
+    with pytest.raises(Exception, match="epochs"):
+        result.get(timeout=60)
