@@ -101,3 +101,23 @@ def create_store(spec: DatasetSpec, url: str, overwrite: bool = False, progress=
     group = zarr.open_group(location.zarr_store(), mode="r+", use_consolidated=False)
     group.attrs["created"] = True  # written last: a store without it is rebuilt by the next run
     return dict(group.attrs)
+
+
+def pending_shards(url: str) -> list[int]:
+    """Shards of the created store at ``url`` without a completion marker (what a fan-out must still run)."""
+    from shared.store.writer import completed_shards
+
+    location = StoreLocation.parse(url)
+    import zarr
+
+    attrs = zarr.open_group(location.zarr_store(read_only=True), mode="r", use_consolidated=False).attrs
+    num_shards = schema.num_shards_for(int(attrs["num_samples"]), int(attrs["shard_size"]))
+    done = set(completed_shards(location, num_shards))
+    return [i for i in range(num_shards) if i not in done]
+
+
+def finalize_store(url: str) -> dict:
+    """After every shard task ran: record shard status, consolidate metadata (see ``writer.finalize``)."""
+    from shared.store.writer import finalize
+
+    return finalize(StoreLocation.parse(url))

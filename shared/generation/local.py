@@ -8,12 +8,11 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from shared.errors import InvalidInput
-from shared.generation.coordinator import create_store
+from shared.generation.coordinator import create_store, finalize_store, pending_shards
 from shared.generation.shard import generate_shard
 from shared.generation.spec import DatasetSpec
 from shared.store import schema
 from shared.store.location import StoreLocation
-from shared.store.writer import completed_shards, finalize
 
 
 def _context():
@@ -51,8 +50,8 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool
     attrs = create_store(spec, location.url, overwrite=overwrite)
     n, size = int(attrs["num_samples"]), int(attrs["shard_size"])
     num_shards = schema.num_shards_for(n, size)
-    done = set(completed_shards(location, num_shards))
-    pending = [i for i in range(num_shards) if i not in done]
+    pending = pending_shards(location.url)
+    done = set(range(num_shards)) - set(pending)
     sizes = {i: (lambda b: b[1] - b[0])(schema.shard_bounds(i, size, n)) for i in pending}
     total_pending = sum(sizes.values())
     t0 = time.perf_counter()
@@ -70,7 +69,7 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool
                     fut.result()
                     bar.advance(sizes[futures[fut]])
     seconds = time.perf_counter() - t0
-    final = finalize(location)
+    final = finalize_store(location.url)
     return {
         "url": location.url,
         "num_samples": n,
