@@ -16,9 +16,12 @@ from scipy.spatial.transform import Rotation
 
 from shared.errors import InvalidInput
 from shared.geometry.pose import make_pose
+from shared.grasping.closing import close_hand
 from shared.grasping.config import EvalConfig
+from shared.grasping.contacts import find_contacts
 from shared.grasping.evaluate import check_pose, evaluate_grasp
 from shared.grasping.quality import object_wrench_epsilon
+from shared.grasping.wrench import contact_wrenches, strictly_contains_origin
 
 
 @dataclass(frozen=True)
@@ -57,8 +60,14 @@ def robust_force_closure(
     sigma_rotation: float = float(np.deg2rad(5.0)),
     rng: np.random.Generator | None = None,
     config: EvalConfig | None = None,
+    quality: bool = True,
 ) -> RobustnessResult:
-    """Force-closure rate and mean quality of ``n`` displaced copies of GCP pose ``pose`` (4, 4)."""
+    """Force-closure rate and mean quality of ``n`` displaced copies of GCP pose ``pose`` (4, 4).
+
+    ``quality=False`` skips the qhull epsilon (the dominant cost, ~9 ms per 64-wrench hull): force
+    closure is then decided by :func:`shared.grasping.wrench.strictly_contains_origin` (NNLS, exact
+    for epsilon >= 1e-7) and the quality fields are NaN.
+    """
     import time
 
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n <= 0:
@@ -74,18 +83,40 @@ def robust_force_closure(
     poses = perturbed_poses(T, int(n), sigma_position, sigma_rotation, rng)
     valid = np.zeros(n, dtype=bool)
     fc = np.zeros(n, dtype=bool)
-    quality = np.zeros(n)
-    for i, P in enumerate(poses):
-        ev = evaluate_grasp(obj, hand, P, config, obj_co, normalize=False)
-        valid[i], fc[i], quality[i] = ev.valid, ev.force_closure, ev.quality
+    eps = np.zeros(n)
+    if quality:
+        for i, P in enumerate(poses):
+            ev = evaluate_grasp(obj, hand, P, config, obj_co, normalize=False)
+            valid[i], fc[i], eps[i] = ev.valid, ev.force_closure, ev.quality
+    else:
+        ts, _ = config.torque_scale_for(obj.mass.max_radius)
+        for i, P in enumerate(poses):
+            closing = close_hand(obj, hand, P, config, obj_co)
+            valid[i] = closing.valid
+            contacts = find_contacts(obj, hand, P, closing, config)
+            if len(contacts):
+                w = contact_wrenches(
+                    contacts.points,
+                    contacts.normals,
+                    obj.mass.center_of_mass,
+                    config.mu,
+                    config.num_edges,
+                    ts,
+                    soft_gamma=config.soft_gamma,
+                )
+                fc[i] = strictly_contains_origin(w)
+        nan = float("nan")
+        return RobustnessResult(
+            int(n), float(fc.mean()), float(valid.mean()), nan, nan, nan, time.perf_counter() - t0
+        )
     ows = object_wrench_epsilon(obj, config)
-    mean_q = float(quality.mean())
+    mean_q = float(eps.mean())
     return RobustnessResult(
         n=int(n),
         fraction_fc=float(fc.mean()),
         fraction_valid=float(valid.mean()),
         mean_quality=mean_q,
-        mean_quality_fc=float(quality[fc].mean()) if fc.any() else 0.0,
+        mean_quality_fc=float(eps[fc].mean()) if fc.any() else 0.0,
         mean_quality_normalized=mean_q / ows if ows > 0 else 0.0,
         seconds=time.perf_counter() - t0,
     )

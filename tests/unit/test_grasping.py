@@ -198,6 +198,11 @@ def test_robust_force_closure(panda, sphere):
         sphere, panda, T, n=10, sigma_position=0.3, rng=np.random.default_rng(0), config=FAST
     )
     assert far.fraction_fc < 0.5
+    fast = robust_force_closure(
+        sphere, panda, T, n=30, rng=np.random.default_rng(0), config=FAST, quality=False
+    )
+    assert fast.fraction_fc == noisy.fraction_fc and fast.fraction_valid == noisy.fraction_valid
+    assert np.isnan(fast.mean_quality)
     with pytest.raises(InvalidInput):
         robust_force_closure(sphere, panda, T, n=0, rng=np.random.default_rng(0))
     with pytest.raises(InvalidInput):
