@@ -190,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max_workers=max(a.jobs, 1)) as pool:
         for row in pool.map(run_job, jobs):
             rows.append(row)
+            if a.json:  # rewritten after every job, so an interrupted run keeps what it measured
+                a.json.write_text(json.dumps({"machine": machine, "rows": rows}, indent=1))
             nan = float("nan")
             print(
                 f"{row['object']:28s} {row['hand']:13s} {row['planner']:9s} {row['grasps']:6d} "
