@@ -159,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count", type=int, default=250)
     ap.add_argument("--robust", type=int, default=5, help="grasps per job to run robust_force_closure on")
     ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--first-core", type=int, default=0, help="pin job processes from this core on")
     ap.add_argument("--ycb", type=Path, default=DEFAULT_YCB)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--md", type=Path, default=None, help="write a markdown table here")
@@ -175,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     files = _select(a.ycb, a.objects)
     hands = [h.strip() for h in a.hands.split(",") if h.strip()]
     jobs = [
-        (str(f), h, planners.get(h, default_planner), a.count, a.robust, i % max(a.jobs, 1))
+        (str(f), h, planners.get(h, default_planner), a.count, a.robust, a.first_core + i % max(a.jobs, 1))
         for i, (f, h) in enumerate((f, h) for f in files for h in hands)
     ]
     machine = _machine()
