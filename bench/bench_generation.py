@@ -11,8 +11,8 @@ separately):
 * read-back: ``SampleStore.read_shard`` of every shard, all arrays, depth decoded to float32 m, pinned to one
   core (target >= 3,000 samples/s);
 * a per-stage profile of one process (pose sampling, rendering, selection, depth encoding, shard write);
-* CPU seconds per run (this process and its workers): samples per CPU-second is far less sensitive to other
-  load on a shared machine than samples per wall-second.
+* CPU seconds of the shard tasks (all workers, ``ShardResult.cpu_seconds``): samples per CPU-second is
+  far less sensitive to other load on a shared machine than samples per wall-second.
 Uses a temporary DEPTHGRASP_HOME unless ``--home`` is given.
 """
 
@@ -30,15 +30,6 @@ from pathlib import Path
 
 def _du(path: Path) -> int:
     return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
-
-
-def _cpu_seconds() -> float:
-    """CPU time (user + system) of this process and of its reaped children (the worker processes)."""
-    import resource
-
-    own = resource.getrusage(resource.RUSAGE_SELF)
-    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _read_back(url: str) -> float:
@@ -147,11 +138,10 @@ def main(argv: list[str] | None = None) -> dict:
     rates = {}
     for workers in (1, 2):
         url = str(tmp / f"w{workers}.zarr")
-        cpu0 = _cpu_seconds()
         t = time.perf_counter()
         summary = generate_local(spec, url, workers=workers, progress=False)
         wall = time.perf_counter() - t
-        cpu = _cpu_seconds() - cpu0
+        cpu = summary["shard_cpu_seconds"]
         rates[workers] = n / wall
         results[f"workers_{workers}"] = {"samples_per_s": round(rates[workers], 1), "wall_s": round(wall, 2),
                                          "generate_only_samples_per_s": summary["samples_per_s"],

@@ -27,7 +27,7 @@ from shared.store.writer import read_marker, write_shard
 
 @dataclass(frozen=True)
 class ShardResult:
-    """Summary of one task: which samples it covers, whether it was already complete, time taken (s)."""
+    """Summary of one task: samples covered, whether it was already complete, wall and CPU time (s)."""
 
     shard_index: int
     start: int
@@ -36,6 +36,7 @@ class ShardResult:
     skipped: bool
     seconds: float
     digest: str | None = None
+    cpu_seconds: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -115,7 +116,7 @@ def generate_shard(url: str, shard_index: int) -> ShardResult:
     """Generate and write shard ``shard_index`` of the store at ``url``; a no-op if it is complete."""
     import zarr
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     location = StoreLocation.parse(url)
     try:
         group = zarr.open_group(location.zarr_store(read_only=True), mode="r", use_consolidated=False)
@@ -132,7 +133,7 @@ def generate_shard(url: str, shard_index: int) -> ShardResult:
     marker = read_marker(location, shard_index)
     if marker is not None and marker.get("count") == stop - start:
         return ShardResult(shard_index, start, stop, stop - start, True, time.perf_counter() - t0,
-                           marker.get("digest"))
+                           marker.get("digest"), time.process_time() - c0)
     spec = DatasetSpec.from_json_dict(attrs["generator"])
     objects = attrs["objects"]
     renderer = _renderer(spec)
@@ -166,4 +167,5 @@ def generate_shard(url: str, shard_index: int) -> ShardResult:
         arrays[schema.KBEST_GRASP_POSE] = grasp_pose.astype(np.float32)
         arrays[schema.KBEST_PENALTY] = penalty.astype(np.float32)
     marker = write_shard(location, shard_index, arrays)
-    return ShardResult(shard_index, start, stop, count, False, time.perf_counter() - t0, marker["digest"])
+    return ShardResult(shard_index, start, stop, count, False, time.perf_counter() - t0, marker["digest"],
+                       time.process_time() - c0)
