@@ -53,7 +53,10 @@ def _check_avpp_free(body: dict, camera: CameraIntrinsics, depth: np.ndarray, ha
 @pytest.fixture(scope="module")
 def untrained_client(tmp_path_factory):
     root = tmp_path_factory.mktemp("e2e_registry")
-    register_lite(root, seed=3)
+    # an untrained network started as training starts it, at a mean grasp 5 cm beyond the object's
+    # mean visible depth (Z-compensated z = 0.47 m), approaching along the optical axis: the open hand
+    # then reaches into the visible surface and AVPP has to move it back
+    register_lite(root, seed=3, label_mean=(0.0, 0.0, 0.47, 0.0, 0.0, 0.0))
     with TestClient(create_app(ApiSettings(registry_root=str(root)))) as c:
         yield c
 
@@ -66,6 +69,7 @@ def test_pose_is_independent_of_the_uploading_camera(untrained_client):
     hand = load_hand("panda")
     mesh = trimesh.creation.capsule(height=0.08, radius=0.03)
     cfg = PoseSamplerConfig(lateral=0.06)
+    applied = 0
     for _ in range(3):
         T_cam_obj = sample_object_pose(mesh.convex_hull.vertices, mesh.center_mass, TRAIN_CAM, cfg, rng)
         poses = []
@@ -73,10 +77,12 @@ def test_pose_is_independent_of_the_uploading_camera(untrained_client):
             depth = PyBulletRenderer(camera).render(mesh, T_cam_obj)
             body = _post(untrained_client, camera, depth)
             _check_avpp_free(body, camera, depth, hand)
+            applied += body["avpp"]["applied"]
             poses.append(np.array(body["network_pose"]["matrix"]))
         # 640x480 and 320x240 uploads are recentred the same way: their network poses agree closely
         assert np.linalg.norm(poses[1][:3, 3] - poses[2][:3, 3]) < 0.01
         assert np.degrees(rotation_angle_between(poses[1][:3, :3], poses[2][:3, :3])) < 5.0
+    assert applied >= 6, f"AVPP engaged in only {applied} of 9 requests"
 
 
 def _pretrained_present() -> bool:

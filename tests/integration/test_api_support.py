@@ -20,18 +20,26 @@ REPO = Path(__file__).resolve().parents[2]
 KINECT = CameraIntrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
 
 
-def register_lite(root: Path, seed: int = 0) -> str:
-    """Register an untrained (real, randomly initialised) LiteNet in the registry at ``root``; its id."""
+def register_lite(root: Path, seed: int = 0, label_mean=None) -> str:
+    """Register an untrained LiteNet (real, randomly initialised) in the registry at ``root``; its id.
+
+    With ``label_mean`` (6,) the last layer starts as training starts it (``set_output_bias``): the
+    network then predicts about that grasp (x, y, z, roll, pitch, yaw; Z-compensated camera frame).
+    """
     import torch
 
-    from training.nets import build_net
+    from training.nets import build_net, grasp_to_target, set_output_bias
     from training.registry import ModelRecord, ModelRegistry, new_model_id, now_iso
 
     torch.manual_seed(seed)
+    net = build_net("lite")
+    if label_mean is not None:
+        mean = torch.as_tensor(label_mean, dtype=torch.float32)
+        set_output_bias(net, grasp_to_target(mean[None], "rpy")[0])
     registry = ModelRegistry(root)
     record = ModelRecord(id=new_model_id("lite"), arch="lite", status="complete", created=now_iso(),
                          config={"hand": "panda", "note": "untrained test model"})
-    registry.save_model(record, build_net("lite").state_dict())
+    registry.save_model(record, net.state_dict())
     registry.save_record(record)
     return record.id
 
