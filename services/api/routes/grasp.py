@@ -42,10 +42,12 @@ def grasp(
                                        description="PNG units per metre (1000 = mm; TUM 5000)")] = 1000.0,
     hand: Annotated[str | None, Form(max_length=64)] = None,
     model: Annotated[str | None, Form(max_length=128, description="model id (default: served model)")] = None,
-    table_height: Annotated[float | None, Form(allow_inf_nan=False, ge=-100, le=100,
-                                               description="table surface height, metres (see docs)")] = None,
-    table_transform: Annotated[str | None, Form(max_length=2000,
-                                                description="16 numbers, row-major T_table_cam")] = None,
+    table_height: Annotated[float | None, Form(allow_inf_nan=False, ge=-100, le=100, description=(
+        "table surface height in metres: along the camera's up axis (optical -y; a level camera 0.3 m above "
+        "the table gives -0.3), or along Z of the table frame when table_transform is given (default 0); "
+        "pixels up to 5 mm above it are removed"))] = None,
+    table_transform: Annotated[str | None, Form(max_length=2000, description=(
+        "16 numbers, row-major T_table_cam: camera-frame points into a frame whose +Z is up"))] = None,
     segment: Annotated[bool, Form(description="keep only the nearest depth cluster")] = True,
     avpp_method: Annotated[Literal["exact", "iterative"], Form()] = "exact",
     avpp_step: Annotated[float, Form(gt=0, le=0.1, allow_inf_nan=False)] = 0.005,
