@@ -105,6 +105,23 @@ def load_predictor(model_id: str | None = None, registry: ModelRegistry | None =
     return Predictor(net, record, device)
 
 
+def bundle_model(model_id: str, registry: ModelRegistry | None = None, folder: Path | None = None) -> Path:
+    """Copy registered model ``model_id`` (weights + record) into ``folder`` (default
+    ``training/pretrained``),
+    the model :func:`load_predictor` uses by default. Returns the folder."""
+    registry = registry or ModelRegistry()
+    record = registry.get(model_id)
+    if record.status != "complete" or not registry.exists(model_id, MODEL):
+        raise InvalidInput(f"model {model_id!r} has not finished training; only complete models are bundled")
+    folder = PRETRAINED_DIR if folder is None else Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in (MODEL, RECORD):
+        tmp = folder / f".{name}.tmp"
+        tmp.write_bytes(registry.read_bytes(model_id, name))
+        tmp.replace(folder / name)
+    return folder
+
+
 def export_onnx(model_id: str | None, path: str | Path, registry: ModelRegistry | None = None,
                 opset: int = 17) -> Path:
     """Write model ``model_id`` to ``path`` as ONNX: input ``depth`` (B, 1, H, W) float32 metres

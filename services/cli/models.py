@@ -70,6 +70,20 @@ def export_model(
     console.print(f"[green]wrote[/] {path}", highlight=False)
 
 
+@models_app.command("bundle")
+def bundle(
+    model_id: str = typer.Argument(..., help="Id of a complete model."),
+    root: str = typer.Option(None, "--root", help=_ROOT_HELP),
+    folder: Path = typer.Option(None, "--folder", help="Target folder [default: training/pretrained]."),
+) -> None:
+    """Make a registered model the bundled default (copies model.pt and record.json)."""
+    from training.predictor import bundle_model
+    from training.registry import ModelRegistry
+
+    out = bundle_model(model_id, ModelRegistry(root), folder)
+    console.print(f"[green]bundled[/] {model_id} into {out}", highlight=False)
+
+
 def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app``."""
     app.add_typer(models_app, name="models")

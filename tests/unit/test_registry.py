@@ -185,6 +185,22 @@ def test_paper_net_onnx_export_matches_pytorch(tmp_path):
     np.testing.assert_allclose(got, want, atol=1e-4)
 
 
+def test_bundle_model_becomes_the_default(tmp_path, monkeypatch):
+    from training.predictor import bundle_model
+
+    reg = ModelRegistry(tmp_path / "reg")
+    old, _ = register(reg, created="2026-01-01T00:00:00+00:00", width=8)
+    register(reg, created="2026-02-01T00:00:00+00:00", width=8)
+    folder = tmp_path / "bundle"
+    monkeypatch.setattr(predictor_mod, "PRETRAINED_DIR", folder)
+    assert bundle_model(old.id, reg) == folder
+    assert load_predictor(None, reg).record.id == old.id
+    running = ModelRecord(id="unfinished", arch="lite")
+    reg.save_record(running)
+    with pytest.raises(InvalidInput, match="not finished"):
+        bundle_model("unfinished", reg)
+
+
 def test_checkpoint_only_model_loads(tmp_path):
     reg = ModelRegistry(tmp_path)
     torch.manual_seed(0)
