@@ -116,7 +116,12 @@ def grasp_distances(client, objects, rng, hand) -> list[tuple[str, int, float, f
                     reason="training/pretrained/ is empty: the bundled trained model is added at integration")
 def test_bundled_model_grasp_lies_at_the_object(tmp_path):
     with TestClient(create_app(ApiSettings(registry_root=str(tmp_path / "empty")))) as client:
-        assert client.get("/readyz").json()["model"] == "pretrained"
+        import json
+
+        from training.predictor import PRETRAINED_DIR
+
+        bundled_id = json.loads((PRETRAINED_DIR / "record.json").read_text())["id"]
+        assert client.get("/readyz").json()["model"] == bundled_id  # the bundled model is the default
         results = grasp_distances(client, _objects(4), np.random.default_rng(11), load_hand("panda"))
     at_object = [r for r in results if r[2] <= AT_OBJECT_M]
     assert len(at_object) >= 0.75 * len(results), results
