@@ -10,29 +10,46 @@ import numpy as np
 from shared.errors import InvalidInput
 from shared.geometry.pose import transform_points
 
-FINGER_LENGTH = 0.045  # m, drawn finger length
-STEM_LENGTH = 0.04  # m, drawn wrist stem behind the palm
+STEM_LENGTH = 0.04  # m, drawn approach line behind the GCP
 
 
-def gripper_polyline(T_cam_gcp: np.ndarray, aperture: float) -> np.ndarray:
-    """Points (8, 3) in the optical frame of a schematic two-jaw gripper at ``T_cam_gcp`` (GCP z = approach).
+def approach_stem(T_cam_gcp: np.ndarray) -> np.ndarray:
+    """Points (2, 3) in the optical frame: the GCP and a point ``STEM_LENGTH`` back along the approach."""
+    return transform_points(T_cam_gcp, np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -STEM_LENGTH]]))
 
-    Order: left tip, left base, right base, right tip (the U), then stem base, stem end, and the GCP twice.
+
+def hand_outlines(hand, T_cam_gcp: np.ndarray, camera) -> list[tuple[str, np.ndarray, bool]]:
+    """``(link, outline (k, 2) pixels, is_finger)`` of the hand's links, open, with its GCP at ``T_cam_gcp``.
+
+    Each link's collision mesh is projected and outlined by its 2-D convex hull; links behind the camera
+    are left out.
     """
-    h = aperture / 2
-    L = FINGER_LENGTH
-    local = np.array([[-h, 0, 0], [-h, 0, -L], [h, 0, -L], [h, 0, 0],
-                      [0, 0, -L], [0, 0, -L - STEM_LENGTH], [0, 0, 0], [0, 0, 0]])
-    return transform_points(T_cam_gcp, local)
+    finger_links = {link for finger in getattr(hand, "fingers", []) for link in finger.links}
+    from scipy.spatial import ConvexHull, QhullError
+
+    meshes = hand.link_meshes()
+    poses = hand.link_poses(np.asarray(T_cam_gcp, dtype=float), hand.open_config())
+    outlines = []
+    for name, mesh in meshes.items():
+        pts = transform_points(poses[name], np.asarray(mesh.vertices))
+        if len(pts) < 3 or np.any(pts[:, 2] <= 1e-3):
+            continue
+        uv = camera.project(pts)
+        try:
+            hull = ConvexHull(uv)
+        except QhullError:
+            continue
+        outlines.append((name, uv[hull.vertices], name in finger_links))
+    return outlines
 
 
-def _aperture(hand_name: str | None) -> float:
+def _hand(hand_name: str | None):
     try:
         from shared.hands import load_hand
 
-        return float(load_hand(hand_name or "panda").max_aperture)
+        return load_hand(hand_name or "panda")
     except Exception:  # noqa: BLE001 - the picture must not depend on the hand being installed
-        return 0.08
+        return None
 
 
 def render_preview(store, out_png: str | Path, count: int = 16, seed: int = 0,
@@ -55,7 +72,7 @@ def render_preview(store, out_png: str | Path, count: int = 16, seed: int = 0,
     data = store.read(indices)
     cam = store.camera
     objects = {o["index"]: o["name"] for o in store.objects}
-    aperture = _aperture(store.attrs.get("hand"))
+    hand = _hand(store.attrs.get("hand"))
     n = len(indices)
     cols = columns or int(math.ceil(math.sqrt(n)))
     rows = int(math.ceil(n / cols))
@@ -72,18 +89,27 @@ def render_preview(store, out_png: str | Path, count: int = 16, seed: int = 0,
             grey = 1.0 - 0.75 * (depth - lo) / max(hi - lo, 1e-6)  # near = bright
             img[valid] = grey[valid, None]
         ax.imshow(img, interpolation="nearest")
-        pts = gripper_polyline(np.asarray(data["grasp_pose"][k], dtype=float), aperture)
-        if np.all(pts[:, 2] > 1e-3):
-            uv = cam.project(pts)
-            ax.plot(uv[:4, 0], uv[:4, 1], "-", color="#ff3b30", lw=1.6)
-            ax.plot(uv[4:6, 0], uv[4:6, 1], "-", color="#ff3b30", lw=1.6)
-            ax.plot(uv[6, 0], uv[6, 1], "o", color="#34c759", ms=3)
+        T = np.asarray(data["grasp_pose"][k], dtype=float)
+        if hand is not None:
+            for _, outline, finger in hand_outlines(hand, T, cam):
+                if finger:
+                    ax.fill(outline[:, 0], outline[:, 1], facecolor="#ff3b30", alpha=0.6, edgecolor="#ff3b30",
+                            lw=0.8)
+                else:
+                    closed = np.vstack([outline, outline[:1]])
+                    ax.plot(closed[:, 0], closed[:, 1], "-", color="#ff9500", lw=0.8, alpha=0.8)
+        stem = approach_stem(T)
+        if np.all(stem[:, 2] > 1e-3):
+            uv = cam.project(stem)
+            ax.plot(uv[:, 0], uv[:, 1], "-", color="#ffcc00", lw=1.2)
+            ax.plot(uv[0, 0], uv[0, 1], "o", color="#34c759", ms=3)
         ax.set_xlim(-0.5, cam.width - 0.5)
         ax.set_ylim(cam.height - 0.5, -0.5)
         name = objects.get(int(data["object_index"][k]), "?")
         ax.set_title(f"#{idx} {name}\npenalty {float(data['penalty'][k]):.2f}", fontsize=7)
     fig.suptitle(f"{store.num_samples} samples, {len(store.objects)} objects, hand {store.attrs.get('hand')}"
-                 " (red: label grasp, jaws and wrist; green: GCP)", fontsize=8)
+                 " (label hand pose, open: red fingers, orange palm; green: GCP; yellow: approach)",
+                 fontsize=8)
     fig.tight_layout()
     out_png = Path(out_png)
     out_png.parent.mkdir(parents=True, exist_ok=True)
