@@ -56,8 +56,8 @@ def untrained_client(tmp_path_factory):
     # an untrained network started as training starts it, at a mean grasp 5 cm beyond the object's
     # mean visible depth (Z-compensated z = 0.47 m), approaching along the optical axis: the open hand
     # then reaches into the visible surface and AVPP has to move it back
-    register_lite(root, seed=3, label_mean=(0.0, 0.0, 0.47, 0.0, 0.0, 0.0))
-    with TestClient(create_app(ApiSettings(registry_root=str(root)))) as c:
+    model_id = register_lite(root, seed=3, label_mean=(0.0, 0.0, 0.47, 0.0, 0.0, 0.0))
+    with TestClient(create_app(ApiSettings(registry_root=str(root), default_model=model_id))) as c:
         yield c
 
 

@@ -114,9 +114,10 @@ def test_health_ready_metrics(client, png200):
 
 def test_not_ready_without_model_or_broker(tmp_path, png200):
     empty = tmp_path / "empty-registry"
-    with TestClient(create_app(ApiSettings(registry_root=str(empty)))) as c:
+    # a configured default model that does not exist (also holds once a bundled model ships)
+    with TestClient(create_app(ApiSettings(registry_root=str(empty), default_model="lite-missing"))) as c:
         r = c.get("/readyz")
-        assert r.status_code == 503 and "model" in r.json()["error"]["message"]
+        assert r.status_code == 503 and "lite-missing" in r.json()["error"]["message"]
         r = c.post("/grasp", files={"depth": ("d.png", png200, "image/png")}, data=intrinsics_form())
         assert r.status_code == 503 and r.json()["error"]["code"] == "model_unavailable"
         assert c.get("/healthz").status_code == 200
