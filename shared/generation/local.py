@@ -67,9 +67,14 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool
             with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_context(),
                                      initializer=_init_worker, initargs=(_worker_env(),)) as pool:
                 futures = {pool.submit(generate_shard, location.url, i): i for i in pending}
-                for fut in as_completed(futures):
-                    cpu += fut.result().cpu_seconds
-                    bar.advance(sizes[futures[fut]])
+                try:
+                    for fut in as_completed(futures):
+                        cpu += fut.result().cpu_seconds
+                        bar.advance(sizes[futures[fut]])
+                except BaseException:  # a failed shard or Ctrl-C: do not start the queued ones
+                    for fut in futures:
+                        fut.cancel()
+                    raise
     seconds = time.perf_counter() - t0
     final = finalize_store(location.url)
     return {

@@ -94,7 +94,10 @@ def render_sample(obj, hull: np.ndarray, T_obj_grasps: np.ndarray, spec: Dataset
     cam = renderer.camera
     center = np.asarray(obj.mass.center_of_mass, dtype=float)
     for _ in range(spec.pose.max_tries):
-        T_cam_obj = sample_object_pose(hull, center, cam, spec.pose, rng)
+        try:
+            T_cam_obj = sample_object_pose(hull, center, cam, spec.pose, rng)
+        except InvalidInput as exc:
+            raise InvalidInput(f"object {obj.name!r} ({obj.id}): {exc.message}") from None
         T_table = table_pose(transform_points(T_cam_obj, hull), spec.table) if spec.table.enabled else None
         depth = renderer.render(obj, T_cam_obj, T_table)
         if spec.table.enabled:
