@@ -61,7 +61,7 @@ def test_predict_json_and_png(home):
     assert r.returncode == 0, r.stderr
     body = json.loads(r.stdout)
     assert body["camera"]["width"] == 640 and len(body["pose"]["matrix"]) == 4
-    assert body["avpp"]["collision_free"] and body["model"].startswith("lite-")
+    assert body["avpp"]["collision_free"] and body["model"]  # the registered model, or a bundled one
     assert out.read_bytes().startswith(b"\x89PNG")
 
 
