@@ -47,15 +47,13 @@ def get_renderer(name: str, camera: CameraIntrinsics | None = None) -> Renderer:
 
 def object_mesh_and_key(obj) -> tuple[trimesh.Trimesh, str]:
     """The mesh (object frame, metres) of an ``ObjectModel`` or ``Trimesh`` and a cache key for it."""
+    # trimesh's hash is a cached CRC of the mesh data: the key follows the content, never a memory address
     if isinstance(obj, trimesh.Trimesh):
-        mesh = obj
-        key = f"mesh-{id(obj)}-{len(mesh.vertices)}-{len(mesh.faces)}"
-        return mesh, key
+        return obj, f"mesh-{hash(obj)}"
     mesh = getattr(obj, "mesh", None)
     if not isinstance(mesh, trimesh.Trimesh):
         raise InvalidInput(f"cannot render {type(obj).__name__}: it has no trimesh 'mesh'")
-    key = f"obj-{getattr(obj, 'id', id(obj))}-{len(mesh.vertices)}-{len(mesh.faces)}"
-    return mesh, key
+    return mesh, f"obj-{getattr(obj, 'id', '')}-{hash(mesh)}"
 
 
 def opengl_projection(camera: CameraIntrinsics, near: float = NEAR, far: float = FAR,
