@@ -147,6 +147,26 @@ def _machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores visible, load average {load[0]:.2f} at start, Python {py}"
 
 
+def markdown(rows: list[dict], machine: str) -> str:
+    """The rows as a markdown table (with the machine noted)."""
+    lines = [
+        f"Machine: {machine}.",
+        "",
+        "| object | hand | planner | grasps | attempts | seconds | CPU s | grasps/s | OWS hull s | "
+        "robust s/grasp | robust CPU s/grasp | robust valid | robust FC | mean q (norm.) | re-eval not FC |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['object']} | {r['hand']} | {r['planner']} | {r['grasps']} | {r['attempts']} | "
+            f"{r['seconds']} | {r['cpu_seconds']} | {r['grasps_per_s']} | {r['ows_seconds']} | "
+            f"{r.get('robust_s_per_grasp', '-')} | {r.get('robust_cpu_s_per_grasp', '-')} | "
+            f"{r.get('robust_valid', '-')} | {r.get('robust_fc', '-')} | "
+            f"{r['mean_quality_normalized']} | {r['reeval_not_fc']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--objects", default=None, help="comma list of name substrings or globs (default: all)")
@@ -163,7 +183,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ycb", type=Path, default=DEFAULT_YCB)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--md", type=Path, default=None, help="write a markdown table here")
+    ap.add_argument(
+        "--from-json",
+        type=Path,
+        nargs="*",
+        default=None,
+        help="only render --md from these result files (no run)",
+    )
     a = ap.parse_args(argv)
+    if a.from_json:
+        data = [json.loads(p.read_text()) for p in a.from_json]
+        text = markdown([r for d in data for r in d["rows"]], data[0]["machine"])
+        if a.md:
+            a.md.write_text(text)
+        print(text)
+        return 0
     if not a.ycb.is_dir():
         print(f"YCB folder {a.ycb} not found", file=sys.stderr)
         return 2
@@ -206,22 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         a.json.write_text(json.dumps({"machine": machine, "rows": rows}, indent=1))
     if a.md:
-        lines = [
-            f"Machine: {machine}.",
-            "",
-            "| object | hand | planner | grasps | attempts | seconds | CPU s | grasps/s | OWS hull s | "
-            "robust s/grasp | robust CPU s/grasp | robust FC | mean q (norm.) | re-eval not FC |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for r in rows:
-            lines.append(
-                f"| {r['object']} | {r['hand']} | {r['planner']} | {r['grasps']} | {r['attempts']} | "
-                f"{r['seconds']} | {r['cpu_seconds']} | {r['grasps_per_s']} | {r['ows_seconds']} | "
-                f"{r.get('robust_s_per_grasp', '-')} | {r.get('robust_cpu_s_per_grasp', '-')} | "
-                f"{r.get('robust_fc', '-')} | "
-                f"{r['mean_quality_normalized']} | {r['reeval_not_fc']} |"
-            )
-        a.md.write_text("\n".join(lines) + "\n")
+        a.md.write_text(markdown(rows, machine))
     return 0
 
 
