@@ -12,12 +12,14 @@ names = [m.name for m in pkgutil.walk_packages(shared.__path__, "shared.")]
 for name in names:
     importlib.import_module(name)
 forbidden = set(sys.argv[1].split(","))
-print(json.dumps({"modules": names, "loaded": sorted(k for k in sys.modules if k.split(".")[0] in forbidden)}))
+loaded = sorted(k for k in sys.modules if k.split(".")[0] in forbidden)
+print(json.dumps({"modules": names, "loaded": loaded}))
 """
 
 
 def test_shared_imports_without_services_or_torch():
-    out = subprocess.run([sys.executable, "-c", SCRIPT, ",".join(FORBIDDEN)], capture_output=True, text=True, timeout=120)
+    cmd = [sys.executable, "-c", SCRIPT, ",".join(FORBIDDEN)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     import json
 
