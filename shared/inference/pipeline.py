@@ -182,14 +182,32 @@ def run_grasp_pipeline(
     ``hand``: a Hand object (None: resolved from ``options.hand`` and the model's record).
     Raises :class:`shared.errors.DepthgraspError` subclasses on bad input.
     """
-    timer = _Timer()
     t_start = time.perf_counter()
+    timer = _Timer()
+    with timer.stage("decode"):
+        depth = decode_depth_upload(data, filename, options.depth_scale, None, limits)
+    return grasp_from_depth(depth, options, predictor, hand, timer, t_start)
+
+
+def grasp_from_depth(
+    depth: np.ndarray,
+    options: GraspOptions,
+    predictor,
+    hand=None,
+    timer: _Timer | None = None,
+    t_start: float | None = None,
+) -> GraspResult:
+    """Decoded depth (H, W) float32 metres (0 = invalid) -> :class:`GraspResult`.
+
+    Every stage after decoding (intrinsics from ``options``, segmentation, resampling,
+    Z-compensation, the network, AVPP): the evaluation harness and the demo call it on rendered images.
+    """
+    timer = timer or _Timer()
+    t_start = time.perf_counter() if t_start is None else t_start
     record = getattr(predictor, "record", None)
     with timer.stage("hand"):
         if hand is None:
             hand = resolve_hand(options.hand, model_hand(record))
-    with timer.stage("decode"):
-        depth = decode_depth_upload(data, filename, options.depth_scale, None, limits)
     with timer.stage("intrinsics"):
         h, w = depth.shape
         camera = intrinsics_for_image(w, h, options.fx, options.fy, options.cx, options.cy, options.K)
