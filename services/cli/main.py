@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "train",
     "models",
     "predict",
+    "evaluate",
     "serve",
     "demo",
 )
