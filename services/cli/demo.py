@@ -1,9 +1,183 @@
-"""`depthgrasp demo` (being written: registers nothing yet)."""
+"""`depthgrasp demo`: the whole pipeline on this machine, each step a call into the library.
+
+1. the object catalogue and the hands (PNG of each hand);
+2. analytic grasp planning on a built-in object (PNG like the paper's Fig. 2);
+3. a small sharded sample store (verify + preview PNG like Fig. 3);
+4. a short `lite` training run on it, registered in the model registry;
+5. Table I on built-in objects that no shipped model was trained on, with the served model;
+6. `POST /grasp` against a real uvicorn server with a freshly rendered depth PNG.
+
+Everything lands under ``DEPTHGRASP_HOME/demo``.
+"""
 
 from __future__ import annotations
 
+import socket
+import threading
+import time
+from pathlib import Path
+
 import typer
+
+from services.cli.common import console
+
+DEMO_OBJECTS = "rnd-900,rnd-901,rnd-902,pb-duck"
+EVAL_OBJECTS = "rnd-950,rnd-951,rnd-952"
+QUERY_OBJECT = "rnd-953"
+
+
+def _step(title: str) -> float:
+    console.rule(f"[bold]{title}")
+    return time.perf_counter()
+
+
+def _done(t0: float) -> None:
+    console.print(f"[dim]({time.perf_counter() - t0:.1f} s)[/]")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run_demo(out: Path, samples_per_object: int, epochs: int, eval_samples: int, robust_n: int,
+             serve: bool) -> None:
+    import numpy as np
+
+    from shared.generation.local import generate_local
+    from shared.generation.spec import DatasetSpec
+    from shared.grasping.cache import planned_grasps
+    from shared.grasping.plot import plot_grasps
+    from shared.hands import list_hands, load_hand
+    from shared.hands.render import draw_hand_png
+    from shared.objects.catalogue import Catalogue
+    from shared.store.preview import render_preview
+    from shared.store.reader import SampleStore
+    from shared.store.verify import verify_store
+
+    out.mkdir(parents=True, exist_ok=True)
+    catalogue = Catalogue()
+
+    t0 = _step("1. objects and hands")
+    entries = catalogue.entries()
+    by_split: dict[str, int] = {}
+    for e in entries:
+        by_split[e.split] = by_split.get(e.split, 0) + 1
+    console.print(f"{len(entries)} catalogue objects by split: {by_split}")
+    for name in list_hands():
+        hand = load_hand(name)
+        png = draw_hand_png(hand, out / f"hand_{name}.png")
+        joints = len(hand.closing_joints)
+        console.print(f"hand {name}: {hand.num_fingers} fingers, {joints} closing joints -> {png}")
+    _done(t0)
+
+    panda = load_hand("panda")
+    t0 = _step("2. analytic grasp planning (pb-duck, panda, approach planner)")
+    duck = catalogue.load("pb-duck")
+    grasps = planned_grasps(duck, panda, planner="approach", count=50, seed=0)
+    plot_grasps(duck, grasps, out / "plan_duck.png", title="pb-duck: panda grasps")
+    q = np.array([g.quality_normalized for g in grasps])
+    console.print(f"{len(grasps)} force-closure grasps, normalised quality mean {q.mean():.3f} "
+                  f"-> {out / 'plan_duck.png'}")
+    _done(t0)
+
+    t0 = _step("3. sample store (render, select label, write shards)")
+    url = str(out / "store")
+    spec = DatasetSpec(objects=DEMO_OBJECTS, samples_per_object=samples_per_object, hand="panda",
+                       planner="approach", grasps_per_object=50, shard_size=64, seed=0)
+    summary = generate_local(spec, url, workers=2, progress=True)
+    report = verify_store(url)
+    render_preview(SampleStore(url), out / "store_preview.png", count=12)
+    console.print(f"{summary['num_samples']} samples in {summary['num_shards']} shards, "
+                  f"verify ok={report.ok} -> {out / 'store_preview.png'}")
+    _done(t0)
+
+    t0 = _step(f"4. training a lite network for {epochs} epochs")
+    from training.config import TrainConfig
+    from training.train import train
+
+    result = train(TrainConfig(data=(url,), arch="lite", epochs=epochs, batch_size=32, seed=0))
+    console.print(f"model {result.model_id}: " + ", ".join(f"{k} {v:.3g}" for k, v in result.metrics.items()))
+    _done(t0)
+
+    t0 = _step("5. Table I on objects no shipped model was trained on")
+    from training.evaluate import evaluate_objects, format_table
+    from training.predictor import load_predictor
+
+    predictor = load_predictor(None)
+    console.print(f"served model: {predictor.model_id} (bundled when present, else the newest registered)")
+    objects = [catalogue.load(e) for e in catalogue.select(EVAL_OBJECTS)]
+    rows = evaluate_objects(objects, panda, predictor, samples_per_object=eval_samples, robust_n=robust_n)
+    console.print(format_table(rows), highlight=False)
+    _done(t0)
+
+    if serve:
+        t0 = _step("6. POST /grasp against a running server")
+        _serve_and_query(out, catalogue.load(QUERY_OBJECT))
+        _done(t0)
+    console.print(f"[bold green]demo finished[/]; pictures in {out}")
+
+
+def _serve_and_query(out: Path, obj) -> None:
+    import httpx
+    import numpy as np
+    import uvicorn
+
+    from services.api import create_app
+    from shared.geometry.camera import CameraIntrinsics
+    from shared.inference.depth_io import encode_png16
+    from shared.rendering.poses import PoseSamplerConfig
+    from shared.rendering.pybullet_renderer import PyBulletRenderer
+    from training.evaluate import render_view
+
+    camera = CameraIntrinsics()
+    depth, _ = render_view(obj, PyBulletRenderer(camera), PoseSamplerConfig(), np.random.default_rng(7))
+    png = out / "query_depth.png"
+    png.write_bytes(encode_png16(depth))
+    port = _free_port()
+    server = uvicorn.Server(uvicorn.Config(create_app(), host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        base = f"http://127.0.0.1:{port}"
+        for _ in range(200):
+            try:
+                if httpx.get(f"{base}/readyz", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        form = {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy}
+        r = httpx.post(f"{base}/grasp", files={"depth": (png.name, png.read_bytes(), "image/png")},
+                       data={k: str(v) for k, v in form.items()}, timeout=30)
+        body = r.json()
+        if r.status_code != 200:
+            console.print(f"[red]POST /grasp -> {r.status_code}: {body}[/]")
+            return
+        pose = body["pose"]
+        console.print(f"POST /grasp {png.name} -> {r.status_code}: "
+                      f"position {np.round(pose['position'], 3)} m, "
+                      f"rpy {np.round(pose['rpy'], 2)} rad; AVPP {body['avpp']}; "
+                      f"total {body['timings_ms'].get('total', float('nan')):.1f} ms")
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
+    """Add ``demo`` to ``app``."""
+
+    @app.command("demo")
+    def demo(
+        out: Path | None = typer.Option(None, "--out", help="Output folder (default HOME/demo)."),
+        samples_per_object: int = typer.Option(96, "--samples-per-object", min=1),
+        epochs: int = typer.Option(3, "--epochs", min=1),
+        eval_samples: int = typer.Option(8, "--eval-samples", min=1, help="Views per evaluation object."),
+        robust_n: int = typer.Option(100, "--robust-n", min=0, help="Displaced copies per evaluated grasp."),
+        serve: bool = typer.Option(True, "--serve/--no-serve", help="Finish with a POST /grasp round trip."),
+    ) -> None:
+        """Run the whole pipeline: plan, generate, train, evaluate, serve."""
+        from shared.home import home
+
+        run_demo(out or home() / "demo", samples_per_object, epochs, eval_samples, robust_n, serve)
