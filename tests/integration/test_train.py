@@ -152,7 +152,7 @@ def test_lite_overfits_64_samples(box_store, tmp_path):
         batch_size=8,
         val_fraction=0.0,
         lr=1e-3,
-        threads=2,
+        threads=1,
     )
     t0 = time.perf_counter()
     result = train(cfg)
