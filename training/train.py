@@ -185,7 +185,7 @@ def train(config: TrainConfig, progress: Progress | None = None) -> TrainResult:
                     f"cannot resume {model_id}: {key} was {getattr(saved, key)!r}, "
                     f"now {getattr(config, key)!r}"
                 )
-        record = registry.get(model_id)
+        record = registry.get(model_id).model_copy(update={"status": "running"})
     else:
         model_id = config.model_id or new_model_id(config.arch)
         if registry.exists(model_id):
@@ -314,6 +314,8 @@ def train(config: TrainConfig, progress: Progress | None = None) -> TrainResult:
             "config": config.model_dump(mode="json"),
             "history": history,
             "label_mean": label_mean.tolist(),
+            "datasets": record.datasets,
+            "code_version": code_version(),
         }
         registry.save_torch(model_id, CHECKPOINT, ckpt)
         registry.write_bytes(model_id, LOG, _log_csv(history))

@@ -139,6 +139,9 @@ def test_train_registers_a_model_with_metrics(tiny_store, tmp_path):
     log = (tmp_path / "models" / result.model_id / "log.csv").read_text().splitlines()
     assert len(log) == 3 and "val_pos_mm" in log[0]
     assert not list((tmp_path / "models" / result.model_id).glob(".*tmp"))
+    ckpt = ModelRegistry(tmp_path / "models").load_torch(result.model_id, CHECKPOINT)
+    assert ckpt["epoch"] == 2 and ckpt["config"]["arch"] == "lite"
+    assert ckpt["datasets"][0]["url"] == tiny_store and ckpt["code_version"] == rec.code_version
 
 
 @pytest.mark.slow
