@@ -21,7 +21,8 @@ def _context():
         ctx = mp.get_context("forkserver")
         # workers fork from a server that has already imported the generation stack (numpy, zarr, pybullet,
         # trimesh): saves about a second of start-up per worker; no connection or file is opened by imports
-        ctx.set_forkserver_preload(["shared.generation.shard"])
+        ctx.set_forkserver_preload(["shared.generation.shard", "shared.rendering.pybullet_renderer",
+                                    "shared.objects.catalogue", "shared.store.reader"])
         return ctx
     return mp.get_context("spawn")
 
