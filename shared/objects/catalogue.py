@@ -92,9 +92,13 @@ class Catalogue:
         if not spec:
             raise InvalidInput("empty object selection; give an id, name, glob, split, folder or a list")
         path = Path(spec).expanduser()
-        if path.is_dir():
+        try:
+            is_dir, is_file = path.is_dir(), path.is_file()
+        except OSError:  # e.g. a long comma list is no valid file name
+            is_dir = is_file = False
+        if is_dir:
             return folder_entries(path)
-        if path.is_file() and path.suffix.lower() in SUPPORTED_SUFFIXES:
+        if is_file and path.suffix.lower() in SUPPORTED_SUFFIXES:
             return [_adhoc_entry(path, path.parent)]
         if "," in spec:
             seen: dict[str, ObjectEntry] = {}

@@ -46,6 +46,8 @@ def test_select_specs(catalogue):
         "rnd-001", "pb-duck", "pb-toy-cube", "pb-toy-cylinder", "pb-toy-prism"
     ]
     assert len(catalogue.select("all")) == len(catalogue.entries())
+    long_list = ",".join(f"rnd-{i:03d}" for i in range(100))  # longer than a file name may be
+    assert len(catalogue.select(long_list)) == 100
     with pytest.raises(NotFound, match="closest: duck"):
         catalogue.select("duk")
     with pytest.raises(NotFound, match="rnd-555"):
