@@ -30,6 +30,7 @@ def can_file(tmp_path):
     return path
 
 
+@pytest.mark.slow  # the 300-point object wrench space hull (~5 s) and the PNG
 def test_plan_writes_json_and_png(monkeypatch, capsys, tmp_path, can_file):
     out, png = tmp_path / "grasps.json", tmp_path / "grasps.png"
     code, _, err = _run(
