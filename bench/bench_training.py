@@ -7,7 +7,7 @@ Measures on this machine's CPU (and CUDA when present):
 * loader samples/s: ``training.data.StoreDataset`` through a DataLoader (batch 128), with 0 and 1..W worker
   processes (whole-shard reads, decode, Z-Compensation, collation), one full pass per setting;
 * lite and paper training samples/s: forward + backward + Adam step on real batches from the store
-  (batch 128 for lite, 32 and 128 for paper), after warm-up;
+  (batch 128 for lite, ``--paper-batches`` for paper, default 32), after warm-up;
 * lite and paper forward time for one 200 x 200 image (median of N), with 1 and ``--threads`` threads.
 
 The loader must deliver at least 3x the lite training throughput so training is compute-bound.
@@ -106,6 +106,7 @@ def main() -> None:
     ap.add_argument("--loader-batches", type=int, default=None, help="limit batches per loader pass")
     ap.add_argument("--lite-steps", type=int, default=10)
     ap.add_argument("--paper-steps", type=int, default=3)
+    ap.add_argument("--paper-batches", type=int, nargs="+", default=[32])
     ap.add_argument("--skip-paper", action="store_true")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -141,7 +142,7 @@ def main() -> None:
             flush=True,
         )
         if not args.skip_paper:
-            for b in (32, 128):
+            for b in args.paper_batches:
                 rate = _train_rate("paper", depth128[:b], grasp128[:b], args.paper_steps, device)
                 res[f"paper_train_samples_per_s_b{b}{sfx}"] = rate
                 print(f"paper train ({device}, batch {b}): {rate:.1f} samples/s", flush=True)
