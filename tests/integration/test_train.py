@@ -18,7 +18,7 @@ import torch
 from shared.errors import InvalidInput, NotFound, StoreError
 from shared.store import schema
 from shared.store.reader import SampleStore
-from tests.integration.train_store import write_tiny_store
+from tests.integration.test_train_support import write_tiny_store
 from training.config import TrainConfig
 from training.data import StoreDataset, make_loader, split_objects
 from training.registry import CHECKPOINT, ModelRegistry

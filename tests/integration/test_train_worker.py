@@ -8,7 +8,7 @@ import time
 import pytest
 
 from shared.contract import QUEUE_TRAIN, TASK_TRAIN
-from tests.integration.train_store import write_tiny_store
+from tests.integration.test_train_support import write_tiny_store
 
 pytestmark = pytest.mark.redis
 

@@ -85,7 +85,7 @@ def write_tiny_store(
         "objects": [
             {"index": j, "id": name, "name": name, "source": "trimesh"} for j, (name, _) in enumerate(meshes)
         ],
-        "generator": {"test": "tests/integration/train_store.py"},
+        "generator": {"test": "tests/integration/test_train_support.py"},
     }
     create_store_arrays(location, attrs, camera.height, camera.width)
     for s in range(schema.num_shards_for(n, shard_size)):
