@@ -258,3 +258,10 @@ def test_three_finger_distal_links_keep_closing_after_proximal_contact():
     assert not hand.collides(obj_co, np.eye(4), closing.q)
     ev = evaluate_grasp(ball, hand, np.eye(4), FAST, normalize=False)
     assert ev.force_closure and len({link[:2] for link in ev.contacts.links}) == 3
+
+
+def test_antipodal_planner_stops_on_an_object_wider_than_the_opening(panda):
+    wide = _model(trimesh.creation.icosphere(2, 0.06), "wide")  # 12 cm ball, the Panda opens 8 cm
+    cfg = {"evaluation": FAST.model_dump(), "max_attempts_per_grasp": 5, "batch": 16}
+    result = get_planner("antipodal", cfg).run(wide, panda, 4, np.random.default_rng(0))
+    assert result.grasps == [] and result.attempts == 20

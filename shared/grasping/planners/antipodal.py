@@ -83,9 +83,12 @@ class AntipodalPlanner(PlannerBase):
                 dist[i], face[i] = cast_ray(
                     query, p1[i] - 1e-5 * n1[i], -n1[i], width_max + 1e-5, facing="back"
                 )
-            for i in np.flatnonzero(np.isfinite(dist)):
+            for i in range(len(p1)):
                 if len(grasps) >= count or attempts >= max_attempts:
                     break
+                if not np.isfinite(dist[i]):  # no exit point within the opening: a failed attempt
+                    attempts += 1
+                    continue
                 p2 = p1[i] - n1[i] * dist[i]
                 n2 = query.face_normals[face[i]]
                 line = p2 - p1[i]
