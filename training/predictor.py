@@ -115,11 +115,36 @@ def bundle_model(model_id: str, registry: ModelRegistry | None = None, folder: P
         raise InvalidInput(f"model {model_id!r} has not finished training; only complete models are bundled")
     folder = PRETRAINED_DIR if folder is None else Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    for name in (MODEL, RECORD):
+    record_json = json.dumps(portable_record(json.loads(registry.read_bytes(model_id, RECORD))), indent=2)
+    for name, data in ((MODEL, registry.read_bytes(model_id, MODEL)), (RECORD, record_json.encode())):
         tmp = folder / f".{name}.tmp"
-        tmp.write_bytes(registry.read_bytes(model_id, name))
+        tmp.write_bytes(data)
         tmp.replace(folder / name)
     return folder
+
+
+def portable_record(record: dict) -> dict:
+    """``record`` with the local folders of the training machine reduced to their last component.
+
+    A bundled model ships to other machines, where the absolute paths of its stores and registry mean
+    nothing; URLs (``s3://...``) are kept.
+    """
+
+    def local(value):
+        if isinstance(value, str) and Path(value).is_absolute():
+            return Path(value).name
+        return value
+
+    record = json.loads(json.dumps(record))
+    config = record.get("config") or {}
+    if "data" in config:
+        config["data"] = [local(u) for u in config["data"]]
+    if "out" in config:
+        config["out"] = None
+    for ds in record.get("datasets") or []:
+        if isinstance(ds, dict) and "url" in ds:
+            ds["url"] = local(ds["url"])
+    return record
 
 
 def export_onnx(model_id: str | None, path: str | Path, registry: ModelRegistry | None = None,
