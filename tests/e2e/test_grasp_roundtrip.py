@@ -43,8 +43,13 @@ def _post(client, camera: CameraIntrinsics, depth: np.ndarray, **extra) -> dict:
 
 
 def _check_avpp_free(body: dict, camera: CameraIntrinsics, depth: np.ndarray, hand) -> None:
-    """AVPP leaves the open hand free of the object's own depth points (hands module's own test)."""
-    points, half = depth_primitives(depth, camera)
+    """AVPP leaves the open hand free of the object's own depth points (hands module's own test).
+
+    The points are those of the image as uploaded: the 16-bit PNG holds millimetres, so the check uses
+    the depth rounded to 1 mm, exactly what the server saw (the unrounded render differs by up to 0.5 mm).
+    """
+    uploaded = np.round(np.asarray(depth, dtype=np.float64) * 1000.0) / 1000.0
+    points, half = depth_primitives(uploaded.astype(np.float32), camera)
     T = np.array(body["pose"]["matrix"])
     assert body["avpp"]["collision_free"]
     assert not hand.collides_with_points(points, float(half.min()), T, hand.open_config())
