@@ -2,36 +2,20 @@
 
 from __future__ import annotations
 
-import socket
 import time
 
 import pytest
 
 from shared.contract import QUEUE_TRAIN, TASK_TRAIN
+from tests.integration.celery_support import running_worker
 from tests.integration.test_train_support import write_tiny_store
 
 pytestmark = pytest.mark.redis
 
 
-def _redis_up() -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", 6379), timeout=1):
-            return True
-    except OSError:
-        return False
-
-
 @pytest.fixture(scope="module")
 def train_worker_app():
-    if not _redis_up():
-        pytest.skip("Redis is not running at 127.0.0.1:6379")
-    from celery.contrib.testing.worker import start_worker
-
-    import workers.train_task  # noqa: F401  (registers the task)
-    from workers.celery_app import app
-
-    app.conf.update(broker_url="redis://127.0.0.1:6379/13", result_backend="redis://127.0.0.1:6379/14")
-    with start_worker(app, pool="solo", perform_ping_check=False, queues=[QUEUE_TRAIN], loglevel="WARNING"):
+    with running_worker([QUEUE_TRAIN]) as app:
         yield app
 
 

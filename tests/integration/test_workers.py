@@ -2,35 +2,17 @@
 
 from __future__ import annotations
 
-import socket
-
 import pytest
 
 from shared.contract import TASK_GENERATE_SHARD, TASK_PLAN_OBJECT
+from tests.integration.celery_support import running_worker
 
 pytestmark = pytest.mark.redis
 
 
-def _redis_up() -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", 6379), timeout=1):
-            return True
-    except OSError:
-        return False
-
-
 @pytest.fixture(scope="module")
 def celery_worker_app():
-    if not _redis_up():
-        pytest.skip("Redis is not running at 127.0.0.1:6379")
-    from celery.contrib.testing.worker import start_worker
-
-    import workers.tasks  # noqa: F401  (registers the tasks)
-    from workers.celery_app import app
-
-    app.conf.update(broker_url="redis://127.0.0.1:6379/13", result_backend="redis://127.0.0.1:6379/14")
-    with start_worker(app, pool="solo", perform_ping_check=False, queues=["plan", "generate"],
-                      loglevel="WARNING"):
+    with running_worker(["plan", "generate"]) as app:
         yield app
 
 
