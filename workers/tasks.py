@@ -16,16 +16,7 @@ from shared.contract import (
     PlanObjectPayload,
 )
 from workers.celery_app import app
-
-
-def _parse(model, payload: dict):
-    """Validate ``payload`` against ``model``; a bad payload fails the task with a readable ValueError."""
-    from pydantic import ValidationError
-
-    try:
-        return model.model_validate(payload)
-    except ValidationError as exc:
-        raise ValueError(f"invalid {model.__name__}: {exc}") from None
+from workers.payloads import parse_payload
 
 
 @app.task(name=TASK_GENERATE_SHARD, acks_late=True, queue=QUEUE_GENERATE)
@@ -33,7 +24,7 @@ def generate_shard_task(payload: dict) -> dict:
     """Write one whole shard of a created store; returns the shard summary."""
     from shared.generation.shard import generate_shard
 
-    p = _parse(GenerateShardPayload, payload)
+    p = parse_payload(GenerateShardPayload, payload)
     return generate_shard(p.store_url, p.shard_index).to_dict()
 
 
@@ -42,5 +33,5 @@ def plan_object_task(payload: dict) -> dict:
     """Plan (or read from the cache) the grasps of one object; returns how many there are."""
     from shared.grasping.cache import plan_object
 
-    p = _parse(PlanObjectPayload, payload)
+    p = parse_payload(PlanObjectPayload, payload)
     return plan_object(p.object_id, p.hand, p.planner, p.count, p.seed)

@@ -343,16 +343,16 @@ def test_cli_bad_input_exits_2(argv, message, tiny_store, tmp_path, capsys):
 
 
 def test_celery_task_function_runs_and_resumes_a_redelivery(tiny_store, tmp_path):
-    from workers.train_task import run_training
+    from training.jobs import run_training_job
 
     cfg = small_config(tiny_store, tmp_path, epochs=1).model_dump(mode="json")
     cfg.pop("model_id")
     events = []
-    first = run_training({"config": cfg}, events.append, task_id="abc123")
+    first = run_training_job(cfg, events.append, job_id="abc123")
     assert first["model_id"] == "lite-task-abc123" and events[-1]["event"] == "done"
     # the same task delivered again (acks_late after a worker loss) resumes instead of failing
     cfg["epochs"] = 2
-    again = run_training({"config": cfg}, None, task_id="abc123")
+    again = run_training_job(cfg, None, job_id="abc123")
     assert again["model_id"] == "lite-task-abc123"
     assert ModelRegistry(cfg["out"]).get("lite-task-abc123").epochs_done == 2
 
