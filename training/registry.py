@@ -102,9 +102,9 @@ def _storage_options(url: str) -> dict[str, Any]:
     """fsspec options for ``url``: the S3 settings of the sample stores (``DEPTHGRASP_S3_*``)."""
     if not url.startswith("s3://"):
         return {}
-    from shared.store.location import S3Settings, _s3_checksum_compat
+    from shared.store.location import S3Settings, s3_checksum_compat
 
-    _s3_checksum_compat()
+    s3_checksum_compat()
     return S3Settings().storage_options()
 
 

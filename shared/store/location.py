@@ -47,8 +47,8 @@ class S3Settings(BaseSettings):
         return opts
 
 
-def _s3_checksum_compat() -> None:
-    # botocore >= 1.36 sends checksums some S3-compatible servers reject (see NOTES).
+def s3_checksum_compat() -> None:
+    """Ask botocore (>= 1.36) for checksums only when required: some S3-compatible servers reject them."""
     os.environ.setdefault("AWS_REQUEST_CHECKSUM_CALCULATION", "when_required")
     os.environ.setdefault("AWS_RESPONSE_CHECKSUM_VALIDATION", "when_required")
 
@@ -91,7 +91,7 @@ class StoreLocation:
 
         if self.kind == "local":
             return fsspec.filesystem("file")
-        _s3_checksum_compat()
+        s3_checksum_compat()
         import s3fs
 
         return s3fs.S3FileSystem(**S3Settings().storage_options())
@@ -102,7 +102,7 @@ class StoreLocation:
             from zarr.storage import LocalStore
 
             return LocalStore(self.root, read_only=read_only)
-        _s3_checksum_compat()
+        s3_checksum_compat()
         from zarr.storage import FsspecStore
 
         return FsspecStore.from_url(
