@@ -96,6 +96,19 @@ def object_wrench_epsilon(obj, config: EvalConfig | None = None) -> float:
     return value
 
 
+def grasp_wrenches(obj, contacts: Contacts, config: EvalConfig, torque_scale: float) -> np.ndarray:
+    """Wrenches (n * num_edges, 6) of ``contacts`` (object frame) about ``obj``'s centre of mass."""
+    return contact_wrenches(
+        contacts.points,
+        contacts.normals,
+        obj.mass.center_of_mass,
+        config.mu,
+        config.num_edges,
+        torque_scale,
+        soft_gamma=config.soft_gamma,
+    )
+
+
 def grasp_quality(
     obj, contacts: Contacts, config: EvalConfig | None = None, normalize: bool = True
 ) -> Quality:
@@ -104,16 +117,7 @@ def grasp_quality(
     ts, name = config.torque_scale_for(obj.mass.max_radius)
     if len(contacts) == 0:
         return Quality(0.0, False, 0.0, ts, name)
-    w = contact_wrenches(
-        contacts.points,
-        contacts.normals,
-        obj.mass.center_of_mass,
-        config.mu,
-        config.num_edges,
-        ts,
-        soft_gamma=config.soft_gamma,
-    )
-    eps = hull_epsilon(w)
+    eps = hull_epsilon(grasp_wrenches(obj, contacts, config, ts))
     normalized = 0.0
     if normalize and eps > 0:
         ows = object_wrench_epsilon(obj, config)

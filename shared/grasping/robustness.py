@@ -20,8 +20,8 @@ from shared.grasping.closing import close_hand
 from shared.grasping.config import EvalConfig
 from shared.grasping.contacts import find_contacts
 from shared.grasping.evaluate import check_pose, evaluate_grasp
-from shared.grasping.quality import object_wrench_epsilon
-from shared.grasping.wrench import contact_wrenches, strictly_contains_origin
+from shared.grasping.quality import grasp_wrenches, object_wrench_epsilon
+from shared.grasping.wrench import strictly_contains_origin
 
 
 @dataclass(frozen=True)
@@ -95,16 +95,7 @@ def robust_force_closure(
             valid[i] = closing.valid
             contacts = find_contacts(obj, hand, P, closing, config)
             if len(contacts):
-                w = contact_wrenches(
-                    contacts.points,
-                    contacts.normals,
-                    obj.mass.center_of_mass,
-                    config.mu,
-                    config.num_edges,
-                    ts,
-                    soft_gamma=config.soft_gamma,
-                )
-                fc[i] = strictly_contains_origin(w)
+                fc[i] = strictly_contains_origin(grasp_wrenches(obj, contacts, config, ts))
         nan = float("nan")
         return RobustnessResult(
             int(n), float(fc.mean()), float(valid.mean()), nan, nan, nan, time.perf_counter() - t0
