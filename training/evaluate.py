@@ -27,7 +27,8 @@ from shared.grasping.evaluate import evaluate_grasp
 from shared.grasping.robustness import robust_force_closure
 from shared.inference.pipeline import GraspOptions, grasp_from_depth
 from shared.rendering.base import get_renderer
-from shared.rendering.poses import PoseSamplerConfig, sample_object_pose
+from shared.rendering.poses import PoseSamplerConfig
+from shared.rendering.views import render_view
 
 
 @dataclass(frozen=True)
@@ -58,18 +59,6 @@ class ObjectRow:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def render_view(obj, renderer, pose: PoseSamplerConfig, rng: np.random.Generator):
-    """A random view of ``obj``: ``(depth (H, W) float32 m, T_cam_obj (4, 4))`` covering >= ``min_pixels``."""
-    hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
-    center = np.asarray(obj.mass.center_of_mass, dtype=float)
-    for _ in range(pose.max_tries):
-        T_cam_obj = sample_object_pose(hull, center, renderer.camera, pose, rng)
-        depth = renderer.render(obj, T_cam_obj)
-        if np.count_nonzero(depth) >= pose.min_pixels:
-            return depth, T_cam_obj
-    raise InvalidInput(f"object {obj.name!r} covers fewer than {pose.min_pixels} pixels in every view")
 
 
 def evaluate_sample(obj, hand, predictor, depth, T_cam_obj, camera: CameraIntrinsics, robust_n: int,
@@ -130,9 +119,10 @@ def evaluate_objects(objects, hand, predictor, samples_per_object: int = 256, ro
     rows = []
     for i, obj in enumerate(objects):
         rng = np.random.default_rng([seed, i])
+        hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
         outcomes = []
         for j in range(samples_per_object):
-            depth, T_cam_obj = render_view(obj, render, pose, rng)
+            depth, T_cam_obj = render_view(obj, hull, render, pose, rng)
             outcomes.append(evaluate_sample(obj, hand, predictor, depth, T_cam_obj, camera, robust_n, rng))
             if progress is not None:
                 progress(i, j)

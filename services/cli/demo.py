@@ -129,10 +129,11 @@ def _serve_and_query(out: Path, obj) -> None:
     from shared.inference.depth_io import encode_png16
     from shared.rendering.poses import PoseSamplerConfig
     from shared.rendering.pybullet_renderer import PyBulletRenderer
-    from training.evaluate import render_view
+    from shared.rendering.views import render_view
 
     camera = CameraIntrinsics()
-    depth, _ = render_view(obj, PyBulletRenderer(camera), PoseSamplerConfig(), np.random.default_rng(7))
+    hull = obj.mesh.convex_hull.vertices
+    depth, _ = render_view(obj, hull, PyBulletRenderer(camera), PoseSamplerConfig(), np.random.default_rng(7))
     png = out / "query_depth.png"
     png.write_bytes(encode_png16(depth))
     port = _free_port()

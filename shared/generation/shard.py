@@ -13,12 +13,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from shared.errors import InvalidInput, StoreError
+from shared.errors import StoreError
 from shared.generation.spec import DatasetSpec, shard_seed_sequence
-from shared.geometry.pose import pose_to_pos_rpy, transform_points
+from shared.geometry.pose import pose_to_pos_rpy
 from shared.rendering.base import get_renderer
 from shared.rendering.noise import apply_noise
-from shared.rendering.poses import sample_object_pose, table_pose
+from shared.rendering.views import render_view
 from shared.samples.selection import grasps_in_camera, select_k_best
 from shared.store import schema
 from shared.store.location import StoreLocation
@@ -91,24 +91,7 @@ def _grasps(group, url: str, object_index: int) -> np.ndarray:
 def render_sample(obj, hull: np.ndarray, T_obj_grasps: np.ndarray, spec: DatasetSpec, renderer,
                   rng: np.random.Generator) -> dict:
     """One sample: random pose, depth (H, W) float32 m, label(s). Redraws views with too few pixels."""
-    cam = renderer.camera
-    center = np.asarray(obj.mass.center_of_mass, dtype=float)
-    for _ in range(spec.pose.max_tries):
-        try:
-            T_cam_obj = sample_object_pose(hull, center, cam, spec.pose, rng)
-        except InvalidInput as exc:
-            raise InvalidInput(f"object {obj.name!r} ({obj.id}): {exc.message}") from None
-        T_table = table_pose(transform_points(T_cam_obj, hull), spec.table) if spec.table.enabled else None
-        depth = renderer.render(obj, T_cam_obj, T_table)
-        if spec.table.enabled:
-            obj_pixels = int(np.count_nonzero(renderer.render(obj, T_cam_obj)))
-        else:
-            obj_pixels = int(np.count_nonzero(depth))
-        if obj_pixels >= spec.pose.min_pixels:
-            break
-    else:
-        raise InvalidInput(f"object {obj.name!r} covers fewer than {spec.pose.min_pixels} pixels in "
-                           f"{spec.pose.max_tries} views")
+    depth, T_cam_obj = render_view(obj, hull, renderer, spec.pose, rng, spec.table)
     depth = apply_noise(depth, spec.noise, rng)
     G = grasps_in_camera(T_cam_obj, T_obj_grasps)
     idx, pen = select_k_best(G, spec.k_best, spec.phi_matrix(), spec.theta, spec.omega)

@@ -15,7 +15,8 @@ from shared.inference.zcomp import Z_TARGET_M
 from shared.objects.mesh_import import import_mesh
 from shared.rendering.poses import PoseSamplerConfig
 from shared.rendering.pybullet_renderer import PyBulletRenderer
-from training.evaluate import evaluate_objects, evaluate_sample, format_table, render_view
+from shared.rendering.views import render_view
+from training.evaluate import evaluate_objects, evaluate_sample, format_table
 
 
 class OracleNet:
@@ -48,7 +49,7 @@ def test_oracle_grasps_score_as_force_closure(box):
     rng = np.random.default_rng(0)
     outcomes = []
     for i in range(4):
-        depth, T_cam_obj = render_view(box, renderer, PoseSamplerConfig(), rng)
+        depth, T_cam_obj = render_view(box, box.mesh.convex_hull.vertices, renderer, PoseSamplerConfig(), rng)
         shift = float(depth[depth > 0].mean()) - Z_TARGET_M
         oracle = OracleNet(T_cam_obj @ grasps[i].pose, shift)
         outcomes.append(evaluate_sample(box, hand, oracle, depth, T_cam_obj, camera, 30, rng))
