@@ -169,6 +169,46 @@ class _Timer:
             self.timings[name] = (time.perf_counter() - t0) * 1e3
 
 
+@dataclass(frozen=True)
+class NetworkInput:
+    """The stages before the network: ``object_depth`` (H, W) m (segmented, upload camera),
+    ``resampled`` (the network's virtual camera, :class:`Resampled`), ``network_input`` (h, w) float32 m
+    (Z-compensated) and ``shift`` (m, add back to a grasp's z in the network frame)."""
+
+    object_depth: np.ndarray
+    resampled: Resampled
+    network_input: np.ndarray
+    shift: float
+
+    @property
+    def camera(self) -> CameraIntrinsics:
+        """The network's virtual camera (intrinsics of ``network_input``)."""
+        return self.resampled.camera
+
+
+def network_size(predictor) -> int:
+    """The square input size (pixels) a predictor takes (200 for the paper's network)."""
+    return int(getattr(predictor, "image_size", 200))
+
+
+def network_camera(size: int) -> CameraIntrinsics:
+    """The virtual camera of a ``size`` x ``size`` network: the paper's 45-degree camera."""
+    return CameraIntrinsics() if size == 200 else CameraIntrinsics.from_fov(size, size, 45.0)
+
+
+def prepare_network_input(depth: np.ndarray, camera: CameraIntrinsics, table: TableSpec | None,
+                          segment: bool, size: int, timer: _Timer | None = None) -> NetworkInput:
+    """Segmentation, resampling to the ``size`` px network camera and Z-compensation of ``depth`` (H, W) m."""
+    timer = timer or _Timer()
+    with timer.stage("segmentation"):
+        obj = segment_object(depth, camera, table, SegmentationConfig(cluster=segment))
+    with timer.stage("resample"):
+        res = resample_to_network(obj, camera, network_camera(size))
+    with timer.stage("zcomp"):
+        net_in, shift = z_compensate(res.depth, Z_TARGET_M)
+    return NetworkInput(obj, res, net_in, float(shift))
+
+
 def run_grasp_pipeline(
     data: bytes,
     filename: str | None,
@@ -213,14 +253,9 @@ def grasp_from_depth(
         camera = intrinsics_for_image(w, h, options.fx, options.fy, options.cx, options.cy, options.K)
         table = options.table()
         avpp_cfg = options.avpp_config()
-    with timer.stage("segmentation"):
-        obj = segment_object(depth, camera, table, SegmentationConfig(cluster=options.segment))
-    with timer.stage("resample"):
-        size = int(getattr(predictor, "image_size", 200))
-        target = CameraIntrinsics() if size == 200 else CameraIntrinsics.from_fov(size, size, 45.0)
-        res = resample_to_network(obj, camera, target)
-    with timer.stage("zcomp"):
-        net_in, shift = z_compensate(res.depth, Z_TARGET_M)
+    prepared = prepare_network_input(depth, camera, table, options.segment, network_size(predictor), timer)
+    obj, res, net_in = prepared.object_depth, prepared.resampled, prepared.network_input
+    shift = prepared.shift
     with timer.stage("predict"):
         g = np.asarray(predictor.predict(net_in), dtype=float).reshape(-1)
     with timer.stage("unresample"):

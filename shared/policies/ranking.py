@@ -1,0 +1,85 @@
+"""Pick a grasp by ranking candidates with a quality scorer (gqcnn's "policy" between perception and grasps).
+
+:class:`RankedPolicy` is a predictor (see :mod:`shared.policies`): on one network input it takes seed grasps
+(the heuristic's and those of the given ``seeders``, e.g. the regression network), varies each over a fixed
+grid (:func:`shared.policies.candidates.grid_params`), scores every candidate with ``scorer``, runs AVPP on
+the network input for the ``top_k`` best, scores the shifted poses again and returns the candidate (before
+AVPP, so that the pipeline's own AVPP reports the shift) whose shifted pose scores best.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from shared.geometry.pose import pos_rpy_to_pose, pose_to_pos_rpy
+from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params
+from shared.policies.heuristic import heuristic_pose
+
+
+class Scorer(Protocol):
+    """Grasp-quality scores (N,) (higher is better) of poses (N, 4, 4) on one network input (h, w) m."""
+
+    def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray: ...
+
+
+class Seeder(Protocol):
+    """A predictor: network input (h, w) float32 m -> (6,) ``(x, y, z, roll, pitch, yaw)``."""
+
+    def predict(self, depth: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class RankingConfig:
+    """``grid`` of candidates per seed; ``top_k`` candidates re-scored after AVPP."""
+
+    grid: CandidateGrid = CandidateGrid()
+    top_k: int = 6
+    use_heuristic_seed: bool = True
+
+
+@dataclass(frozen=True)
+class RankedChoice:
+    """The chosen candidate ``T`` (4, 4) (before AVPP), its score after AVPP, the seed it came from."""
+
+    T: np.ndarray
+    score: float
+    seed: int
+    num_candidates: int
+
+
+class RankedPolicy:
+    """A predictor that ranks grid candidates around seeds with ``scorer`` (see the module doc)."""
+
+    def __init__(self, scorer: Scorer, hand, camera, seeders: tuple[Seeder, ...] = (),
+                 config: RankingConfig = RankingConfig(), model_id: str = "ranked", record=None):
+        self.scorer, self.hand, self.camera, self.seeders = scorer, hand, camera, tuple(seeders)
+        self.config, self.model_id, self.record = config, model_id, record
+        self.image_size = int(camera.width)
+        self._params = grid_params(config.grid)
+
+    def seeds(self, depth: np.ndarray) -> np.ndarray:
+        """Seed poses (s, 4, 4) in the network frame."""
+        out = [pos_rpy_to_pose(np.asarray(s.predict(depth), dtype=float)) for s in self.seeders]
+        if self.config.use_heuristic_seed:
+            out.insert(0, heuristic_pose(self.camera.backproject(depth)))
+        return np.stack(out)
+
+    def choose(self, depth: np.ndarray) -> RankedChoice:
+        """Rank the candidates of ``depth`` (h, w) float32 m (Z-compensated network input)."""
+        from shared.policies.labels import avpp_on_depth
+
+        cands = candidates_from_seeds(self.seeds(depth), self._params)
+        scores = np.asarray(self.scorer.score(depth, cands), dtype=float)
+        top = np.argsort(-scores)[: self.config.top_k]
+        shifted, _, free = avpp_on_depth(self.hand, cands[top], depth, self.camera)
+        after = np.asarray(self.scorer.score(depth, shifted), dtype=float)
+        after = np.where(free, after, -np.inf)
+        best = int(top[int(np.argmax(after))]) if np.isfinite(after).any() else int(top[0])
+        return RankedChoice(cands[best], float(np.max(after)), best // len(self._params), len(cands))
+
+    def predict(self, depth: np.ndarray) -> np.ndarray:
+        """(6,) ``(x, y, z, roll, pitch, yaw)`` of the chosen candidate in the network frame."""
+        return pose_to_pos_rpy(self.choose(np.asarray(depth, dtype=np.float32)).T)

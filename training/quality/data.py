@@ -1,0 +1,167 @@
+"""Labelled grasp candidates for the quality network, rendered from built-in objects.
+
+Per view of an object (the evaluation's pose distribution, :func:`shared.rendering.views.render_view`): the
+network input (segmented, Z-compensated, :func:`shared.inference.pipeline.prepare_network_input`), seeds
+(the heuristic grasp, and with ``p_network_seed`` the regression network's grasp), ``candidates_per_view``
+random variations of a seed (:func:`shared.policies.candidates.random_params`) and their labels from the
+full mesh (:func:`shared.policies.labels.label_candidates`).
+
+A dataset is a folder of Zarr v3 groups ``part-NNNN`` (one writer each), every one recording the config
+that made it in its attributes::
+
+    depth      (V, H, W) uint16   network input in 0.1 mm (shared.store.schema.encode_depth)
+    view_object (V,)     int32    index into attrs["objects"]
+    T_cam_obj  (V, 4, 4) float32  true object pose (network frame before Z-compensation)
+    cand_view  (M,)      int32    the candidate's view
+    cand_pose  (M, 4, 4) float32  candidate GCP pose, network frame (Z-compensated)
+    avpp_pose  (M, 4, 4) float32  the same after AVPP on the network input
+    valid      (M,)      bool     open hand free of the full mesh after AVPP
+    fc         (M,)      bool     force closure after AVPP
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from shared.errors import InvalidInput
+from shared.geometry.pose import pos_rpy_to_pose
+from shared.policies.candidates import CandidateSampling, apply_params, random_params
+from shared.policies.heuristic import heuristic_pose
+from shared.policies.labels import label_candidates
+
+
+@dataclass(frozen=True)
+class QualityDataConfig:
+    """What a quality dataset part is made of (recorded in its attributes)."""
+
+    objects: tuple[str, ...]
+    views_per_object: int = 16
+    candidates_per_view: int = 32
+    hand: str = "panda"
+    seed: int = 0
+    p_network_seed: float = 0.25
+    network: str | None = None  # a model id for network seeds (None: the bundled regression model)
+    sampling: CandidateSampling = field(default_factory=CandidateSampling)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["objects"] = list(self.objects)
+        return d
+
+
+def _seed_poses(prepared, regression, rng: np.random.Generator, p_network: float) -> np.ndarray:
+    """Seed (4, 4) for one candidate: the heuristic, or (with ``p_network``) the network's grasp."""
+    if regression is not None and rng.random() < p_network:
+        return pos_rpy_to_pose(np.asarray(regression.predict(prepared.network_input), dtype=float))
+    return heuristic_pose(prepared.camera.backproject(prepared.network_input))
+
+
+def label_view(obj, hand, depth: np.ndarray, T_cam_obj: np.ndarray, camera, regression,
+               config: QualityDataConfig, rng: np.random.Generator, obj_co=None) -> dict:
+    """One view's network input and labelled candidates (see the module doc for the fields)."""
+    from shared.inference.pipeline import prepare_network_input
+
+    prepared = prepare_network_input(depth, camera, None, True, 200)
+    n = config.candidates_per_view
+    seeds = np.stack([_seed_poses(prepared, regression, rng, config.p_network_seed) for _ in range(n)])
+    params = random_params(n, rng, config.sampling)
+    cands = np.stack([apply_params(seeds[i], params[i:i + 1])[0] for i in range(n)])
+    labels = label_candidates(obj, hand, T_cam_obj, prepared, cands, obj_co=obj_co)
+    return {"network_input": prepared.network_input, "cand_pose": cands, **labels}
+
+
+def generate_part(config: QualityDataConfig, part: int, object_ids: list[str], out: Path) -> dict:
+    """Render and label every view of ``object_ids`` into ``out/part-{part:04d}``; returns a summary."""
+    import zarr
+
+    from shared.hands import load_hand
+    from shared.objects.catalogue import Catalogue
+    from shared.rendering.base import get_renderer
+    from shared.rendering.poses import PoseSamplerConfig
+    from shared.rendering.views import render_view
+    from shared.store.schema import encode_depth
+
+    t0 = time.perf_counter()
+    catalogue, hand = Catalogue(), load_hand(config.hand)
+    from shared.geometry.camera import CameraIntrinsics
+
+    camera = CameraIntrinsics()
+    renderer, pose = get_renderer("pybullet", camera), PoseSamplerConfig()
+    regression = _regression(config)
+    rows: dict[str, list] = {k: [] for k in ("depth", "view_object", "T_cam_obj", "cand_view", "cand_pose",
+                                             "avpp_pose", "valid", "fc")}
+    for oid in object_ids:
+        obj = catalogue.load(oid)
+        hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
+        obj_co = obj.collision_object()
+        rng = np.random.default_rng([config.seed, config.objects.index(oid)])
+        for _ in range(config.views_per_object):
+            try:
+                depth, T_cam_obj = render_view(obj, hull, renderer, pose, rng)
+                view = label_view(obj, hand, depth, T_cam_obj, camera, regression, config, rng, obj_co)
+            except InvalidInput:
+                continue
+            v = len(rows["depth"])
+            rows["depth"].append(encode_depth(view["network_input"]))
+            rows["view_object"].append(config.objects.index(oid))
+            rows["T_cam_obj"].append(T_cam_obj)
+            rows["cand_view"].extend([v] * len(view["cand_pose"]))
+            rows["cand_pose"].extend(view["cand_pose"])
+            rows["avpp_pose"].extend(view["avpp_pose"])
+            rows["valid"].extend(view["valid"])
+            rows["fc"].extend(view["force_closure"])
+    dtypes = {"depth": np.uint16, "view_object": np.int32, "T_cam_obj": np.float32, "cand_view": np.int32,
+              "cand_pose": np.float32, "avpp_pose": np.float32, "valid": bool, "fc": bool}
+    group = zarr.open_group(str(out / f"part-{part:04d}"), mode="w")
+    for key, values in rows.items():
+        group.create_array(key, data=np.asarray(values, dtype=dtypes[key]))
+    summary = {"part": part, "objects": object_ids, "views": len(rows["depth"]),
+               "candidates": len(rows["fc"]), "fc_rate": float(np.mean(rows["fc"])) if rows["fc"] else 0.0,
+               "seconds": time.perf_counter() - t0}
+    group.attrs.update({"config": config.to_dict(), "summary": summary, "complete": True})
+    return summary
+
+
+def _regression(config: QualityDataConfig):
+    if config.p_network_seed <= 0:
+        return None
+    import torch
+
+    from training.predictor import load_predictor
+
+    torch.set_num_threads(1)
+    return load_predictor(config.network)
+
+
+def generate_dataset(config: QualityDataConfig, out: Path, workers: int = 1, objects_per_part: int = 8,
+                     progress=print) -> list[dict]:
+    """All parts of a dataset under ``out`` (existing complete parts are kept), ``workers`` processes."""
+    import multiprocessing as mp
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
+    ids = list(config.objects)
+    jobs = [(config, i, ids[s:s + objects_per_part], out)
+            for i, s in enumerate(range(0, len(ids), objects_per_part))
+            if not _complete(out / f"part-{i:04d}")]
+    results = []
+    with mp.get_context("forkserver").Pool(workers) as pool:
+        for summary in pool.imap_unordered(_run_part, jobs):
+            progress(json.dumps(summary))
+            results.append(summary)
+    return results
+
+
+def _run_part(job) -> dict:
+    return generate_part(*job)
+
+
+def _complete(path: Path) -> bool:
+    attrs = path / "zarr.json"
+    return attrs.is_file() and bool(json.loads(attrs.read_text()).get("attributes", {}).get("complete"))

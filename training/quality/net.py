@@ -1,0 +1,104 @@
+"""Grasp-aligned depth crops and the grasp-quality network (after Dex-Net 2.0's GQ-CNN).
+
+A candidate is a GCP pose ``T`` (4, 4) in the network camera's optical frame (metres; the camera of the
+Z-compensated network input, :func:`shared.inference.pipeline.network_camera`). Its crop is a ``size`` x
+``size`` window of the depth image centred on the GCP's pixel, ``2 * half_width_m`` wide at the GCP's depth,
+rotated so that the crop's x axis is the image projection of the closing axis (GCP y). Channels: depth
+relative to the GCP (``(d - z_gcp) / depth_scale_m``, clipped to +-2; invalid pixels 2) and the valid mask.
+The network also sees the grasp's rotation in the crop frame (GCP y and z axes, 6 numbers) and its depth
+offset from the Z-compensation target (1 number), and outputs one logit of P(force closure after AVPP).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+Z_TARGET = 0.42
+
+
+@dataclass(frozen=True)
+class CropConfig:
+    """Crop geometry: ``size`` pixels square, ``half_width_m`` metres at the GCP depth, depth scale (m)."""
+
+    size: int = 24
+    half_width_m: float = 0.06
+    depth_scale_m: float = 0.04
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def crop_frames(poses: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """In-image angle (N,) rad of the closing axis and the rotation (N, 3, 3) in the crop frame."""
+    psi = torch.atan2(poses[:, 1, 1], poses[:, 0, 1] + 1e-12)
+    c, s = torch.cos(psi), torch.sin(psi)
+    Rz = torch.zeros(len(psi), 3, 3, dtype=poses.dtype, device=poses.device)
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, s, -s, c, 1.0
+    return psi, Rz @ poses[:, :3, :3]
+
+
+def grasp_crops(depth: torch.Tensor, poses: torch.Tensor, fx: float, fy: float, cx: float, cy: float,
+                crop: CropConfig = CropConfig()) -> tuple[torch.Tensor, torch.Tensor]:
+    """Crops (N, 2, S, S) and grasp features (N, 7) of candidates ``poses`` (N, 4, 4) on ``depth``.
+
+    ``depth``: (N, H, W) float32 metres (0 = invalid), the image each candidate is seen in (expand one
+    image for many candidates); intrinsics of that image in pixels.
+    """
+    n, h, w = depth.shape
+    p = poses[:, :3, 3]
+    z = p[:, 2].clamp(min=1e-3)
+    u, v = fx * p[:, 0] / z + cx, fy * p[:, 1] / z + cy
+    psi, R_crop = crop_frames(poses)
+    r_u, r_v = crop.half_width_m * fx / z, crop.half_width_m * fy / z
+    c, s = torch.cos(psi), torch.sin(psi)
+    theta = torch.zeros(n, 2, 3, dtype=depth.dtype, device=depth.device)
+    theta[:, 0, 0], theta[:, 0, 1] = r_u * c * 2 / w, -r_u * s * 2 / w
+    theta[:, 1, 0], theta[:, 1, 1] = r_v * s * 2 / h, r_v * c * 2 / h
+    theta[:, 0, 2], theta[:, 1, 2] = (u + 0.5) * 2 / w - 1, (v + 0.5) * 2 / h - 1
+    grid = F.affine_grid(theta, [n, 1, crop.size, crop.size], align_corners=False)
+    d = F.grid_sample(depth[:, None], grid, mode="nearest", padding_mode="zeros", align_corners=False)
+    valid = (d > 0).to(depth.dtype)
+    rel = ((d - z[:, None, None, None]) / crop.depth_scale_m).clamp(-2.0, 2.0)
+    rel = torch.where(valid > 0, rel, torch.full_like(rel, 2.0))
+    feats = torch.cat([R_crop[:, :, 1], R_crop[:, :, 2], ((z - Z_TARGET) / crop.depth_scale_m)[:, None]], 1)
+    return torch.cat([rel, valid], dim=1), feats
+
+
+class QualityNet(nn.Module):
+    """Crop (N, 2, S, S) + features (N, 7) -> logit (N,) of force closure after AVPP."""
+
+    def __init__(self, crop: CropConfig = CropConfig(), width: int = 16):
+        super().__init__()
+        self.crop = crop
+        self.conv = nn.Sequential(
+            nn.Conv2d(2, width, 5, padding=2), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(width, 2 * width, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(2 * width, 2 * width, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
+        )
+        cells = 2 * width * (crop.size // 8) ** 2
+        self.head = nn.Sequential(nn.Linear(cells + 7, 128), nn.ReLU(), nn.Linear(128, 1))
+        self.width = width
+
+    def forward(self, crops: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
+        x = self.conv(crops).flatten(1)
+        return self.head(torch.cat([x, feats], dim=1))[:, 0]
+
+    def score(self, depth: torch.Tensor, poses: torch.Tensor, intrinsics: tuple[float, float, float, float]
+              ) -> torch.Tensor:
+        """Logits (N,) of ``poses`` (N, 4, 4) on one ``depth`` (H, W) m or one per candidate (N, H, W)."""
+        if depth.ndim == 2:
+            depth = depth.expand(len(poses), *depth.shape)
+        crops, feats = grasp_crops(depth, poses, *intrinsics, crop=self.crop)
+        return self(crops, feats)
+
+
+def flip_jaws(poses: torch.Tensor) -> torch.Tensor:
+    """The same parallel-jaw grasps turned by pi about the approach axis (GCP x, y -> -x, -y)."""
+    out = poses.clone()
+    out[:, :3, 0:2] = -out[:, :3, 0:2]
+    return out
+

@@ -1,0 +1,53 @@
+"""The default grasp policy: the regression network and the heuristic propose, the quality network ranks.
+
+:func:`load_ranked_predictor` builds a :class:`shared.policies.ranking.RankedPolicy` from a folder holding a
+quality network (``quality.pt`` + ``quality.json``) and a regression predictor (its seeder). The result is a
+predictor like any model (``model_id``, ``image_size``, ``record``, ``hand``, ``predict``).
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from shared.inference.pipeline import network_camera
+from shared.policies.ranking import RankedPolicy, RankingConfig
+from training.quality.net import QualityNet
+from training.quality.train import load_quality
+
+
+class TorchScorer:
+    """:class:`shared.policies.ranking.Scorer` with a :class:`QualityNet` (CPU, thread-safe)."""
+
+    def __init__(self, net: QualityNet, camera):
+        self.net = net.eval()
+        self.intrinsics = (camera.fx, camera.fy, camera.cx, camera.cy)
+        self._lock = threading.Lock()
+
+    def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        d = torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))
+        P = torch.from_numpy(np.asarray(poses, dtype=np.float32))
+        with self._lock, torch.inference_mode():
+            return self.net.score(d, P, self.intrinsics).numpy()
+
+
+def load_ranked_predictor(folder: Path, seeder, hand_name: str | None = None,
+                          config: RankingConfig = RankingConfig()) -> RankedPolicy | None:
+    """The ranked policy of the quality network in ``folder`` seeded by ``seeder`` (None if absent)."""
+    from shared.hands import load_hand
+
+    loaded = load_quality(folder)
+    if loaded is None:
+        return None
+    net, record = loaded
+    camera = network_camera(200)
+    hand = load_hand(hand_name or record["hand"])
+    seeders = () if seeder is None else (seeder,)
+    base = getattr(seeder, "model_id", "heuristic")
+    policy = RankedPolicy(TorchScorer(net, camera), hand, camera, seeders, config,
+                          model_id=f"ranked:{base}", record=getattr(seeder, "record", None))
+    policy.quality_record = record
+    return policy

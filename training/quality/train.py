@@ -1,0 +1,208 @@
+"""Training the grasp-quality network on labelled candidates (:mod:`training.quality.data`).
+
+Every candidate gives two examples with the same label: its pose before AVPP and after it (AVPP leaves an
+already collision-free pose where it is, so both are poses whose outcome after AVPP is the label). Parallel
+jaws are symmetric: half the examples are turned by pi about the approach axis. The split is by object.
+Metrics on the validation objects: log loss, AUC and ``top1_fc``, the force-closure rate of the best-scored
+of each view's candidates (against ``random_fc``, a random candidate, and ``any_fc``, views with at least
+one force-closure candidate).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from shared.errors import InvalidInput
+from shared.inference.pipeline import network_camera
+from training.quality.net import CropConfig, QualityNet, flip_jaws, grasp_crops
+
+QUALITY_MODEL = "quality.pt"
+QUALITY_RECORD = "quality.json"
+
+
+@dataclass(frozen=True)
+class QualityTrainConfig:
+    """Training settings (recorded with the model)."""
+
+    data: tuple[str, ...]
+    epochs: int = 6
+    batch_size: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    width: int = 16
+    val_every_nth_object: int = 10
+    threads: int = 2
+    seed: int = 0
+    crop: CropConfig = CropConfig()
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["data"] = [Path(p).name for p in self.data]
+        return d
+
+
+@dataclass
+class QualityData:
+    """Views (V, H, W) float32 m, ``view_object`` (V,), candidates: ``view`` (M,), ``pose`` (M, 4, 4),
+    ``avpp_pose`` (M, 4, 4), ``fc`` (M,) bool."""
+
+    depth: np.ndarray
+    view_object: np.ndarray
+    view: np.ndarray
+    pose: np.ndarray
+    avpp_pose: np.ndarray
+    fc: np.ndarray
+    hand: str
+
+    def subset(self, views: np.ndarray) -> QualityData:
+        keep = np.isin(self.view, views)
+        remap = np.full(len(self.depth), -1)
+        remap[views] = np.arange(len(views))
+        return QualityData(self.depth[views], self.view_object[views], remap[self.view[keep]],
+                           self.pose[keep], self.avpp_pose[keep], self.fc[keep], self.hand)
+
+
+def load_quality_data(folders: list[str | Path]) -> QualityData:
+    """Every complete part of the dataset folders, concatenated (objects renumbered per dataset)."""
+    import zarr
+
+    parts = {k: [] for k in ("depth", "view_object", "view", "pose", "avpp_pose", "fc")}
+    hands, n_views, n_objects = set(), 0, 0
+    for folder in folders:
+        for path in sorted(Path(folder).glob("part-*")):
+            g = zarr.open_group(str(path), mode="r")
+            if not g.attrs.get("complete"):
+                continue
+            hands.add(g.attrs["config"]["hand"])
+            parts["depth"].append(g["depth"][...].astype(np.float32) * np.float32(1e-4))
+            parts["view_object"].append(g["view_object"][...] + n_objects)
+            parts["view"].append(g["cand_view"][...] + n_views)
+            parts["pose"].append(g["cand_pose"][...])
+            parts["avpp_pose"].append(g["avpp_pose"][...])
+            parts["fc"].append(g["fc"][...])
+            n_views += len(parts["depth"][-1])
+        n_objects += 100_000
+    if not parts["depth"] or len(hands) != 1:
+        raise InvalidInput(f"quality data needs complete parts for one hand, found hands {sorted(hands)}")
+    arrays = {k: np.concatenate(v) for k, v in parts.items()}
+    return QualityData(**arrays, hand=hands.pop())
+
+
+def split_by_object(data: QualityData, every_nth: int) -> tuple[QualityData, QualityData]:
+    """(train, validation): objects whose index is a multiple of ``every_nth`` validate."""
+    val_views = np.nonzero(data.view_object % every_nth == 0)[0]
+    train_views = np.nonzero(data.view_object % every_nth != 0)[0]
+    return data.subset(train_views), data.subset(val_views)
+
+
+def _intrinsics() -> tuple[float, float, float, float]:
+    cam = network_camera(200)
+    return cam.fx, cam.fy, cam.cx, cam.cy
+
+
+def _batch_logits(net: QualityNet, data: QualityData, idx: np.ndarray, after_avpp: np.ndarray,
+                  flip: np.ndarray) -> torch.Tensor:
+    poses = np.where(after_avpp[:, None, None], data.avpp_pose[idx], data.pose[idx])
+    P = torch.from_numpy(poses.astype(np.float32))
+    P = torch.where(torch.from_numpy(flip)[:, None, None], flip_jaws(P), P)
+    depth = torch.from_numpy(data.depth[data.view[idx]])
+    crops, feats = grasp_crops(depth, P, *_intrinsics(), crop=net.crop)
+    return net(crops, feats)
+
+
+def predict_scores(net: QualityNet, data: QualityData, batch: int = 2048) -> np.ndarray:
+    """Logits (M,) of every candidate before AVPP (validation)."""
+    net.eval()
+    out = []
+    with torch.inference_mode():
+        for s in range(0, len(data.fc), batch):
+            idx = np.arange(s, min(s + batch, len(data.fc)))
+            zeros = np.zeros(len(idx), dtype=bool)
+            out.append(_batch_logits(net, data, idx, zeros, zeros).numpy())
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def ranking_metrics(scores: np.ndarray, data: QualityData) -> dict[str, float]:
+    """AUC, log loss and per-view top-1 / random / any force-closure rates."""
+    y = data.fc.astype(float)
+    order = np.argsort(scores)
+    ranks = np.empty(len(scores))
+    ranks[order] = np.arange(1, len(scores) + 1)
+    pos = y.sum()
+    auc = (ranks[y == 1].sum() - pos * (pos + 1) / 2) / max(pos * (len(y) - pos), 1)
+    p = 1 / (1 + np.exp(-scores))
+    logloss = float(-np.mean(y * np.log(p + 1e-7) + (1 - y) * np.log(1 - p + 1e-7)))
+    top1, rnd, anyfc = [], [], []
+    for v in np.unique(data.view):
+        m = data.view == v
+        top1.append(data.fc[m][np.argmax(scores[m])])
+        rnd.append(data.fc[m].mean())
+        anyfc.append(data.fc[m].any())
+    return {"auc": float(auc), "logloss": logloss, "top1_fc": float(np.mean(top1)),
+            "random_fc": float(np.mean(rnd)), "any_fc": float(np.mean(anyfc)), "views": len(top1)}
+
+
+def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict:
+    """Train, validate and write ``out/quality.pt`` + ``out/quality.json``; returns the record."""
+    torch.manual_seed(config.seed)
+    torch.set_num_threads(config.threads)
+    rng = np.random.default_rng(config.seed)
+    data = load_quality_data(list(config.data))
+    train, val = split_by_object(data, config.val_every_nth_object)
+    net = QualityNet(config.crop, config.width)
+    opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    steps = config.epochs * (2 * len(train.fc) // config.batch_size)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, config.lr, total_steps=max(steps, 1))
+    history, t0 = [], time.perf_counter()
+    for epoch in range(config.epochs):
+        net.train()
+        losses = []
+        for _ in range(2 * len(train.fc) // config.batch_size):
+            idx = rng.integers(0, len(train.fc), config.batch_size)
+            logits = _batch_logits(net, train, idx, rng.random(len(idx)) < 0.5, rng.random(len(idx)) < 0.5)
+            target = torch.from_numpy(train.fc[idx].astype(np.float32))
+            loss = F.binary_cross_entropy_with_logits(logits, target)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            losses.append(float(loss.detach()))
+        metrics = {"epoch": epoch + 1, "train_loss": float(np.mean(losses)),
+                   **ranking_metrics(predict_scores(net, val), val), "seconds": time.perf_counter() - t0}
+        history.append(metrics)
+        progress(json.dumps(metrics))
+    record = {"kind": "grasp-quality", "hand": data.hand, "config": config.to_dict(),
+              "train_candidates": int(len(train.fc)), "val_candidates": int(len(val.fc)),
+              "train_fc_rate": float(train.fc.mean()), "metrics": history[-1] if history else {},
+              "history": history, "camera": network_camera(200).to_dict()}
+    save_quality(net, record, Path(out))
+    return record
+
+
+def save_quality(net: QualityNet, record: dict, out: Path) -> None:
+    """Write the weights and the record atomically into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / f".{QUALITY_MODEL}.tmp"
+    torch.save({"state_dict": net.state_dict(), "crop": net.crop.to_dict(), "width": net.width}, tmp)
+    tmp.replace(out / QUALITY_MODEL)
+    tmp = out / f".{QUALITY_RECORD}.tmp"
+    tmp.write_text(json.dumps(record, indent=2))
+    tmp.replace(out / QUALITY_RECORD)
+
+
+def load_quality(folder: Path) -> tuple[QualityNet, dict] | None:
+    """The quality network and its record from ``folder``, or None when absent."""
+    model, rec = Path(folder) / QUALITY_MODEL, Path(folder) / QUALITY_RECORD
+    if not (model.is_file() and rec.is_file()):
+        return None
+    data = torch.load(model, map_location="cpu", weights_only=True)
+    net = QualityNet(CropConfig(**data["crop"]), int(data["width"]))
+    net.load_state_dict(data["state_dict"])
+    return net.eval(), json.loads(rec.read_text())
