@@ -1,0 +1,125 @@
+"""Batched closing of displaced copies (parallel jaws) against the copy-by-copy reference path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from shared.geometry.pose import make_pose
+from shared.grasping.batch_closing import ClosingStats, cell_value, close_copies
+from shared.grasping.closing import close_hand
+from shared.grasping.config import EvalConfig
+from shared.grasping.robustness import (
+    _copies_batched,
+    _copies_one_by_one,
+    perturbed_poses,
+    robust_force_closure,
+    robust_force_closure_reference,
+)
+from shared.grasping.sweep import linear_fingers
+from shared.hands import load_hand
+from shared.objects.model import ObjectModel, mass_properties
+
+CFG = EvalConfig(ows_samples=30)
+
+
+def _model(mesh: trimesh.Trimesh, name: str) -> ObjectModel:
+    return ObjectModel(
+        id=name,
+        name=name,
+        source="test",
+        split="test",
+        mesh=mesh,
+        mass=mass_properties(mesh),
+        watertight=True,
+    )
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_hand("panda")
+
+
+def _objects():
+    box = trimesh.creation.box((0.05, 0.04, 0.1))
+    cyl = trimesh.creation.cylinder(0.025, 0.1, sections=48)
+    bumpy = trimesh.creation.icosphere(3, 0.03)
+    bumpy.vertices *= 1.0 + 0.08 * np.sin(40 * bumpy.vertices[:, :1])  # many small features
+    rot = trimesh.creation.box((0.03, 0.06, 0.02))
+    rot.apply_transform(trimesh.transformations.rotation_matrix(0.4, [1, 1, 0]))
+    return [_model(m, name) for m, name in [(box, "box"), (cyl, "cyl"), (bumpy, "bumpy"), (rot, "rot")]]
+
+
+GRASPS = [
+    make_pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 0.02]),
+    make_pose(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]), [-0.005, 0.0, 0.01]),
+]
+
+
+def test_cell_value_matches_close_hand_arithmetic():
+    for n, b in [(8, 6), (10, 5), (3, 2)]:
+        for c in range(0, n << b, 7):
+            assert cell_value(c, n, b) == pytest.approx(c / (n << b), abs=1e-15)
+        assert cell_value(n << b, n, b) == 1.0
+
+
+def test_linear_fingers_detects_parallel_jaw_only(panda):
+    assert linear_fingers(panda) is not None
+    assert linear_fingers(load_hand("three_finger")) is None
+
+
+@pytest.mark.parametrize("obj", _objects(), ids=lambda o: o.name)
+def test_batched_closing_and_fc_agree_with_reference(panda, obj):
+    fingers = linear_fingers(panda)
+    co = obj.collision_object()
+    for k, T in enumerate(GRASPS):
+        poses = perturbed_poses(T, 60, 0.01, np.deg2rad(5), np.random.default_rng(k))
+        stats = ClosingStats()
+        valid, t, touching = close_copies(obj, panda, fingers, poses, CFG, co, stats)
+        ref = [close_hand(obj, panda, P, CFG, co) for P in poses]
+        np.testing.assert_array_equal(valid, [r.valid for r in ref])
+        np.testing.assert_array_equal(touching, np.array([r.touching for r in ref]))
+        np.testing.assert_array_equal(t, np.array([r.t for r in ref]))  # bit for bit
+        for quality in (False, True):
+            a = _copies_batched(obj, panda, fingers, poses, CFG, co, quality)
+            b = _copies_one_by_one(obj, panda, poses, CFG, co, quality)
+            for x, y in zip(a, b, strict=True):
+                np.testing.assert_array_equal(x, y)
+
+
+def test_public_result_matches_reference_and_fraction_of_valid(panda):
+    obj = _objects()[1]
+    args = dict(n=40, config=CFG, quality=False)
+    new = robust_force_closure(obj, panda, GRASPS[0], rng=np.random.default_rng(3), **args)
+    old = robust_force_closure_reference(obj, panda, GRASPS[0], rng=np.random.default_rng(3), **args)
+    assert (new.fraction_fc, new.fraction_valid) == (old.fraction_fc, old.fraction_valid)
+    assert new.fraction_fc_of_valid == pytest.approx(new.fraction_fc / new.fraction_valid)
+    assert new.fraction_fc <= new.fraction_fc_of_valid <= 1.0
+    far = robust_force_closure(
+        obj,
+        panda,
+        make_pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, -0.09]),
+        n=5,
+        sigma_position=0.0,
+        sigma_rotation=0.0,
+        rng=np.random.default_rng(0),
+        config=CFG,
+        quality=False,
+    )  # the palm sits inside the object: no copy is collision-free
+    assert far.fraction_valid == 0.0 and far.fraction_fc_of_valid == 0.0
+
+
+def test_three_finger_still_evaluates():
+    hand = load_hand("three_finger")
+    obj = _model(trimesh.creation.icosphere(2, 0.03), "sphere")
+    r = robust_force_closure(
+        obj,
+        hand,
+        make_pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 0.0]),
+        n=6,
+        rng=np.random.default_rng(0),
+        config=CFG,
+        quality=False,
+    )
+    assert 0.0 <= r.fraction_fc <= r.fraction_fc_of_valid <= 1.0 and r.n == 6
