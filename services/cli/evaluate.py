@@ -1,11 +1,11 @@
-"""`depthgrasp evaluate`: the paper's Table I for a model on objects it never saw.
+"""`depthgrasp evaluate`: the paper's Table I for models and baselines on objects they never saw.
 
-Thin adapter over :func:`training.evaluate.evaluate_objects`.
+Thin adapter over :func:`training.evaluate.run.run_evaluation` and
+:func:`training.evaluate.outputs.write_outputs`.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
@@ -19,38 +19,46 @@ def register(app: typer.Typer) -> None:
     @app.command("evaluate")
     def evaluate(
         objects: str = typer.Option(..., "--objects", help="Set, glob, split, folder of meshes or id list."),
-        model: str | None = typer.Option(None, "--model", help="Model id (default: bundled, else newest)."),
+        model: list[str] = typer.Option([], "--model", help="Model id(s), repeatable or comma list "
+                                        "('default': bundled, else newest). Default: the default model."),
+        baseline: list[str] = typer.Option([], "--baseline", help="heuristic, oracle and/or mean; repeatable "
+                                           "or comma list."),
+        mean_store: str | None = typer.Option(None, "--mean-store", help="Training store URL of the mean "
+                                              "baseline."),
         hand: str = typer.Option("panda", "--hand", help="Hand name."),
         samples_per_object: int = typer.Option(256, "--samples-per-object", help="Views per object."),
         robust_n: int = typer.Option(300, "--robust-n", help="Displaced copies per grasp (0: skip)."),
         seed: int = typer.Option(0, "--seed"),
-        out: Path | None = typer.Option(None, "--out", help="Write the rows as JSON here."),
-        as_json: bool = typer.Option(False, "--json", help="Print the rows as JSON."),
+        workers: int = typer.Option(1, "--workers", min=1, help="Processes over objects."),
+        report_views: int = typer.Option(4, "--report-views", min=0, help="Views per object in the report."),
+        out: Path | None = typer.Option(None, "--out", help="Folder for tables, comparison, grasps, report."),
+        as_json: bool = typer.Option(False, "--json", help="Print the mean rows as JSON."),
     ) -> None:
-        """Render unseen objects, infer, AVPP, and score each grasp on the full object model."""
+        """Render unseen objects once, run every method on the same views, score on the full object model."""
         from rich.progress import Progress
 
         from shared.hands import load_hand
         from shared.objects.catalogue import Catalogue
-        from training.evaluate import evaluate_objects, format_table
-        from training.predictor import load_predictor
+        from training.evaluate import HarnessConfig, format_table
+        from training.evaluate.outputs import comparison_records, write_outputs
+        from training.evaluate.run import parse_methods, run_evaluation
 
+        specs = parse_methods(model, baseline, mean_store)
         catalogue = Catalogue()
-        entries = catalogue.select(objects)
-        predictor = load_predictor(model)
-        h = load_hand(hand)
-        models = [catalogue.load(e) for e in entries]
-        total = len(models) * samples_per_object
+        models = [catalogue.load(e) for e in catalogue.select(objects)]
+        config = HarnessConfig(samples_per_object, robust_n, seed, renderer="pybullet",
+                               keep_views=report_views if out is not None else 0)
         with Progress(console=console, transient=True, disable=as_json) as bar:
-            task = bar.add_task("evaluating", total=total)
-            rows = evaluate_objects(models, h, predictor, samples_per_object, robust_n, seed,
-                                    progress=lambda i, j: bar.advance(task))
-        data = {"model": predictor.model_id, "hand": h.name, "rows": [r.to_dict() for r in rows]}
-        if out is not None:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(data, indent=1))
+            task = bar.add_task(f"evaluating {', '.join(s.label for s in specs)}", total=len(models))
+            run = run_evaluation(models, load_hand(hand), specs, config, workers,
+                                 progress=lambda done, total: bar.update(task, completed=done))
+        paths = write_outputs(run, out) if out is not None else {}
         if as_json:
-            emit_json(data)
-        else:
-            typer.echo(f"model {predictor.model_id}, hand {h.name}")
-            typer.echo(format_table(rows))
+            emit_json({"hand": run.hand, "methods": comparison_records(run),
+                       "files": {k: str(v) for k, v in paths.items()}})
+            return
+        for m in run.methods:
+            typer.echo(f"\n{m} ({run.model_ids[m]}), hand {run.hand}, {run.seconds[m]:.1f} s")
+            typer.echo(format_table(run.rows[m]))
+        if paths:
+            typer.echo(f"\nwrote {out} (report: {paths.get('report')})")
