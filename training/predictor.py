@@ -1,9 +1,13 @@
 """Loading a trained network for inference, and ONNX export.
 
-``load_predictor(model_id=None)``: ``None`` means the bundled pretrained model in
-``training/pretrained/`` when present, else the newest complete model of the
-registry, else :class:`shared.errors.NotFound`. The inference service calls
-exactly this.
+``load_predictor(model_id=None)``: ``None`` (or ``default``) means the default policy: the bundled
+regression network of ``training/pretrained/`` re-scored by the bundled grasp-quality network
+(:mod:`training.quality.policy`, id ``ranked:<network id>``) when both are present, else the bundled
+network alone, else the newest complete model of the registry, else :class:`shared.errors.NotFound`.
+Other ids: ``pretrained`` (the bundled regression network alone, the paper's single regression),
+``heuristic`` (:class:`shared.policies.heuristic.HeuristicPredictor`), ``ranked`` (the ranked policy,
+an error when the quality network is not bundled), ``ranked:<id>`` (the ranked policy seeded by registry
+model ``<id>``) and any registry id (that network alone). The inference service calls exactly this.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ from training.registry import MODEL, RECORD, ModelRecord, ModelRegistry, module_
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 PRETRAINED_ID = "pretrained"
+DEFAULT_ID = "default"
+RANKED_ID = "ranked"
 
 
 class Predictor:
@@ -99,10 +105,36 @@ def resolve_model(model_id: str | None = None, registry: ModelRegistry | None = 
 
 
 def load_predictor(model_id: str | None = None, registry: ModelRegistry | None = None,
-                   device: str = "cpu") -> Predictor:
-    """A :class:`Predictor` for ``model_id`` (None = bundled pretrained, else newest registered)."""
+                   device: str = "cpu"):
+    """The predictor of ``model_id`` (see the module doc): a :class:`Predictor`, the heuristic or a
+    ranked policy; all share ``model_id``, ``image_size``, ``record`` and ``predict``."""
+    from shared.policies.heuristic import HEURISTIC_ID, HeuristicPredictor
+
+    if model_id == HEURISTIC_ID:
+        return HeuristicPredictor()
+    if model_id in (None, DEFAULT_ID, RANKED_ID) or str(model_id).startswith(RANKED_ID + ":"):
+        ranked = _ranked(model_id, registry, device)
+        if ranked is not None:
+            return ranked
+        if model_id not in (None, DEFAULT_ID):
+            raise NotFound("the ranked policy needs the grasp-quality network in training/pretrained/ "
+                           "(quality.pt, quality.json)")
+        model_id = None
     net, record = resolve_model(model_id, registry)
     return Predictor(net, record, device)
+
+
+def _ranked(model_id: str | None, registry: ModelRegistry | None, device: str):
+    """The ranked policy for None, ``default``, ``ranked`` or ``ranked:<id>``; None without a quality net."""
+    from shared.inference.pipeline import model_hand
+    from training.quality.policy import load_ranked_predictor
+    from training.quality.train import QUALITY_MODEL
+
+    if not (PRETRAINED_DIR / QUALITY_MODEL).is_file():
+        return None
+    seed_id = str(model_id).split(":", 1)[1] if model_id and ":" in model_id else PRETRAINED_ID
+    seeder = load_predictor(seed_id, registry, device)
+    return load_ranked_predictor(PRETRAINED_DIR, seeder, model_hand(seeder.record))
 
 
 def bundle_model(model_id: str, registry: ModelRegistry | None = None, folder: Path | None = None) -> Path:

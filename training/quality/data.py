@@ -45,7 +45,7 @@ class QualityDataConfig:
     hand: str = "panda"
     seed: int = 0
     p_network_seed: float = 0.25
-    network: str | None = None  # a model id for network seeds (None: the bundled regression model)
+    network: str = "pretrained"  # the regression model id whose grasps seed candidates
     sampling: CandidateSampling = field(default_factory=CandidateSampling)
 
     def to_dict(self) -> dict:
@@ -75,55 +75,68 @@ def label_view(obj, hand, depth: np.ndarray, T_cam_obj: np.ndarray, camera, regr
     return {"network_input": prepared.network_input, "cand_pose": cands, **labels}
 
 
-def generate_part(config: QualityDataConfig, part: int, object_ids: list[str], out: Path) -> dict:
-    """Render and label every view of ``object_ids`` into ``out/part-{part:04d}``; returns a summary."""
-    import zarr
+_FIELDS = {"depth": np.uint16, "view_object": np.int32, "T_cam_obj": np.float32, "cand_view": np.int32,
+           "cand_pose": np.float32, "avpp_pose": np.float32, "valid": bool, "fc": bool}
 
-    from shared.hands import load_hand
-    from shared.objects.catalogue import Catalogue
-    from shared.rendering.base import get_renderer
+
+def object_views(obj, object_index: int, hand, renderer, regression, config: QualityDataConfig,
+                 rows: dict[str, list]) -> None:
+    """Append ``config.views_per_object`` labelled views of ``obj`` to ``rows`` (lists per field).
+
+    The views depend only on ``config.seed`` and ``object_index`` (their own random stream).
+    """
     from shared.rendering.poses import PoseSamplerConfig
     from shared.rendering.views import render_view
     from shared.store.schema import encode_depth
 
+    hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
+    obj_co = obj.collision_object()
+    rng = np.random.default_rng([config.seed, object_index])
+    for _ in range(config.views_per_object):
+        try:
+            depth, T_cam_obj = render_view(obj, hull, renderer, PoseSamplerConfig(), rng)
+            view = label_view(obj, hand, depth, T_cam_obj, renderer.camera, regression, config, rng, obj_co)
+        except InvalidInput:
+            continue
+        v = len(rows["depth"])
+        rows["depth"].append(encode_depth(view["network_input"]))
+        rows["view_object"].append(object_index)
+        rows["T_cam_obj"].append(T_cam_obj)
+        rows["cand_view"].extend([v] * len(view["cand_pose"]))
+        rows["cand_pose"].extend(view["cand_pose"])
+        rows["avpp_pose"].extend(view["avpp_pose"])
+        rows["valid"].extend(view["valid"])
+        rows["fc"].extend(view["force_closure"])
+
+
+def write_part(rows: dict[str, list], config: QualityDataConfig, path: Path, summary: dict) -> None:
+    """Write one part (a Zarr v3 group, see the module doc) and mark it complete last."""
+    import zarr
+
+    group = zarr.open_group(str(path), mode="w")
+    for key, dtype in _FIELDS.items():
+        group.create_array(key, data=np.asarray(rows[key], dtype=dtype))
+    group.attrs.update({"config": config.to_dict(), "summary": summary, "complete": True})
+
+
+def generate_part(config: QualityDataConfig, part: int, object_ids: list[str], out: Path) -> dict:
+    """Render and label every view of catalogue objects ``object_ids`` into ``out/part-{part:04d}``."""
+    from shared.geometry.camera import CameraIntrinsics
+    from shared.hands import load_hand
+    from shared.objects.catalogue import Catalogue
+    from shared.rendering.base import get_renderer
+
     t0 = time.perf_counter()
     catalogue, hand = Catalogue(), load_hand(config.hand)
-    from shared.geometry.camera import CameraIntrinsics
-
-    camera = CameraIntrinsics()
-    renderer, pose = get_renderer("pybullet", camera), PoseSamplerConfig()
+    renderer = get_renderer("pybullet", CameraIntrinsics())
     regression = _regression(config)
-    rows: dict[str, list] = {k: [] for k in ("depth", "view_object", "T_cam_obj", "cand_view", "cand_pose",
-                                             "avpp_pose", "valid", "fc")}
+    rows: dict[str, list] = {k: [] for k in _FIELDS}
     for oid in object_ids:
-        obj = catalogue.load(oid)
-        hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
-        obj_co = obj.collision_object()
-        rng = np.random.default_rng([config.seed, config.objects.index(oid)])
-        for _ in range(config.views_per_object):
-            try:
-                depth, T_cam_obj = render_view(obj, hull, renderer, pose, rng)
-                view = label_view(obj, hand, depth, T_cam_obj, camera, regression, config, rng, obj_co)
-            except InvalidInput:
-                continue
-            v = len(rows["depth"])
-            rows["depth"].append(encode_depth(view["network_input"]))
-            rows["view_object"].append(config.objects.index(oid))
-            rows["T_cam_obj"].append(T_cam_obj)
-            rows["cand_view"].extend([v] * len(view["cand_pose"]))
-            rows["cand_pose"].extend(view["cand_pose"])
-            rows["avpp_pose"].extend(view["avpp_pose"])
-            rows["valid"].extend(view["valid"])
-            rows["fc"].extend(view["force_closure"])
-    dtypes = {"depth": np.uint16, "view_object": np.int32, "T_cam_obj": np.float32, "cand_view": np.int32,
-              "cand_pose": np.float32, "avpp_pose": np.float32, "valid": bool, "fc": bool}
-    group = zarr.open_group(str(out / f"part-{part:04d}"), mode="w")
-    for key, values in rows.items():
-        group.create_array(key, data=np.asarray(values, dtype=dtypes[key]))
+        object_views(catalogue.load(oid), config.objects.index(oid), hand, renderer, regression, config, rows)
     summary = {"part": part, "objects": object_ids, "views": len(rows["depth"]),
                "candidates": len(rows["fc"]), "fc_rate": float(np.mean(rows["fc"])) if rows["fc"] else 0.0,
                "seconds": time.perf_counter() - t0}
-    group.attrs.update({"config": config.to_dict(), "summary": summary, "complete": True})
+    write_part(rows, config, out / f"part-{part:04d}", summary)
     return summary
 
 
