@@ -9,7 +9,8 @@ Z-compensated) -> (6,)`` ``(x, y, z, roll, pitch, yaw)`` in the network camera f
 * ``oracle`` (:class:`OraclePredictor`, evaluation only): the training label for the true pose, i.e. the
   penalty-selected planner grasp (:mod:`shared.samples.selection`) among the object's planned grasps
   (:func:`shared.grasping.cache.planned_grasps`, the generation defaults), returned in the network frame;
-* ``mean`` (:class:`MeanPredictor`): the mean Z-compensated training label of a sample store.
+* ``mean`` (:class:`MeanPredictor`): the mean Z-compensated training label of a sample store, else the one
+  the default model recorded when it was trained (``label_mean`` of its record).
 """
 
 from __future__ import annotations
@@ -110,6 +111,17 @@ class MeanPredictor:
         """The mean label of at most ``max_samples`` samples (seeded subsample) of the store at ``url``."""
         return cls(mean_label(url, max_samples, seed))
 
+    @classmethod
+    def from_model(cls, model_id: str | None = None) -> MeanPredictor:
+        """The ``label_mean`` recorded when model ``model_id`` (None: the default model) was trained: the mean
+        label of its training split, when its stores are not at hand."""
+        from training.predictor import resolve_model
+
+        _, record = resolve_model(model_id)
+        if len(record.label_mean) != 6:
+            raise InvalidInput(f"model {record.id!r} has no recorded label mean; use --mean-store URL")
+        return cls(record.label_mean)
+
     def predict(self, depth: np.ndarray) -> np.ndarray:
         return self.mean.copy()
 
@@ -143,7 +155,8 @@ def mean_label(url: str, max_samples: int = 2048, seed: int = 0) -> np.ndarray:
 
 
 def make_baseline(name: str, hand, mean_store: str | None = None):
-    """The baseline predictor ``name`` (one of :data:`BASELINES`) for ``hand``."""
+    """The baseline predictor ``name`` (one of :data:`BASELINES`) for ``hand``; ``mean_store``: the store of
+    the ``mean`` baseline (None: the default model's recorded label mean)."""
     if name == "heuristic":
         from shared.policies.heuristic import HeuristicPredictor
 
@@ -151,7 +164,5 @@ def make_baseline(name: str, hand, mean_store: str | None = None):
     if name == "oracle":
         return OraclePredictor(hand)
     if name == "mean":
-        if not mean_store:
-            raise InvalidInput("the mean baseline needs a training store (--mean-store URL)")
-        return MeanPredictor.from_store(mean_store)
+        return MeanPredictor.from_store(mean_store) if mean_store else MeanPredictor.from_model(None)
     raise InvalidInput(f"unknown baseline {name!r}; choose from {', '.join(BASELINES)}")

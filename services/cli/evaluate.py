@@ -23,8 +23,8 @@ def register(app: typer.Typer) -> None:
                                         "('default': bundled, else newest). Default: the default model."),
         baseline: list[str] = typer.Option([], "--baseline", help="heuristic, oracle and/or mean; repeatable "
                                            "or comma list."),
-        mean_store: str | None = typer.Option(None, "--mean-store", help="Training store URL of the mean "
-                                              "baseline."),
+        mean_store: str | None = typer.Option(None, "--mean-store", help="Training store of the mean "
+                                              "baseline (default: the default model's recorded label mean)."),
         hand: str = typer.Option("panda", "--hand", help="Hand name."),
         samples_per_object: int = typer.Option(256, "--samples-per-object", help="Views per object."),
         robust_n: int = typer.Option(300, "--robust-n", help="Displaced copies per grasp (0: skip)."),

@@ -10,7 +10,7 @@ import trimesh
 from shared.hands import load_hand
 from shared.objects.mesh_import import import_mesh
 from shared.policies.heuristic import HeuristicPredictor
-from training.baselines import MeanPredictor, OraclePredictor
+from training.baselines import MeanPredictor, OracleConfig, OraclePredictor
 from training.evaluate import (
     FAILURES,
     HarnessConfig,
@@ -42,11 +42,16 @@ def hand():
     return load_hand("panda")
 
 
+@pytest.fixture(scope="module")
+def oracle(hand):
+    return OraclePredictor(hand, OracleConfig(count=40))  # plans once for the module (kept in memory)
+
+
 CONFIG = HarnessConfig(samples_per_object=4, robust_n=10, seed=3)
 
 
-def test_oracle_scores_high_on_a_box(box, hand):
-    result = evaluate_object(box, hand, {"oracle": OraclePredictor(hand)}, CONFIG)
+def test_oracle_scores_high_on_a_box(box, hand, oracle):
+    result = evaluate_object(box, hand, {"oracle": oracle}, CONFIG)
     outcomes = result.outcomes["oracle"]
     assert sum(o.valid for o in outcomes) >= 3, outcomes
     assert sum(o.force_closure for o in outcomes) >= 3, outcomes
@@ -56,8 +61,7 @@ def test_oracle_scores_high_on_a_box(box, hand):
     assert all(o.robust_fc >= o.robust_fc_strict - 1e-12 for o in outcomes)
 
 
-def test_oracle_returns_the_label_before_avpp(box, hand):
-    oracle = OraclePredictor(hand)
+def test_oracle_returns_the_label_before_avpp(box, hand, oracle):
     result = evaluate_object(box, hand, {"oracle": oracle}, CONFIG)
     for o in result.outcomes["oracle"]:
         np.testing.assert_allclose(o.T_cam_gcp_network, oracle.label(box, o.T_cam_obj), atol=1e-6)
@@ -99,6 +103,7 @@ def test_parse_methods():
     assert [s.label for s in specs] == ["default", "m1", "m2", "heuristic", "oracle", "mean"]
     assert specs[0] == MethodSpec("model", None, label="default")
     assert specs[-1].mean_store == "store"
+    assert MeanPredictor.from_model().mean.shape == (6,)  # no store: the default model's recorded mean
     assert [s.label for s in parse_methods(None, None)] == ["default"]
     with pytest.raises(Exception, match="unknown baseline"):
         parse_methods(None, ["best"])

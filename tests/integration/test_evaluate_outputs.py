@@ -12,7 +12,7 @@ import trimesh
 from shared.hands import load_hand
 from shared.objects.mesh_import import import_mesh
 from shared.policies.heuristic import HeuristicPredictor
-from training.baselines import MeanPredictor, OraclePredictor
+from training.baselines import MeanPredictor, OracleConfig, OraclePredictor
 from training.evaluate import HarnessConfig
 from training.evaluate.outputs import COLUMNS, write_outputs
 from training.evaluate.run import MethodSpec, run_evaluation
@@ -33,7 +33,7 @@ def objects(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run(objects):
     hand = load_hand("panda")
-    preds = {"oracle": OraclePredictor(hand), "heuristic": HeuristicPredictor()}
+    preds = {"oracle": OraclePredictor(hand, OracleConfig(count=30)), "heuristic": HeuristicPredictor()}
     return run_evaluation(objects, hand, [], HarnessConfig(2, 8, 0, keep_views=2), predictors=preds)
 
 
