@@ -31,7 +31,7 @@ def html_table(records: list[dict], columns) -> str:
     """An HTML table of ``records`` (dicts) over ``columns``."""
     def cell(k, v) -> str:
         if isinstance(v, float):
-            return f"{v:.3f}" if k in ("quality", "seconds_per_grasp") else f"{v:.1f}"
+            return f"{v:.3f}" if k.lower() in ("quality", "seconds_per_grasp") else f"{v:.1f}"
         return escape(str(v))
 
     head = "".join(f"<th>{escape(c)}</th>" for c in columns)
@@ -51,30 +51,31 @@ def settings_section(run) -> str:
 
 
 def paper_section(run) -> str:
-    """The paper's rows beside ours for objects with a counterpart, and both means."""
-    our_cols = list(OUR_COLUMN.values())
-    cols = ["object", "paper object"] + [f"paper {c}" for c in PAPER_COLUMNS[1:]]
-    cols += [f"{m} {c}" for m in run.methods for c in our_cols]
+    """Per object with a counterpart: the paper's row(s), then each method's row, in the paper's columns;
+    last the paper's mean over its 19 objects beside each method's mean over ours."""
+    cols = ("object", "row") + PAPER_COLUMNS[1:]
+
+    def ours(label: str, name: str, row) -> dict:
+        d = row.to_dict()
+        return {"object": name, "row": label, **{c: d[k] for c, k in OUR_COLUMN.items()}}
+
+    def paper(name: str, label: str, values) -> dict:
+        return {"object": name, "row": label, **dict(zip(PAPER_COLUMNS[1:], map(float, values), strict=True))}
+
     records = []
     for i, res in enumerate(run.objects):
-        for p in counterparts(res.name):
-            rec = {"object": res.name, "paper object": p}
-            paper = zip(PAPER_COLUMNS[1:], PAPER_TABLE_I[p], strict=True)
-            rec.update({f"paper {c}": float(v) for c, v in paper})
-            for m in run.methods:
-                row = run.rows[m][i].to_dict()
-                rec.update({f"{m} {c}": row[c] for c in our_cols})
-            records.append(rec)
-    mean = {"object": "mean (all rows)", "paper object": f"{len(PAPER_TABLE_I)} objects"}
-    mean.update({f"paper {c}": float(v) for c, v in zip(PAPER_COLUMNS[1:], paper_mean(), strict=True)})
-    for m in run.methods:
-        row = mean_row(run.rows[m]).to_dict()
-        mean.update({f"{m} {c}": row[c] for c in our_cols})
-    note = ("<p>The paper's Table I (Schmidt et al. 2018, 256 grasps per object, their own KIT/YCB-like "
-            f"models and hand) for our objects of the same kind; our columns: {', '.join(our_cols)}.</p>")
-    if not records:
+        names = counterparts(res.name)
+        records += [paper(res.name, f"paper: {p}", PAPER_TABLE_I[p]) for p in names]
+        if names:
+            records += [ours(m, res.name, run.rows[m][i]) for m in run.methods]
+    records.append(paper("mean", f"paper: {len(PAPER_TABLE_I)} objects", paper_mean()))
+    records += [ours(m, f"mean ({len(run.objects)} objects)", mean_row(run.rows[m])) for m in run.methods]
+    note = ("<p>The paper's Table I (Schmidt et al. 2018, 256 grasps per object, 300 displaced copies, their "
+            "own object models and hand) for our objects of the same kind. Ours: "
+            + ", ".join(f"{c} = {k}" for c, k in OUR_COLUMN.items()) + ".</p>")
+    if not any(r["row"].startswith("paper: ") and r["object"] != "mean" for r in records):
         note += "<p>None of the evaluated objects has a counterpart in the paper's table.</p>"
-    return note + html_table(records + [mean], cols)
+    return note + html_table(records, cols)
 
 
 def charts_section(run) -> str:

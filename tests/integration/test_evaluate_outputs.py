@@ -48,6 +48,10 @@ def test_tables_comparison_grasps_and_report(run, tmp_path):
         md = (tmp_path / m / "table.md").read_text()
         assert "| object | samples | valid_pct | force_closure_pct | avg_force_closure_pct |" in md
         assert "| mean |" in md
+    with open(tmp_path / "table.csv") as f:
+        combined = list(csv.DictReader(f))
+    assert tuple(combined[0]) == ("method",) + COLUMNS
+    assert [(r["method"], r["object"]) for r in combined][2::3] == [("oracle", "mean"), ("heuristic", "mean")]
     comparison = (tmp_path / "comparison.md").read_text()
     assert "| oracle |" in comparison and "| heuristic |" in comparison and "seconds" in comparison
     grasps = np.load(paths["grasps"]) if paths["grasps"].suffix == ".npz" else None
@@ -85,6 +89,19 @@ def test_worker_pool_matches_one_process(objects):
         for x, y in zip(a.outcomes["heuristic"], b.outcomes["heuristic"], strict=True):
             np.testing.assert_array_equal(x.T_cam_obj, y.T_cam_obj)
             assert (x.valid, x.force_closure, x.robust_fc) == (y.valid, y.force_closure, y.robust_fc)
+
+
+def test_report_puts_the_paper_rows_beside_ours(run):
+    import dataclasses
+
+    from training.report import render_report
+
+    renamed = dataclasses.replace(run, objects=[dataclasses.replace(run.objects[0], name="011_banana")]
+                                  + run.objects[1:])
+    html = render_report(renamed)
+    section = html[html.index("Beside the paper"):html.index("Per object and column")]
+    assert "paper: banana" in section and "paper: 19 objects" in section
+    assert "<td>oracle</td>" in section and "<td>43.0</td>" in section  # the paper's banana avg FC
 
 
 def test_paper_table_data():

@@ -1,6 +1,7 @@
 """Files of an evaluation run (:class:`training.evaluate.run.EvaluationRun`) under one folder ``DIR``.
 
 * ``DIR/<method>/table.csv`` and ``table.md``: one row per object, last row ``mean`` (:data:`COLUMNS`);
+  ``DIR/table.csv`` and ``table.md``: the same rows of every method with a first column ``method``;
 * ``DIR/comparison.csv`` and ``comparison.md``: the mean row of every method (same views), with run times;
 * ``DIR/grasps.parquet`` (pyarrow installed) else ``DIR/grasps.npz``: every evaluated grasp;
 * ``DIR/results.json``: config, rows and times; ``DIR/report.html``: :func:`training.report.write_report`.
@@ -68,7 +69,8 @@ def comparison_records(run) -> list[dict]:
 
 
 def write_tables(run, out: Path) -> dict[str, Path]:
-    """``out/<method>/table.{csv,md}`` for every method and ``out/comparison.{csv,md}``; returns the paths."""
+    """``out/<method>/table.{csv,md}``, ``out/table.{csv,md}`` (all methods) and ``out/comparison.{csv,md}``;
+    returns the paths."""
     paths = {}
     for m in run.methods:
         d = out / m
@@ -78,6 +80,10 @@ def write_tables(run, out: Path) -> dict[str, Path]:
         (d / "table.md").write_text(f"# {m} ({run.model_ids.get(m, m)}), hand {run.hand}\n\n"
                                     + to_markdown(recs, COLUMNS))
         paths[m] = d / "table.csv"
+    combined = [{"method": m, **r} for m in run.methods for r in table_rows(run.rows[m])]
+    (out / "table.csv").write_text(to_csv(combined, ("method",) + COLUMNS))
+    (out / "table.md").write_text(to_markdown(combined, ("method",) + COLUMNS))
+    paths["table"] = out / "table.csv"
     comp = comparison_records(run)
     (out / "comparison.csv").write_text(to_csv(comp, COMPARISON_COLUMNS))
     c = run.config
