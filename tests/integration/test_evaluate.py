@@ -105,6 +105,7 @@ def test_parse_methods():
     assert specs[-1].mean_store == "store"
     assert MeanPredictor.from_model().mean.shape == (6,)  # no store: the default model's recorded mean
     assert [s.label for s in parse_methods(None, None)] == ["default"]
+    assert parse_methods(["heuristic"], None)[0].kind == "baseline"
     with pytest.raises(Exception, match="unknown baseline"):
         parse_methods(None, ["best"])
 

@@ -91,6 +91,8 @@ def write_tables(run, out: Path) -> dict[str, Path]:
         f"# Same views for every method: {len(run.objects)} objects x {c.samples_per_object} views, "
         f"robust n {c.robust_n}, seed {c.seed}, hand {run.hand}, {run.workers} worker(s), "
         f"wall {run.wall_seconds:.1f} s (rendering {run.render_seconds:.1f} s)\n\n"
+        "`seconds`: the method's inference, AVPP and judging (displaced copies included), summed over "
+        "workers; rendering is shared and not counted.\n\n"
         + to_markdown(comp, COMPARISON_COLUMNS))
     paths["comparison"] = out / "comparison.csv"
     return paths

@@ -45,16 +45,17 @@ def parse_methods(models: list[str] | None, baselines: list[str] | None,
                   mean_store: str | None = None) -> list[MethodSpec]:
     """Method specs from repeatable and/or comma-separated ``--model`` / ``--baseline`` values.
 
-    No method at all means the default model. Labels are the model id or baseline name (``default`` for the
-    default model), unique and safe as folder names.
+    No method at all means the default model; a ``--model`` naming a baseline is that baseline. Labels are
+    the model id or baseline name (``default`` for the default model), unique and safe as folder names.
     """
     from training.baselines import BASELINES
 
     def split(values):
         return [v.strip() for item in values or [] for v in str(item).split(",") if v.strip()]
 
-    specs = [MethodSpec("model", None if m in ("default", "pretrained") else m) for m in split(models)]
-    for b in split(baselines):
+    specs = [MethodSpec("model", None if m in ("default", "pretrained") else m) for m in split(models)
+             if m not in BASELINES]
+    for b in [m for m in split(models) if m in BASELINES] + split(baselines):
         if b not in BASELINES:
             raise InvalidInput(f"unknown baseline {b!r}; choose from {', '.join(BASELINES)}")
         specs.append(MethodSpec("baseline", b, mean_store))
