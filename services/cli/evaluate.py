@@ -49,7 +49,8 @@ def register(app: typer.Typer) -> None:
         config = HarnessConfig(samples_per_object, robust_n, seed, renderer="pybullet",
                                keep_views=report_views if out is not None else 0)
         with Progress(console=console, transient=True, disable=as_json) as bar:
-            task = bar.add_task(f"evaluating {', '.join(s.label for s in specs)}", total=len(models))
+            label = f"evaluating {', '.join(s.label for s in specs)}"
+            task = bar.add_task(label, total=len(models) * samples_per_object)
             run = run_evaluation(models, load_hand(hand), specs, config, workers,
                                  progress=lambda done, total: bar.update(task, completed=done))
         paths = write_outputs(run, out) if out is not None else {}

@@ -12,6 +12,8 @@ import re
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 from shared.errors import InvalidInput
 from training.evaluate.core import HarnessConfig, ObjectResult, ObjectRow, evaluate_object, summarize
 
@@ -75,8 +77,16 @@ def safe_label(text: str) -> str:
 
 
 def build_predictors(specs: list[MethodSpec], hand) -> dict:
-    """``{label: predictor}`` in the order of ``specs``."""
-    return {s.label: s.build(hand) for s in specs}
+    """``{label: predictor}`` in the order of ``specs``, each warmed up with one prediction (so a network's
+    first-call set-up is not charged to the first view)."""
+    predictors = {s.label: s.build(hand) for s in specs}
+    for p in predictors.values():
+        if not hasattr(p, "observe"):  # the oracle answers only after observing a view
+            size = int(getattr(p, "image_size", 200))
+            yy, xx = np.mgrid[:size, :size]
+            blob = np.where((yy - size / 2) ** 2 + (xx - size / 2) ** 2 < (size / 8) ** 2, 0.42, 0.0)
+            p.predict(blob.astype(np.float32))
+    return predictors
 
 
 @dataclass
@@ -113,6 +123,12 @@ def _init_worker(specs: list[MethodSpec], hand_name: str, renderer: str) -> None
     from shared.hands import load_hand
     from shared.rendering.base import get_renderer
 
+    try:  # one thread per worker process: the pool is the parallelism
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
     hand = load_hand(hand_name)
     _STATE.update(hand=hand, predictors=build_predictors(specs, hand),
                   renderer=get_renderer(renderer, CameraIntrinsics()))
@@ -127,7 +143,8 @@ def run_evaluation(objects, hand, specs: list[MethodSpec], config: HarnessConfig
     """Every method of ``specs`` on the same views of every object of ``objects`` (ObjectModels).
 
     ``workers > 1``: a spawn process pool over objects, each worker building its predictors once (results
-    are identical to ``workers=1``). ``progress(objects_done, total)`` after each object. ``predictors``:
+    are identical to ``workers=1``). ``progress(views_done, total_views)`` after each view (after each object
+    with a pool). ``predictors``:
     ready-made ``{label: predictor}`` for the in-process run (tests), used instead of building ``specs``.
     """
     t0 = time.perf_counter()
@@ -144,11 +161,10 @@ def run_evaluation(objects, hand, specs: list[MethodSpec], config: HarnessConfig
         labels = list(predictors)
         model_ids = {m: str(getattr(p, "model_id", m)) for m, p in predictors.items()}
         render = get_renderer(config.renderer, CameraIntrinsics())
-        results = []
+        results, n = [], config.samples_per_object
         for i, obj in enumerate(objects):
-            results.append(evaluate_object(obj, hand, predictors, config, render))
-            if progress is not None:
-                progress(i + 1, len(objects))
+            cb = None if progress is None else (lambda j, i=i: progress(i * n + j + 1, len(objects) * n))
+            results.append(evaluate_object(obj, hand, predictors, config, render, cb))
     rows = {m: [summarize(r, r.outcomes[m]) for r in results] for m in labels}
     seconds = {m: round(sum(o.seconds for r in results for o in r.outcomes[m]), 2) for m in labels}
     return EvaluationRun(config, hand.name, labels, model_ids, rows, results, seconds,
@@ -168,5 +184,6 @@ def _pooled(objects, hand, specs, config, workers, progress) -> list[ObjectResul
         for done, fut in enumerate(as_completed(futures), 1):
             results[futures[fut]] = fut.result()
             if progress is not None:
-                progress(done, len(objects))
+                n = config.samples_per_object
+                progress(done * n, len(objects) * n)
     return results  # type: ignore[return-value]
