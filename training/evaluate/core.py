@@ -145,11 +145,12 @@ def evaluate_sample(obj, hand, predictor, depth, T_cam_obj, camera: CameraIntrin
     ``T_cam_obj`` (4, 4); ``rng`` draws the displaced copies only."""
     method = method or str(getattr(predictor, "model_id", "model"))
     observe = getattr(predictor, "observe", None)
-    if observe is not None:  # evaluation-only predictors (the oracle) see the true pose; not timed
-        observe(obj, np.asarray(T_cam_obj, dtype=float), depth, camera)
-    t0 = time.perf_counter()
     options = GraspOptions(fx=camera.fx, fy=camera.fy, cx=camera.cx, cy=camera.cy, hand=hand.name)
+    t0 = time.perf_counter()
     try:
+        if observe is not None:  # evaluation-only predictors (the oracle) see the true pose; not timed
+            observe(obj, np.asarray(T_cam_obj, dtype=float), depth, camera)
+            t0 = time.perf_counter()
         result = grasp_from_depth(depth, options, predictor, hand)
     except InvalidInput as exc:
         return SampleOutcome(obj.id, False, False, 0.0, 0.0, False, 0.0, view, method,
