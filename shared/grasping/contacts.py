@@ -17,7 +17,14 @@ import numpy as np
 
 from shared.grasping.closing import ClosingResult
 from shared.grasping.config import EvalConfig
-from shared.grasping.raycast import cast_rays, mesh_query, points_in_box_frame
+from shared.grasping.raycast import (
+    cast_ray_groups,
+    cast_rays,
+    dot3,
+    mesh_query,
+    points_in_box_frame,
+    points_in_boxes_frame,
+)
 
 _EXTREME_DIRECTIONS = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1], [1, 0], [0, 1], [-1, 0], [0, -1]], float)
 
@@ -77,27 +84,33 @@ def reduce_patch(local_xy: np.ndarray, max_points: int) -> np.ndarray:
     return np.array(chosen, dtype=int)
 
 
-def pad_contacts(query, pad, config: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Touching area of one pad (``shared.hands.Pad``, object frame): (points (k, 3), normals (k, 3))."""
-    T = pad.T
-    sx, sy = pad.size / 2
+def _pad_rays(T: np.ndarray, size: np.ndarray, config: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Pad-frame ray origins ``local`` (g*g, 3) and object-frame origins (..., g*g, 3) of pads ``T``
+    (..., 4, 4) of full extent ``size`` (2,) metres (elementwise ``R @ local + t``)."""
+    sx, sy = size / 2
     g = config.pad_grid
     u, v = np.meshgrid(np.linspace(-sx, sx, g), np.linspace(-sy, sy, g))
-    back = config.contact_distance
-    local = np.stack([u.ravel(), v.ravel(), np.full(u.size, -back)], axis=1)
-    origins = local @ T[:3, :3].T + T[:3, 3]
-    z = T[:3, 2]
-    dist, face = cast_rays(query, origins, z, back + config.contact_distance, facing="front")
+    local = np.stack([u.ravel(), v.ravel(), np.full(u.size, -config.contact_distance)], axis=1)
+    R, t = T[..., None, :3, :3], T[..., None, :3, 3]
+    origins = local[:, 0:1] * R[..., :, 0] + local[:, 1:2] * R[..., :, 1] + local[:, 2:3] * R[..., :, 2] + t
+    return local, origins
+
+
+def _prism(size: np.ndarray, config: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
+    sx, sy = size / 2
+    return np.array([-sx, -sy, -config.contact_distance]), np.array([sx, sy, config.contact_distance])
+
+
+def _patch(query, z, local, origins, dist, face, idx, vloc, config) -> tuple[np.ndarray, np.ndarray]:
+    """One pad's touching area from its ray hits (``dist``, ``face`` (R,)) and prism vertices
+    (``idx`` (k,), pad-frame ``vloc`` (k, 3)); pad normal ``z`` (3,): (points (m, 3), normals (m, 3))."""
     hit = np.isfinite(dist)
     pts = [origins[hit] + dist[hit, None] * z]
     nrm = [query.face_normals[face[hit]]]
     xy = [local[hit, :2]]
-    idx, vloc = points_in_box_frame(
-        query, T, np.array([-sx, -sy, -back]), np.array([sx, sy, config.contact_distance])
-    )
     if idx.size:
         vn = query.vertex_normals[idx]
-        facing = vn @ z < 0
+        facing = dot3(vn, z) < 0
         pts.append(query.vertices[idx[facing]])
         nrm.append(vn[facing])
         xy.append(vloc[facing, :2])
@@ -109,6 +122,30 @@ def pad_contacts(query, pad, config: EvalConfig) -> tuple[np.ndarray, np.ndarray
     normals = normals[keep]
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     return points[keep], normals
+
+
+def pad_contacts(query, pad, config: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Touching area of one pad (``shared.hands.Pad``, object frame): (points (k, 3), normals (k, 3))."""
+    T = pad.T
+    local, origins = _pad_rays(T, pad.size, config)
+    z = T[:3, 2]
+    dist, face = cast_rays(query, origins, z, 2 * config.contact_distance, facing="front")
+    idx, vloc = points_in_box_frame(query, T, *_prism(pad.size, config))
+    return _patch(query, z, local, origins, dist, face, idx, vloc, config)
+
+
+def pad_contacts_batch(query, T: np.ndarray, size: np.ndarray, config: EvalConfig) -> list:
+    """:func:`pad_contacts` of ``G`` pads of one size ``size`` (2,) at object-frame poses ``T``
+    (G, 4, 4) at once: a list of ``G`` (points (k, 3), normals (k, 3)), bit for bit the same."""
+    local, origins = _pad_rays(T, size, config)
+    z = T[:, :3, 2]
+    dist, face = cast_ray_groups(query, origins, z, 2 * config.contact_distance, facing="front")
+    gi, idx, vloc = points_in_boxes_frame(query, T, *_prism(size, config))
+    bounds = np.searchsorted(gi, np.arange(len(T) + 1))
+    return [
+        _patch(query, z[g], local, origins[g], dist[g], face[g], idx[a:b], vloc[a:b], config)
+        for g, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True))
+    ]
 
 
 def _nearest_contact(obj, hand, T, q, links, query) -> tuple[np.ndarray, np.ndarray, str] | None:
@@ -127,25 +164,18 @@ def _nearest_contact(obj, hand, T, q, links, query) -> tuple[np.ndarray, np.ndar
     return best[1][None, :], query.face_normals[best[2]][None, :], best[3]
 
 
-def find_contacts(
-    obj, hand, T_obj_gcp: np.ndarray, closing: ClosingResult, config: EvalConfig | None = None
-) -> Contacts:
-    """Contacts (object frame) of the closed hand described by ``closing`` at ``T_obj_gcp`` (4, 4)."""
-    config = config or EvalConfig()
-    if not closing.valid or not closing.touching.any():
-        return Contacts.empty()
-    query = mesh_query(obj.mesh)
-    T = np.asarray(T_obj_gcp, dtype=float)
-    pads = hand.pads(closing.q, T)
+def _gather(obj, hand, T, closing: ClosingResult, pads, patches, query) -> Contacts:
+    """Contacts of one closed copy from its ``pads`` and their touching areas ``patches`` (pad index
+    -> (points, normals), for the pads of touching fingers), in finger then pad order."""
     points, normals, links = [], [], []
     for k, finger in enumerate(hand.fingers):
         if not closing.touching[k]:
             continue
         found = 0
-        for pad in pads:
+        for j, pad in enumerate(pads):
             if pad.finger != finger.name:
                 continue
-            p, n = pad_contacts(query, pad, config)
+            p, n = patches[j]
             points.append(p)
             normals.append(n)
             links.extend([pad.link] * len(p))
@@ -161,3 +191,48 @@ def find_contacts(
     if not points:
         return Contacts.empty()
     return Contacts(np.concatenate(points), np.concatenate(normals), tuple(links))
+
+
+def _touching_pads(hand, closing: ClosingResult, pads) -> list[int]:
+    touching = {f.name for k, f in enumerate(hand.fingers) if closing.touching[k]}
+    return [j for j, pad in enumerate(pads) if pad.finger in touching]
+
+
+def find_contacts(
+    obj, hand, T_obj_gcp: np.ndarray, closing: ClosingResult, config: EvalConfig | None = None
+) -> Contacts:
+    """Contacts (object frame) of the closed hand described by ``closing`` at ``T_obj_gcp`` (4, 4)."""
+    config = config or EvalConfig()
+    if not closing.valid or not closing.touching.any():
+        return Contacts.empty()
+    query = mesh_query(obj.mesh)
+    T = np.asarray(T_obj_gcp, dtype=float)
+    pads = hand.pads(closing.q, T)
+    patches = {j: pad_contacts(query, pads[j], config) for j in _touching_pads(hand, closing, pads)}
+    return _gather(obj, hand, T, closing, pads, patches, query)
+
+
+def find_contacts_batch(
+    obj, hand, poses: np.ndarray, closings: list[ClosingResult], config: EvalConfig | None = None
+) -> list[Contacts]:
+    """:func:`find_contacts` of many closed copies (GCP poses ``poses`` (C, 4, 4), one
+    :class:`ClosingResult` each) with the pad ray casts and prism vertex tests of all copies done
+    together (:func:`pad_contacts_batch`); the same contacts as copy by copy, bit for bit."""
+    config = config or EvalConfig()
+    query = mesh_query(obj.mesh)
+    poses = np.asarray(poses, dtype=float)
+    live = [i for i, c in enumerate(closings) if c.valid and c.touching.any()]
+    pads = {i: hand.pads(closings[i].q, poses[i]) for i in live}
+    jobs: dict[int, list[int]] = {}
+    for i in live:
+        for j in _touching_pads(hand, closings[i], pads[i]):
+            jobs.setdefault(j, []).append(i)
+    patches: dict[int, dict] = {i: {} for i in live}
+    for j, copies in jobs.items():
+        T = np.stack([pads[i][j].T for i in copies])
+        for i, res in zip(copies, pad_contacts_batch(query, T, pads[copies[0]][j].size, config), strict=True):
+            patches[i][j] = res
+    out = [Contacts.empty()] * len(closings)
+    for i in live:
+        out[i] = _gather(obj, hand, poses[i], closings[i], pads[i], patches[i], query)
+    return out

@@ -121,6 +121,52 @@ def mesh_query(mesh: trimesh.Trimesh) -> MeshQuery:
     return query
 
 
+def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a . b`` over the last axis (broadcast), written out so every element is computed with the
+    same arithmetic whatever the array shapes (batched and one-by-one results agree bit for bit)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def to_frame(points: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Coordinates ``R^T (p - t)`` (..., 3) of ``points`` (..., 3) in the frame with rotation ``R``
+    (..., 3, 3) and origin ``t`` (..., 3) (broadcast; elementwise arithmetic as :func:`dot3`)."""
+    d = points - t
+    return d[..., 0:1] * R[..., 0, :] + d[..., 1:2] * R[..., 1, :] + d[..., 2:3] * R[..., 2, :]
+
+
+def facing_mask(d: np.ndarray, normals: np.ndarray, facing: str) -> np.ndarray | bool:
+    """Which (ray direction ``d`` (..., 3), face normal (..., 3)) pairs count for ``facing``."""
+    if facing == "any":
+        return True
+    dn = dot3(d, normals)
+    return dn < 0 if facing == "front" else dn > 0
+
+
+def ray_triangle_distance(o, d, v0, e1, e2, max_distance: float) -> np.ndarray:
+    """Moller-Trumbore distance along rays ``o + s d`` (..., 3) to triangles ``v0, e1, e2`` (..., 3)
+    (broadcast), ``inf`` where the segment ``[0, max_distance]`` misses. Elementwise arithmetic, so a
+    (ray, triangle) pair gets the same bits whatever batch it is computed in."""
+    dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
+    ax, ay, az = e1[..., 0], e1[..., 1], e1[..., 2]
+    bx, by, bz = e2[..., 0], e2[..., 1], e2[..., 2]
+    # pvec = d x e2, det = e1 . pvec, written out: np.cross's axis handling dominates otherwise
+    px = dy * bz - dz * by
+    py = dz * bx - dx * bz
+    pz = dx * by - dy * bx
+    det = ax * px + ay * py + az * pz
+    ok = np.abs(det) > 1e-18
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    tx, ty, tz = o[..., 0] - v0[..., 0], o[..., 1] - v0[..., 1], o[..., 2] - v0[..., 2]
+    u = (tx * px + ty * py + tz * pz) * inv
+    qx = ty * az - tz * ay
+    qy = tz * ax - tx * az
+    qz = tx * ay - ty * ax
+    v = (dx * qx + dy * qy + dz * qz) * inv
+    t = (bx * qx + by * qy + bz * qz) * inv
+    hit = ok & (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9) & (t >= 0) & (t <= max_distance)
+    return np.where(hit, t, np.inf)
+
+
 def cast_rays(
     query: MeshQuery,
     origins: np.ndarray,
@@ -153,36 +199,16 @@ def cast_rays(
     ends = o + d * max_distance
     lo = np.minimum(o.min(axis=0), ends.min(axis=0)) - 1e-9
     hi = np.maximum(o.max(axis=0), ends.max(axis=0)) + 1e-9
-    cand = query.faces_in_box(lo, hi)
+    cand = np.sort(query.faces_in_box(lo, hi))  # face order: exact ties go to the lowest face index
     if cand.size == 0:
         return dist, face
-    if facing != "any":
-        dn = d @ query.face_normals[cand].T  # (R, K)
     chunk = max(1, 200_000 // max(R, 1))
     for start in range(0, cand.size, chunk):
         idx = cand[start : start + chunk]
-        v0, e1, e2 = query.v0[idx].T, query.e1[idx].T, query.e2[idx].T  # (3, K)
-        dx, dy, dz = d[:, 0:1], d[:, 1:2], d[:, 2:3]  # (R, 1)
-        # pvec = d x e2, det = e1 . pvec  (R, K), written out: np.cross's axis handling dominates otherwise
-        px = dy * e2[2] - dz * e2[1]
-        py = dz * e2[0] - dx * e2[2]
-        pz = dx * e2[1] - dy * e2[0]
-        det = e1[0] * px + e1[1] * py + e1[2] * pz
-        ok = np.abs(det) > 1e-18
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        tx, ty, tz = o[:, 0:1] - v0[0], o[:, 1:2] - v0[1], o[:, 2:3] - v0[2]
-        u = (tx * px + ty * py + tz * pz) * inv
-        qx = ty * e1[2] - tz * e1[1]
-        qy = tz * e1[0] - tx * e1[2]
-        qz = tx * e1[1] - ty * e1[0]
-        v = (dx * qx + dy * qy + dz * qz) * inv
-        t = (e2[0] * qx + e2[1] * qy + e2[2] * qz) * inv
-        hit = ok & (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9) & (t >= 0) & (t <= max_distance)
-        if facing == "front":
-            hit &= dn[:, start : start + chunk] < 0
-        elif facing == "back":
-            hit &= dn[:, start : start + chunk] > 0
-        t = np.where(hit, t, np.inf)
+        t = ray_triangle_distance(
+            o[:, None, :], d[:, None, :], query.v0[idx], query.e1[idx], query.e2[idx], max_distance
+        )
+        t = np.where(facing_mask(d[:, None, :], query.face_normals[idx], facing), t, np.inf)
         j = np.argmin(t, axis=1)
         tj = t[np.arange(R), j]
         better = tj < dist
@@ -226,6 +252,116 @@ def points_in_box_frame(
     idx = query.vertex_index.candidates(centre - ext, centre + ext)
     if idx.size == 0:
         return idx, np.zeros((0, 3))
-    local = (query.vertices[idx] - t) @ R
+    idx = np.sort(idx)  # vertex order, as the batched variant
+    local = to_frame(query.vertices[idx], R, t)
     inside = np.all((local >= lo) & (local <= hi), axis=1)
     return idx[inside], local[inside]
+
+
+def _union_candidates(index: CellIndex, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Sorted item indices of ``index`` in the cells meeting the union of boxes ``lo, hi`` (G, 3)."""
+    return np.sort(index.candidates(lo.min(axis=0), hi.max(axis=0)))
+
+
+def _box_meets(flo, fhi, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """(group (P,), item (P,)) pairs whose boxes ``flo, fhi`` (K, 3) meet group boxes ``lo, hi``
+    (G, 3): dense over (G, K) on the first axis only, then the other two axes on the survivors."""
+    gi, ki = np.nonzero((fhi[None, :, 0] >= lo[:, None, 0]) & (flo[None, :, 0] <= hi[:, None, 0]))
+    for k in (1, 2):
+        ok = (fhi[ki, k] >= lo[gi, k]) & (flo[ki, k] <= hi[gi, k])
+        gi, ki = gi[ok], ki[ok]
+    return gi, ki
+
+
+def cast_ray_groups(
+    query: MeshQuery, origins: np.ndarray, directions: np.ndarray, max_distance: float, facing: str = "front"
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`cast_rays` for ``G`` groups of ``R`` rays at once, each group sharing one direction.
+
+    ``origins`` (G, R, 3) metres, ``directions`` (G, 3) unit (object frame). Returns ``distance``
+    (G, R) metres (``inf``: no hit) and ``face`` (G, R) (-1: no hit), equal bit for bit to
+    ``cast_rays(query, origins[g], directions[g], max_distance, facing)`` for every group: every
+    (ray, triangle) pair is computed by the same :func:`ray_triangle_distance`, and exact ties go to
+    the lowest face index in both. Faces are culled per group by the box of its segments, then per
+    ray by the face's extent across and along the ray direction (conservative by 1e-7 m).
+    """
+    o = np.asarray(origins, dtype=float)
+    d = np.asarray(directions, dtype=float)
+    G, R = o.shape[:2]
+    dist = np.full((G, R), np.inf)
+    face = np.full((G, R), -1, dtype=int)
+    if G == 0 or R == 0:
+        return dist, face
+    ends = o + d[:, None, :] * max_distance
+    lo = np.minimum(o.min(axis=1), ends.min(axis=1)) - 1e-9  # (G, 3), as cast_rays
+    hi = np.maximum(o.max(axis=1), ends.max(axis=1)) + 1e-9
+    cand = _union_candidates(query.face_index, lo, hi)
+    if cand.size == 0:
+        return dist, face
+    gi, fi = _box_meets(query.lo[cand], query.hi[cand], lo, hi)
+    if gi.size == 0:
+        return dist, face
+    fi = cand[fi]
+    # across/along the ray: basis (a, b, d) per group; face extents vs ray coordinates
+    a = np.cross(d, np.eye(3)[np.argmin(np.abs(d), axis=1)])
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    basis = np.stack([a, np.cross(d, a), d], axis=1)  # (G, 3, 3) rows a, b, d
+    o_l = np.einsum("grj,gij->gri", o, basis)  # (G, R, 3) ray origins in the group basis
+    olo, ohi = o_l.min(axis=1), o_l.max(axis=1)
+    ohi[:, 2] += max_distance
+    tol = 1e-7
+    v0 = query.v0[fi]
+    tri = np.stack([v0, v0 + query.e1[fi], v0 + query.e2[fi]], axis=1)  # (P, 3 corners, 3)
+    hd = np.einsum("pkj,pj->pk", tri, d[gi])  # along the rays first: the thinnest extent
+    keep = (hd.max(axis=1) + tol >= olo[gi, 2]) & (hd.min(axis=1) - tol <= ohi[gi, 2])
+    gi, fi, tri = gi[keep], fi[keep], tri[keep]
+    tri_l = np.einsum("pkj,pij->pki", tri, basis[gi, :2])  # (P, 3 corners, 2) across the rays
+    tlo, thi = tri_l.min(axis=1) - tol, tri_l.max(axis=1) + tol
+    keep = np.all((thi >= olo[gi, :2]) & (tlo <= ohi[gi, :2]), axis=1)
+    gi, fi, tlo, thi = gi[keep], fi[keep], tlo[keep], thi[keep]
+    ol = o_l[gi]  # (P, R, 3)
+    ok = (
+        (ol[..., 0] >= tlo[:, None, 0])
+        & (ol[..., 0] <= thi[:, None, 0])
+        & (ol[..., 1] >= tlo[:, None, 1])
+        & (ol[..., 1] <= thi[:, None, 1])
+    )
+    pi, ri = np.nonzero(ok)
+    if pi.size == 0:
+        return dist, face
+    g, f = gi[pi], fi[pi]
+    dd = d[g]
+    t = ray_triangle_distance(o[g, ri], dd, query.v0[f], query.e1[f], query.e2[f], max_distance)
+    t = np.where(facing_mask(dd, query.face_normals[f], facing), t, np.inf)
+    hit = np.isfinite(t)
+    g, ri, f, t = g[hit], ri[hit], f[hit], t[hit]
+    key = g * R + ri
+    order = np.lexsort((f, t, key))
+    key, t, f = key[order], t[order], f[order]
+    first = np.ones(len(key), dtype=bool)
+    first[1:] = key[1:] != key[:-1]
+    dist.reshape(-1)[key[first]] = t[first]
+    face.reshape(-1)[key[first]] = f[first]
+    return dist, face
+
+
+def points_in_boxes_frame(
+    query: MeshQuery, T_obj_frame: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`points_in_box_frame` for ``G`` frames ``T_obj_frame`` (G, 4, 4) and one box ``[lo, hi]``.
+
+    Returns ``(group (k,), indices (k,), local (k, 3))`` ordered by group then vertex index; per group
+    the same vertices and the same local coordinates (bit for bit) as the one-frame function.
+    """
+    T = np.asarray(T_obj_frame, dtype=float)
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    centre = np.einsum("gij,j->gi", R, (hi + lo) / 2) + t
+    ext = np.einsum("gij,j->gi", np.abs(R), (hi - lo) / 2) + 1e-9
+    cand = _union_candidates(query.vertex_index, centre - ext, centre + ext)
+    if cand.size == 0:
+        return np.zeros(0, dtype=int), cand, np.zeros((0, 3))
+    V = query.vertices[cand]
+    gi, ki = _box_meets(V, V, centre - ext, centre + ext)
+    local = to_frame(V[ki], R[gi], t[gi])
+    inside = np.all((local >= lo) & (local <= hi), axis=1)
+    return gi[inside], cand[ki[inside]], local[inside]

@@ -25,7 +25,7 @@ from shared.geometry.pose import make_pose
 from shared.grasping.batch_closing import close_copies
 from shared.grasping.closing import ClosingResult, close_hand
 from shared.grasping.config import EvalConfig
-from shared.grasping.contacts import find_contacts
+from shared.grasping.contacts import Contacts, find_contacts, find_contacts_batch
 from shared.grasping.evaluate import check_pose
 from shared.grasping.quality import grasp_wrenches, object_wrench_epsilon
 from shared.grasping.sweep import linear_fingers
@@ -98,7 +98,11 @@ def _score(obj, hand, P, closing, config, ts, quality: bool) -> tuple[bool, floa
     contacts = find_contacts(obj, hand, P, closing, config)
     if len(contacts) == 0:
         return False, 0.0
-    w = grasp_wrenches(obj, contacts, config, ts)
+    return _decide(grasp_wrenches(obj, contacts, config, ts), quality)
+
+
+def _decide(w: np.ndarray, quality: bool) -> tuple[bool, float]:
+    """(force closure, epsilon) of one copy's wrenches ``w`` (k, 6); epsilon 0 without ``quality``."""
     if quality:
         eps = hull_epsilon(w)
         return eps > 0, eps
@@ -106,14 +110,27 @@ def _score(obj, hand, P, closing, config, ts, quality: bool) -> tuple[bool, floa
 
 
 def _copies_batched(obj, hand, fingers, poses, config, obj_co, quality):
-    """Per-copy (valid, fc, eps) (C,) with all copies closed by :func:`close_copies`."""
+    """Per-copy (valid, fc, eps) (C,) with all copies closed by :func:`close_copies`, their contacts
+    found by :func:`find_contacts_batch` and their wrenches built in one call."""
     valid, t, touching = close_copies(obj, hand, fingers, poses, config, obj_co)
     fc = np.zeros(len(poses), dtype=bool)
     eps = np.zeros(len(poses))
     ts, _ = config.torque_scale_for(obj.mass.max_radius)
-    for i in np.flatnonzero(valid & touching.any(axis=1)):
-        closing = ClosingResult(True, t[i], touching[i], hand.config_at(t[i]))
-        fc[i], eps[i] = _score(obj, hand, poses[i], closing, config, ts, quality)
+    idx = np.flatnonzero(valid & touching.any(axis=1))
+    closings = [ClosingResult(True, t[i], touching[i], hand.config_at(t[i])) for i in idx]
+    contacts = find_contacts_batch(obj, hand, poses[idx], closings, config)
+    counts = np.array([len(c) for c in contacts], dtype=int)
+    if counts.sum() == 0:
+        return valid, fc, eps
+    both = Contacts(
+        np.concatenate([c.points for c in contacts]), np.concatenate([c.normals for c in contacts]), ()
+    )
+    w = grasp_wrenches(obj, both, config, ts)
+    per = len(w) // int(counts.sum())  # wrenches per contact
+    starts = np.concatenate([[0], np.cumsum(counts)]) * per
+    for k, i in enumerate(idx):
+        if counts[k]:
+            fc[i], eps[i] = _decide(w[starts[k] : starts[k + 1]], quality)
     return valid, fc, eps
 
 

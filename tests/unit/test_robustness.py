@@ -123,3 +123,52 @@ def test_three_finger_still_evaluates():
         quality=False,
     )
     assert 0.0 <= r.fraction_fc <= r.fraction_fc_of_valid <= 1.0 and r.n == 6
+
+
+@pytest.mark.parametrize("obj", _objects(), ids=lambda o: o.name)
+def test_batched_contacts_match_find_contacts_bit_for_bit(panda, obj):
+    from shared.grasping.contacts import find_contacts, find_contacts_batch
+
+    co = obj.collision_object()
+    for k, T in enumerate(GRASPS):
+        poses = perturbed_poses(T, 40, 0.01, np.deg2rad(5), np.random.default_rng(10 + k))
+        closings = [close_hand(obj, panda, P, CFG, co) for P in poses]
+        batch = find_contacts_batch(obj, panda, poses, closings, CFG)
+        assert sum(len(c) > 0 for c in batch) > 0
+        for P, closing, got in zip(poses, closings, batch, strict=True):
+            ref = find_contacts(obj, panda, P, closing, CFG)
+            np.testing.assert_array_equal(got.points, ref.points)
+            np.testing.assert_array_equal(got.normals, ref.normals)
+            assert got.links == ref.links
+
+
+def test_grouped_ray_casts_and_prism_vertices_match_one_by_one():
+    from shared.grasping.raycast import (
+        cast_ray_groups,
+        cast_rays,
+        mesh_query,
+        points_in_box_frame,
+        points_in_boxes_frame,
+    )
+
+    rng = np.random.default_rng(5)
+    mesh = _objects()[2].mesh
+    q = mesh_query(mesh)
+    G, R = 30, 16
+    T = perturbed_poses(make_pose(np.eye(3), [0.0, 0.0, -0.05]), G, 0.02, 0.8, rng)
+    origins = T[:, None, :3, 3] + rng.uniform(-0.01, 0.01, (G, R, 3))
+    d = T[:, :3, 2]
+    for facing in ("front", "back", "any"):
+        dist, face = cast_ray_groups(q, origins, d, 0.08, facing)
+        assert np.isfinite(dist).any()
+        for g in range(G):
+            dg, fg = cast_rays(q, origins[g], d[g], 0.08, facing)
+            np.testing.assert_array_equal(dist[g], dg)
+            np.testing.assert_array_equal(face[g], fg)
+    lo, hi = np.array([-0.02, -0.01, 0.03]), np.array([0.02, 0.01, 0.05])
+    gi, idx, local = points_in_boxes_frame(q, T, lo, hi)
+    assert idx.size > 0
+    for g in range(G):
+        i1, l1 = points_in_box_frame(q, T[g], lo, hi)
+        np.testing.assert_array_equal(idx[gi == g], i1)
+        np.testing.assert_array_equal(local[gi == g], l1)
