@@ -110,3 +110,27 @@ def test_paper_table_data():
     assert paper_mean()[1] == pytest.approx(55.2, abs=0.1)  # the paper's mean average force closure
     assert counterparts("ycb-048_hammer") == ("hammer7", "hammer8", "hammer10", "hammer11")
     assert all(p in PAPER_TABLE_I for names in YCB_COUNTERPARTS.values() for p in names)
+
+
+def test_cli_runs_several_methods_into_a_folder(monkeypatch, capsys, tmp_path):
+    import json
+    import sys
+
+    from services.cli.main import main
+
+    folder = tmp_path / "objects"
+    folder.mkdir()
+    trimesh.creation.box((0.05, 0.04, 0.07)).export(folder / "cli_box.stl")
+    out = tmp_path / "eval"
+    args = ["evaluate", "--objects", str(folder), "--model", "heuristic", "--baseline", "mean",
+            "--samples-per-object", "2", "--robust-n", "4", "--report-views", "1", "--out", str(out), "--json"]
+    monkeypatch.setattr(sys, "argv", ["depthgrasp", *args])
+    try:
+        main()
+    except SystemExit as exc:
+        assert not exc.code, capsys.readouterr()
+    data = json.loads(capsys.readouterr().out)
+    assert [m["method"] for m in data["methods"]] == ["heuristic", "mean"]
+    for name in ("heuristic/table.csv", "mean/table.md", "table.csv", "comparison.md", "report.html",
+                 "results.json"):
+        assert (out / name).is_file(), name
