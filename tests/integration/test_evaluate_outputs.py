@@ -123,7 +123,8 @@ def test_cli_runs_several_methods_into_a_folder(monkeypatch, capsys, tmp_path):
     trimesh.creation.box((0.05, 0.04, 0.07)).export(folder / "cli_box.stl")
     out = tmp_path / "eval"
     args = ["evaluate", "--objects", str(folder), "--model", "heuristic", "--baseline", "mean",
-            "--samples-per-object", "2", "--robust-n", "4", "--report-views", "1", "--out", str(out), "--json"]
+            "--samples-per-object", "2", "--robust-n", "4", "--report-views", "1", "--out", str(out),
+            "--json"]
     monkeypatch.setattr(sys, "argv", ["depthgrasp", *args])
     try:
         main()
