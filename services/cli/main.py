@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "models",
     "predict",
     "evaluate",
+    "quality",
     "serve",
     "demo",
 )

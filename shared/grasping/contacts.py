@@ -190,7 +190,14 @@ def _gather(obj, hand, T, closing: ClosingResult, pads, patches, query) -> Conta
                 links.append(near[2])
     if not points:
         return Contacts.empty()
-    return Contacts(np.concatenate(points), np.concatenate(normals), tuple(links))
+    points, normals = np.concatenate(points), np.concatenate(normals)
+    keep = np.linalg.norm(normals, axis=1) > 0.5  # degenerate faces carry zero normals: no contact there
+    if not keep.all():
+        links = [x for x, k in zip(links, keep, strict=True) if k]
+        points, normals = points[keep], normals[keep]
+        if not len(points):
+            return Contacts.empty()
+    return Contacts(points, normals, tuple(links))
 
 
 def _touching_pads(hand, closing: ClosingResult, pads) -> list[int]:

@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from shared.geometry.pose import pos_rpy_to_pose, pose_to_pos_rpy
+from shared.geometry.pose import make_pose, pos_rpy_to_pose, pose_to_pos_rpy
 from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params
 from shared.policies.heuristic import heuristic_pose
 
@@ -28,16 +28,30 @@ class Scorer(Protocol):
 class Seeder(Protocol):
     """A predictor: network input (h, w) float32 m -> (6,) ``(x, y, z, roll, pitch, yaw)``."""
 
+    def _final_scores(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """Scores (k,) of poses (k, 4, 4): the scorer's, or the mean probability over displaced copies."""
+        if not len(self._copies):
+            return np.asarray(self.scorer.score(depth, poses), dtype=float)
+        copies = np.einsum("kij,cjl->kcil", poses, self._copies).reshape(-1, 4, 4)
+        logits = np.asarray(self.scorer.score(depth, copies), dtype=float).reshape(len(poses), -1)
+        return (1.0 / (1.0 + np.exp(-logits))).mean(axis=1)
+
     def predict(self, depth: np.ndarray) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
 class RankingConfig:
-    """``grid`` of candidates per seed; ``top_k`` candidates re-scored after AVPP."""
+    """``grid`` of candidates per seed; ``top_k`` candidates re-scored after AVPP. With ``robust_copies`` >
+    0, each of those is scored by the mean probability over itself and that many displaced copies (fixed
+    offsets: ``robust_sigma_m`` per axis, ``robust_sigma_deg`` per rotation axis, in the GCP frame), a
+    proxy of the force-closure rate under pose uncertainty."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
     use_heuristic_seed: bool = True
+    robust_copies: int = 0
+    robust_sigma_m: float = 0.005
+    robust_sigma_deg: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -59,6 +73,7 @@ class RankedPolicy:
         self.config, self.model_id, self.record = config, model_id, record
         self.image_size = int(camera.width)
         self._params = grid_params(config.grid)
+        self._copies = displacements(config.robust_copies, config.robust_sigma_m, config.robust_sigma_deg)
 
     def seeds(self, depth: np.ndarray) -> np.ndarray:
         """Seed poses (s, 4, 4) in the network frame."""
@@ -75,11 +90,31 @@ class RankedPolicy:
         scores = np.asarray(self.scorer.score(depth, cands), dtype=float)
         top = np.argsort(-scores)[: self.config.top_k]
         shifted, _, free = avpp_on_depth(self.hand, cands[top], depth, self.camera)
-        after = np.asarray(self.scorer.score(depth, shifted), dtype=float)
+        after = self._final_scores(depth, shifted)
         after = np.where(free, after, -np.inf)
         best = int(top[int(np.argmax(after))]) if np.isfinite(after).any() else int(top[0])
         return RankedChoice(cands[best], float(np.max(after)), best // len(self._params), len(cands))
 
+    def _final_scores(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """Scores (k,) of poses (k, 4, 4): the scorer's, or the mean probability over displaced copies."""
+        if not len(self._copies):
+            return np.asarray(self.scorer.score(depth, poses), dtype=float)
+        copies = np.einsum("kij,cjl->kcil", poses, self._copies).reshape(-1, 4, 4)
+        logits = np.asarray(self.scorer.score(depth, copies), dtype=float).reshape(len(poses), -1)
+        return (1.0 / (1.0 + np.exp(-logits))).mean(axis=1)
+
     def predict(self, depth: np.ndarray) -> np.ndarray:
         """(6,) ``(x, y, z, roll, pitch, yaw)`` of the chosen candidate in the network frame."""
         return pose_to_pos_rpy(self.choose(np.asarray(depth, dtype=np.float32)).T)
+
+
+def displacements(n: int, sigma_m: float, sigma_deg: float, seed: int = 0) -> np.ndarray:
+    """The identity and ``n`` fixed displacements (n + 1, 4, 4) (or (0, 4, 4) for ``n == 0``)."""
+    if n <= 0:
+        return np.zeros((0, 4, 4))
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    R = Rotation.from_rotvec(rng.normal(0.0, np.deg2rad(sigma_deg), (n, 3))).as_matrix()
+    D = make_pose(R, rng.normal(0.0, sigma_m, (n, 3)))
+    return np.concatenate([np.eye(4)[None], D.reshape(n, 4, 4)])

@@ -3,8 +3,10 @@
 Per view of an object (the evaluation's pose distribution, :func:`shared.rendering.views.render_view`): the
 network input (segmented, Z-compensated, :func:`shared.inference.pipeline.prepare_network_input`), seeds
 (the heuristic grasp, and with ``p_network_seed`` the regression network's grasp), ``candidates_per_view``
-random variations of a seed (:func:`shared.policies.candidates.random_params`) and their labels from the
-full mesh (:func:`shared.policies.labels.label_candidates`).
+variations of a seed, either random cells of the inference grid (``candidates="grid"``, the distribution
+the ranking sees, :func:`shared.policies.candidates.grid_params`) or random variations
+(:func:`shared.policies.candidates.random_params`), and their labels from the full mesh
+(:func:`shared.policies.labels.label_candidates`).
 
 A dataset is a folder of Zarr v3 groups ``part-NNNN`` (one writer each), every one recording the config
 that made it in its attributes::
@@ -25,12 +27,19 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
 from shared.errors import InvalidInput
 from shared.geometry.pose import pos_rpy_to_pose
-from shared.policies.candidates import CandidateSampling, apply_params, random_params
+from shared.policies.candidates import (
+    CandidateGrid,
+    CandidateSampling,
+    apply_params,
+    grid_params,
+    random_params,
+)
 from shared.policies.heuristic import heuristic_pose
 from shared.policies.labels import label_candidates
 
@@ -47,6 +56,8 @@ class QualityDataConfig:
     p_network_seed: float = 0.25
     network: str = "pretrained"  # the regression model id whose grasps seed candidates
     sampling: CandidateSampling = field(default_factory=CandidateSampling)
+    candidates: Literal["random", "grid"] = "grid"  # random variations, or cells of the inference grid
+    grid: CandidateGrid = field(default_factory=CandidateGrid)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -69,7 +80,11 @@ def label_view(obj, hand, depth: np.ndarray, T_cam_obj: np.ndarray, camera, regr
     prepared = prepare_network_input(depth, camera, None, True, 200)
     n = config.candidates_per_view
     seeds = np.stack([_seed_poses(prepared, regression, rng, config.p_network_seed) for _ in range(n)])
-    params = random_params(n, rng, config.sampling)
+    if config.candidates == "grid":
+        grid = grid_params(config.grid)
+        params = grid[rng.choice(len(grid), size=n, replace=n > len(grid))]
+    else:
+        params = random_params(n, rng, config.sampling)
     cands = np.stack([apply_params(seeds[i], params[i:i + 1])[0] for i in range(n)])
     labels = label_candidates(obj, hand, T_cam_obj, prepared, cands, obj_co=obj_co)
     return {"network_input": prepared.network_input, "cand_pose": cands, **labels}
@@ -156,6 +171,7 @@ def generate_dataset(config: QualityDataConfig, out: Path, workers: int = 1, obj
     """All parts of a dataset under ``out`` (existing complete parts are kept), ``workers`` processes."""
     import multiprocessing as mp
 
+    check_training_objects(config.objects)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
@@ -169,6 +185,17 @@ def generate_dataset(config: QualityDataConfig, out: Path, workers: int = 1, obj
             progress(json.dumps(summary))
             results.append(summary)
     return results
+
+
+def check_training_objects(object_ids: tuple[str, ...]) -> None:
+    """Refuse objects outside the catalogue's ``train`` split (evaluation objects never train)."""
+    from shared.objects.catalogue import Catalogue
+
+    catalogue = Catalogue()
+    bad = [oid for oid in object_ids if catalogue.get(oid).split != "train"]
+    if bad:
+        raise InvalidInput(f"quality data is made from training objects only; not in the train split: "
+                           f"{', '.join(bad[:5])}{' ...' if len(bad) > 5 else ''}")
 
 
 def _run_part(job) -> dict:

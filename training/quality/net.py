@@ -4,7 +4,9 @@ A candidate is a GCP pose ``T`` (4, 4) in the network camera's optical frame (me
 Z-compensated network input, :func:`shared.inference.pipeline.network_camera`). Its crop is a ``size`` x
 ``size`` window of the depth image centred on the GCP's pixel, ``2 * half_width_m`` wide at the GCP's depth,
 rotated so that the crop's x axis is the image projection of the closing axis (GCP y). Channels: depth
-relative to the GCP (``(d - z_gcp) / depth_scale_m``, clipped to +-2; invalid pixels 2) and the valid mask.
+relative to the GCP (``(d - z_gcp) / depth_scale_m``, clipped to +-2; invalid pixels 2), the valid mask and
+the surface slopes along and across the closing axis (:func:`depth_slopes`). Depth is interpolated
+bilinearly with normalised weights, so invalid pixels never blend into valid ones.
 The network also sees the grasp's rotation in the crop frame (GCP y and z axes, 6 numbers) and its depth
 offset from the Z-compensation target (1 number), and outputs one logit of P(force closure after AVPP).
 """
@@ -18,6 +20,7 @@ from torch import nn
 from torch.nn import functional as F
 
 Z_TARGET = 0.42
+CHANNELS = 4  # relative depth, valid mask, slope along the closing axis, slope across it
 
 
 @dataclass(frozen=True)
@@ -43,7 +46,7 @@ def crop_frames(poses: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
 
 def grasp_crops(depth: torch.Tensor, poses: torch.Tensor, fx: float, fy: float, cx: float, cy: float,
                 crop: CropConfig = CropConfig()) -> tuple[torch.Tensor, torch.Tensor]:
-    """Crops (N, 2, S, S) and grasp features (N, 7) of candidates ``poses`` (N, 4, 4) on ``depth``.
+    """Crops (N, 4, S, S) and grasp features (N, 7) of candidates ``poses`` (N, 4, 4) on ``depth``.
 
     ``depth``: (N, H, W) float32 metres (0 = invalid), the image each candidate is seen in (expand one
     image for many candidates); intrinsics of that image in pixels.
@@ -60,22 +63,38 @@ def grasp_crops(depth: torch.Tensor, poses: torch.Tensor, fx: float, fy: float, 
     theta[:, 1, 0], theta[:, 1, 1] = r_v * s * 2 / h, r_v * c * 2 / h
     theta[:, 0, 2], theta[:, 1, 2] = (u + 0.5) * 2 / w - 1, (v + 0.5) * 2 / h - 1
     grid = F.affine_grid(theta, [n, 1, crop.size, crop.size], align_corners=False)
-    d = F.grid_sample(depth[:, None], grid, mode="nearest", padding_mode="zeros", align_corners=False)
-    valid = (d > 0).to(depth.dtype)
+    valid_px = (depth > 0).to(depth.dtype)[:, None]
+    both = F.grid_sample(torch.cat([depth[:, None] * valid_px, valid_px], 1), grid, mode="bilinear",
+                         padding_mode="zeros", align_corners=False)
+    weight = both[:, 1:2]
+    valid = (weight > 0.5).to(depth.dtype)
+    d = both[:, 0:1] / weight.clamp(min=1e-6)  # normalised interpolation: invalid pixels do not bleed in
     rel = ((d - z[:, None, None, None]) / crop.depth_scale_m).clamp(-2.0, 2.0)
     rel = torch.where(valid > 0, rel, torch.full_like(rel, 2.0))
+    slopes = depth_slopes(d, valid, 2 * crop.half_width_m / crop.size)
     feats = torch.cat([R_crop[:, :, 1], R_crop[:, :, 2], ((z - Z_TARGET) / crop.depth_scale_m)[:, None]], 1)
-    return torch.cat([rel, valid], dim=1), feats
+    return torch.cat([rel, valid, slopes], dim=1), feats
+
+
+def depth_slopes(d: torch.Tensor, valid: torch.Tensor, cell_m: float, limit: float = 3.0) -> torch.Tensor:
+    """Surface slopes (N, 2, S, S) ``dz/dx, dz/dy`` (central differences over ``cell_m`` metre cells, in the
+    crop frame; x = closing axis) of crop depths ``d`` (N, 1, S, S) m; 0 where a neighbour is invalid."""
+    pad_d, pad_v = F.pad(d, (1, 1, 1, 1), mode="replicate"), F.pad(valid, (1, 1, 1, 1))
+    gx = (pad_d[:, :, 1:-1, 2:] - pad_d[:, :, 1:-1, :-2]) / (2 * cell_m)
+    gy = (pad_d[:, :, 2:, 1:-1] - pad_d[:, :, :-2, 1:-1]) / (2 * cell_m)
+    ok_x = pad_v[:, :, 1:-1, 2:] * pad_v[:, :, 1:-1, :-2] * valid
+    ok_y = pad_v[:, :, 2:, 1:-1] * pad_v[:, :, :-2, 1:-1] * valid
+    return torch.cat([(gx * ok_x).clamp(-limit, limit), (gy * ok_y).clamp(-limit, limit)], dim=1)
 
 
 class QualityNet(nn.Module):
-    """Crop (N, 2, S, S) + features (N, 7) -> logit (N,) of force closure after AVPP."""
+    """Crop (N, 4, S, S) + features (N, 7) -> logit (N,) of force closure after AVPP."""
 
     def __init__(self, crop: CropConfig = CropConfig(), width: int = 16):
         super().__init__()
         self.crop = crop
         self.conv = nn.Sequential(
-            nn.Conv2d(2, width, 5, padding=2), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(CHANNELS, width, 5, stride=2, padding=2), nn.ReLU(),
             nn.Conv2d(width, 2 * width, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
             nn.Conv2d(2 * width, 2 * width, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
         )

@@ -38,6 +38,7 @@ class QualityTrainConfig:
     weight_decay: float = 1e-5
     width: int = 16
     val_every_nth_object: int = 10
+    listwise_weight: float = 0.5
     threads: int = 2
     seed: int = 0
     crop: CropConfig = CropConfig()
@@ -60,13 +61,14 @@ class QualityData:
     avpp_pose: np.ndarray
     fc: np.ndarray
     hand: str
+    objects: tuple[str, ...] = ()
 
     def subset(self, views: np.ndarray) -> QualityData:
         keep = np.isin(self.view, views)
         remap = np.full(len(self.depth), -1)
         remap[views] = np.arange(len(views))
         return QualityData(self.depth[views], self.view_object[views], remap[self.view[keep]],
-                           self.pose[keep], self.avpp_pose[keep], self.fc[keep], self.hand)
+                           self.pose[keep], self.avpp_pose[keep], self.fc[keep], self.hand, self.objects)
 
 
 def load_quality_data(folders: list[str | Path]) -> QualityData:
@@ -74,13 +76,14 @@ def load_quality_data(folders: list[str | Path]) -> QualityData:
     import zarr
 
     parts = {k: [] for k in ("depth", "view_object", "view", "pose", "avpp_pose", "fc")}
-    hands, n_views, n_objects = set(), 0, 0
+    hands, objects, n_views, n_objects = set(), set(), 0, 0
     for folder in folders:
         for path in sorted(Path(folder).glob("part-*")):
             g = zarr.open_group(str(path), mode="r")
             if not g.attrs.get("complete"):
                 continue
             hands.add(g.attrs["config"]["hand"])
+            objects.update(g.attrs["summary"]["objects"])
             parts["depth"].append(g["depth"][...].astype(np.float32) * np.float32(1e-4))
             parts["view_object"].append(g["view_object"][...] + n_objects)
             parts["view"].append(g["cand_view"][...] + n_views)
@@ -92,7 +95,7 @@ def load_quality_data(folders: list[str | Path]) -> QualityData:
     if not parts["depth"] or len(hands) != 1:
         raise InvalidInput(f"quality data needs complete parts for one hand, found hands {sorted(hands)}")
     arrays = {k: np.concatenate(v) for k, v in parts.items()}
-    return QualityData(**arrays, hand=hands.pop())
+    return QualityData(**arrays, hand=hands.pop(), objects=tuple(sorted(objects)))
 
 
 def split_by_object(data: QualityData, every_nth: int) -> tuple[QualityData, QualityData]:
@@ -149,6 +152,40 @@ def ranking_metrics(scores: np.ndarray, data: QualityData) -> dict[str, float]:
             "random_fc": float(np.mean(rnd)), "any_fc": float(np.mean(anyfc)), "views": len(top1)}
 
 
+def view_groups(data: QualityData) -> list[np.ndarray]:
+    """Candidate indices of every view (list of (m_v,) int arrays)."""
+    order = np.argsort(data.view, kind="stable")
+    cuts = np.flatnonzero(np.diff(data.view[order])) + 1
+    return np.split(order, cuts)
+
+
+def _view_batch(groups: list[np.ndarray], size: int, rng: np.random.Generator, per_view: int = 64
+                ) -> np.ndarray:
+    """About ``size`` candidate indices: up to ``per_view`` from each of randomly chosen views."""
+    out, total = [], 0
+    while total < size:
+        g = groups[int(rng.integers(len(groups)))]
+        pick = g if len(g) <= per_view else rng.choice(g, per_view, replace=False)
+        out.append(pick)
+        total += len(pick)
+    return np.concatenate(out)
+
+
+def _loss(logits: torch.Tensor, fc: np.ndarray, view: np.ndarray, listwise_weight: float) -> torch.Tensor:
+    """Binary cross-entropy plus ``listwise_weight`` x the mean, over views with a force-closure
+    candidate, of -log(softmax probability mass on that view's force-closure candidates)."""
+    target = torch.from_numpy(fc.astype(np.float32))
+    loss = F.binary_cross_entropy_with_logits(logits, target)
+    if listwise_weight <= 0:
+        return loss
+    terms = []
+    for v in np.unique(view[fc]):
+        m = torch.from_numpy(view == v)
+        lv, pv = logits[m], target[m] > 0
+        terms.append(torch.logsumexp(lv, 0) - torch.logsumexp(lv[pv], 0))
+    return loss + listwise_weight * torch.stack(terms).mean() if terms else loss
+
+
 def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict:
     """Train, validate and write ``out/quality.pt`` + ``out/quality.json``; returns the record."""
     torch.manual_seed(config.seed)
@@ -160,15 +197,15 @@ def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     steps = config.epochs * (2 * len(train.fc) // config.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, config.lr, total_steps=max(steps, 1))
+    groups = view_groups(train)
     history, t0 = [], time.perf_counter()
     for epoch in range(config.epochs):
         net.train()
         losses = []
-        for _ in range(2 * len(train.fc) // config.batch_size):
-            idx = rng.integers(0, len(train.fc), config.batch_size)
+        for _ in range(steps // max(config.epochs, 1)):
+            idx = _view_batch(groups, config.batch_size, rng)
             logits = _batch_logits(net, train, idx, rng.random(len(idx)) < 0.5, rng.random(len(idx)) < 0.5)
-            target = torch.from_numpy(train.fc[idx].astype(np.float32))
-            loss = F.binary_cross_entropy_with_logits(logits, target)
+            loss = _loss(logits, train.fc[idx], train.view[idx], config.listwise_weight)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -180,7 +217,8 @@ def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict
         progress(json.dumps(metrics))
     record = {"kind": "grasp-quality", "hand": data.hand, "config": config.to_dict(),
               "train_candidates": int(len(train.fc)), "val_candidates": int(len(val.fc)),
-              "train_fc_rate": float(train.fc.mean()), "metrics": history[-1] if history else {},
+              "train_fc_rate": float(train.fc.mean()),
+              "objects": list(data.objects), "metrics": history[-1] if history else {},
               "history": history, "camera": network_camera(200).to_dict()}
     save_quality(net, record, Path(out))
     return record

@@ -1,0 +1,67 @@
+"""`depthgrasp quality generate|train`: data and training of the grasp-quality network (thin adapter)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from services.cli.common import console, emit_json
+
+quality_app = typer.Typer(help="The grasp-quality network that ranks candidate grasps.", no_args_is_help=True)
+
+
+@quality_app.command("generate")
+def generate(
+    objects: Annotated[str, typer.Option("--objects", help="Training objects: set, glob or id list (never "
+                                         "evaluation objects).")],
+    out: Annotated[Path, typer.Option("--out", help="Dataset folder (complete parts are kept on rerun).")],
+    views_per_object: Annotated[int, typer.Option("--views-per-object", min=1, max=10_000)] = 16,
+    candidates_per_view: Annotated[int, typer.Option("--candidates-per-view", min=1, max=1024)] = 32,
+    hand: Annotated[str, typer.Option("--hand")] = "panda",
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    workers: Annotated[int, typer.Option("--workers", min=1, max=64)] = 1,
+    objects_per_part: Annotated[int, typer.Option("--objects-per-part", min=1, max=1000)] = 8,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the part summaries as JSON.")] = False,
+) -> None:
+    """Render built-in objects, vary seed grasps and label each candidate on the full mesh."""
+    from shared.objects.catalogue import Catalogue
+    from training.quality.data import QualityDataConfig, generate_dataset
+
+    ids = tuple(e.id for e in Catalogue().select(objects))
+    config = QualityDataConfig(objects=ids, views_per_object=views_per_object,
+                               candidates_per_view=candidates_per_view, hand=hand, seed=seed)
+    quiet = (lambda _s: None) if as_json else (lambda s: console.print(s, highlight=False))
+    parts = generate_dataset(config, out, workers=workers, objects_per_part=objects_per_part, progress=quiet)
+    if as_json:
+        emit_json(parts)
+
+
+@quality_app.command("train")
+def train(
+    data: Annotated[list[Path], typer.Option("--data", help="Dataset folder(s) from `quality generate`.")],
+    out: Annotated[Path, typer.Option("--out", help="Folder for quality.pt and quality.json.")],
+    epochs: Annotated[int, typer.Option("--epochs", min=1, max=1000)] = 6,
+    batch_size: Annotated[int, typer.Option("--batch-size", min=1, max=8192)] = 256,
+    lr: Annotated[float, typer.Option("--lr", min=1e-6, max=1.0)] = 1e-3,
+    threads: Annotated[int, typer.Option("--threads", min=1, max=256)] = 2,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the record as JSON.")] = False,
+) -> None:
+    """Train the quality network; the split is by object."""
+    from training.quality.train import QualityTrainConfig, train_quality
+
+    config = QualityTrainConfig(data=tuple(str(d) for d in data), epochs=epochs, batch_size=batch_size,
+                                lr=lr, threads=threads, seed=seed)
+    quiet = (lambda _s: None) if as_json else (lambda s: console.print(s, highlight=False))
+    record = train_quality(config, out, progress=quiet)
+    if as_json:
+        emit_json(record)
+    else:
+        console.print(f"wrote {out} (validation: {record['metrics']})", highlight=False)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``quality`` command group to ``app``."""
+    app.add_typer(quality_app, name="quality")
