@@ -38,6 +38,22 @@ def generate(
         emit_json(parts)
 
 
+@quality_app.command("primitives")
+def primitives(
+    count: Annotated[int, typer.Option("--count", min=1, max=100_000, help="Objects to generate.")],
+    out: Annotated[Path, typer.Option("--out", help="Folder for the STL files.")],
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    prefix: Annotated[str, typer.Option("--prefix", help="Name prefix in the catalogue.")] = "prim",
+) -> None:
+    """Generate boxes, cylinders, capsules and ellipsoids that fit the jaws; add them as training objects."""
+    import numpy as np
+
+    from training.quality.primitives import add_primitives
+
+    ids = add_primitives(count, out, np.random.default_rng(seed), prefix)
+    console.print(f"added {len(ids)} training objects ({ids[0]} ... {ids[-1]})", highlight=False)
+
+
 @quality_app.command("train")
 def train(
     data: Annotated[list[Path], typer.Option("--data", help="Dataset folder(s) from `quality generate`.")],

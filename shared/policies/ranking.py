@@ -25,6 +25,21 @@ class Scorer(Protocol):
     def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray: ...
 
 
+class WeightedScorer:
+    """A :class:`Scorer` adding the scores of several scorers with weights; ``-inf`` from any stays."""
+
+    def __init__(self, scorers: tuple[Scorer, ...], weights: tuple[float, ...]):
+        if len(scorers) != len(weights) or not scorers:
+            raise ValueError("WeightedScorer needs one weight per scorer")
+        self.scorers, self.weights = tuple(scorers), tuple(float(w) for w in weights)
+
+    def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        total = np.zeros(len(poses))
+        for scorer, weight in zip(self.scorers, self.weights, strict=True):
+            total = total + weight * np.asarray(scorer.score(depth, poses), dtype=float)
+        return total
+
+
 class Seeder(Protocol):
     """A predictor: network input (h, w) float32 m -> (6,) ``(x, y, z, roll, pitch, yaw)``."""
 

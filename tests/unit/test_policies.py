@@ -129,3 +129,24 @@ def test_labels_find_force_closure_on_a_box(tmp_path, panda):
     # a randomly turned 4 cm cube always has a face pair within 36 degrees of the image plane: jaws
     # closing at 0 or +-20 degrees elevation reach it within the 19-degree friction cone
     assert sum(fc) >= 2
+
+
+def test_silhouette_scorer_prefers_antipodal_jaws_and_rejects_wide_ones():
+    from shared.geometry.pose import make_pose
+    from shared.policies.antipodal import SilhouetteScorer
+
+    camera = CameraIntrinsics()
+    depth = np.zeros((200, 200), np.float32)
+    depth[86:114, 60:140] = 0.42  # 14 x 5 cm plate facing the camera (1.74 mm per pixel)
+    scorer = SilhouetteScorer(camera)
+
+    def closing(angle: float, z: float = 0.425) -> np.ndarray:
+        y = np.array([np.cos(angle), np.sin(angle), 0.0])
+        zz = np.array([0.0, 0.0, 1.0])
+        return make_pose(np.stack([np.cross(y, zz), y, zz], axis=1), np.array([0.0, 0.0, z]))
+
+    s = scorer.score(depth, np.stack([closing(np.pi / 2), closing(np.pi / 2 + 0.2), closing(np.pi / 2 + 0.5),
+                                      closing(0.0), closing(np.pi / 2, z=0.46)]))
+    assert s[0] > s[1] > s[2] > -np.inf  # further off the walls' normals: worse
+    assert s[3] == -np.inf  # 14 cm along the closing axis: wider than the 8 cm opening
+    assert s[4] < s[0]  # GCP 4 cm behind the outline's depth

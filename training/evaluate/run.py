@@ -22,7 +22,8 @@ _STATE: dict = {}  # per worker process: hand, predictors, renderer
 
 @dataclass(frozen=True)
 class MethodSpec:
-    """One method: ``kind`` ``"model"`` (``name`` a registry id, ``None``/``"pretrained"``: the default model)
+    """One method: ``kind`` ``"model"`` (``name`` a model id of :func:`training.predictor.load_predictor`,
+    ``None``: the default policy; ``pretrained``: the bundled regression network alone)
     or ``"baseline"`` (``name`` in :data:`training.baselines.BASELINES`; ``mean_store`` for ``mean``)."""
 
     kind: str
@@ -55,7 +56,7 @@ def parse_methods(models: list[str] | None, baselines: list[str] | None,
     def split(values):
         return [v.strip() for item in values or [] for v in str(item).split(",") if v.strip()]
 
-    specs = [MethodSpec("model", None if m in ("default", "pretrained") else m) for m in split(models)
+    specs = [MethodSpec("model", None if m == "default" else m) for m in split(models)
              if m not in BASELINES]
     for b in [m for m in split(models) if m in BASELINES] + split(baselines):
         if b not in BASELINES:

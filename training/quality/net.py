@@ -44,36 +44,55 @@ def crop_frames(poses: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return psi, Rz @ poses[:, :3, :3]
 
 
-def grasp_crops(depth: torch.Tensor, poses: torch.Tensor, fx: float, fy: float, cx: float, cy: float,
-                crop: CropConfig = CropConfig()) -> tuple[torch.Tensor, torch.Tensor]:
-    """Crops (N, 4, S, S) and grasp features (N, 7) of candidates ``poses`` (N, 4, 4) on ``depth``.
+def grasp_crops(images: torch.Tensor, poses: torch.Tensor, fx: float, fy: float, cx: float, cy: float,
+                crop: CropConfig = CropConfig(), image_index: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Crops (N, 4, S, S) and grasp features (N, 7) of candidates ``poses`` (N, 4, 4).
 
-    ``depth``: (N, H, W) float32 metres (0 = invalid), the image each candidate is seen in (expand one
-    image for many candidates); intrinsics of that image in pixels.
+    ``images``: (V, H, W) float32 metres (0 = invalid), or (H, W) for one image; ``image_index`` (N,) the
+    image each candidate is seen in (None: all in image 0); intrinsics of the images in pixels. Each image
+    is sampled once for all its candidates, so the cost grows with the crop pixels, not the image size.
     """
-    n, h, w = depth.shape
+    images = images[None] if images.ndim == 2 else images
+    _, h, w = images.shape
+    n = len(poses)
     p = poses[:, :3, 3]
     z = p[:, 2].clamp(min=1e-3)
     u, v = fx * p[:, 0] / z + cx, fy * p[:, 1] / z + cy
     psi, R_crop = crop_frames(poses)
     r_u, r_v = crop.half_width_m * fx / z, crop.half_width_m * fy / z
     c, s = torch.cos(psi), torch.sin(psi)
-    theta = torch.zeros(n, 2, 3, dtype=depth.dtype, device=depth.device)
+    theta = torch.zeros(n, 2, 3, dtype=images.dtype, device=images.device)
     theta[:, 0, 0], theta[:, 0, 1] = r_u * c * 2 / w, -r_u * s * 2 / w
     theta[:, 1, 0], theta[:, 1, 1] = r_v * s * 2 / h, r_v * c * 2 / h
     theta[:, 0, 2], theta[:, 1, 2] = (u + 0.5) * 2 / w - 1, (v + 0.5) * 2 / h - 1
     grid = F.affine_grid(theta, [n, 1, crop.size, crop.size], align_corners=False)
-    valid_px = (depth > 0).to(depth.dtype)[:, None]
-    both = F.grid_sample(torch.cat([depth[:, None] * valid_px, valid_px], 1), grid, mode="bilinear",
-                         padding_mode="zeros", align_corners=False)
+    both = _sample_per_image(images, grid, image_index)
     weight = both[:, 1:2]
-    valid = (weight > 0.5).to(depth.dtype)
+    valid = (weight > 0.5).to(images.dtype)
     d = both[:, 0:1] / weight.clamp(min=1e-6)  # normalised interpolation: invalid pixels do not bleed in
     rel = ((d - z[:, None, None, None]) / crop.depth_scale_m).clamp(-2.0, 2.0)
     rel = torch.where(valid > 0, rel, torch.full_like(rel, 2.0))
     slopes = depth_slopes(d, valid, 2 * crop.half_width_m / crop.size)
     feats = torch.cat([R_crop[:, :, 1], R_crop[:, :, 2], ((z - Z_TARGET) / crop.depth_scale_m)[:, None]], 1)
     return torch.cat([rel, valid, slopes], dim=1), feats
+
+
+def _sample_per_image(images: torch.Tensor, grid: torch.Tensor, image_index: torch.Tensor | None
+                      ) -> torch.Tensor:
+    """Bilinear samples (N, 2, S, S) of ``depth * valid`` and ``valid`` at ``grid`` (N, S, S, 2), each
+    candidate from its image (one ``grid_sample`` per image over all of its candidates' grids)."""
+    n, size = grid.shape[0], grid.shape[1]
+    index = torch.zeros(n, dtype=torch.long) if image_index is None else image_index.long()
+    out = torch.empty(n, 2, size, size, dtype=images.dtype, device=images.device)
+    for i in torch.unique(index).tolist():
+        sel = torch.nonzero(index == i)[:, 0]
+        valid_px = (images[i] > 0).to(images.dtype)
+        src = torch.stack([images[i] * valid_px, valid_px])[None]
+        g = grid[sel].reshape(1, len(sel) * size, size, 2)
+        sampled = F.grid_sample(src, g, mode="bilinear", padding_mode="zeros", align_corners=False)
+        out[sel] = sampled[0].reshape(2, len(sel), size, size).transpose(0, 1)
+    return out
 
 
 def depth_slopes(d: torch.Tensor, valid: torch.Tensor, cell_m: float, limit: float = 3.0) -> torch.Tensor:
@@ -108,9 +127,7 @@ class QualityNet(nn.Module):
 
     def score(self, depth: torch.Tensor, poses: torch.Tensor, intrinsics: tuple[float, float, float, float]
               ) -> torch.Tensor:
-        """Logits (N,) of ``poses`` (N, 4, 4) on one ``depth`` (H, W) m or one per candidate (N, H, W)."""
-        if depth.ndim == 2:
-            depth = depth.expand(len(poses), *depth.shape)
+        """Logits (N,) of ``poses`` (N, 4, 4) on one ``depth`` (H, W) m."""
         crops, feats = grasp_crops(depth, poses, *intrinsics, crop=self.crop)
         return self(crops, feats)
 

@@ -15,15 +15,17 @@ import torch
 
 from shared.inference.pipeline import network_camera
 from shared.policies.ranking import RankedPolicy, RankingConfig
-from training.quality.net import QualityNet
+from training.quality.net import QualityNet, flip_jaws
 from training.quality.train import load_quality
 
 
 class TorchScorer:
-    """:class:`shared.policies.ranking.Scorer` with a :class:`QualityNet` (CPU, thread-safe)."""
+    """:class:`shared.policies.ranking.Scorer` with a :class:`QualityNet` (CPU, thread-safe); with
+    ``symmetric`` the logit is averaged over the grasp and its jaw-swapped twin (the same parallel grasp)."""
 
-    def __init__(self, net: QualityNet, camera):
+    def __init__(self, net: QualityNet, camera, symmetric: bool = False):
         self.net = net.eval()
+        self.symmetric = symmetric
         self.intrinsics = (camera.fx, camera.fy, camera.cx, camera.cy)
         self._lock = threading.Lock()
 
@@ -31,11 +33,15 @@ class TorchScorer:
         d = torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))
         P = torch.from_numpy(np.asarray(poses, dtype=np.float32))
         with self._lock, torch.inference_mode():
-            return self.net.score(d, P, self.intrinsics).numpy()
+            if not self.symmetric:
+                return self.net.score(d, P, self.intrinsics).numpy()
+            both = self.net.score(d, torch.cat([P, flip_jaws(P)]), self.intrinsics)
+            return (0.5 * (both[: len(P)] + both[len(P):])).numpy()
 
 
 def load_ranked_predictor(folder: Path, seeder, hand_name: str | None = None,
-                          config: RankingConfig = RankingConfig()) -> RankedPolicy | None:
+                          config: RankingConfig = RankingConfig(), symmetric: bool = False
+                          ) -> RankedPolicy | None:
     """The ranked policy of the quality network in ``folder`` seeded by ``seeder`` (None if absent)."""
     from shared.hands import load_hand
 
@@ -47,7 +53,7 @@ def load_ranked_predictor(folder: Path, seeder, hand_name: str | None = None,
     hand = load_hand(hand_name or record["hand"])
     seeders = () if seeder is None else (seeder,)
     base = getattr(seeder, "model_id", "heuristic")
-    policy = RankedPolicy(TorchScorer(net, camera), hand, camera, seeders, config,
+    policy = RankedPolicy(TorchScorer(net, camera, symmetric), hand, camera, seeders, config,
                           model_id=f"ranked:{base}", record=getattr(seeder, "record", None))
     policy.quality_record = record
     return policy

@@ -1,8 +1,11 @@
 """Training the grasp-quality network on labelled candidates (:mod:`training.quality.data`).
 
-Every candidate gives two examples with the same label: its pose before AVPP and after it (AVPP leaves an
-already collision-free pose where it is, so both are poses whose outcome after AVPP is the label). Parallel
-jaws are symmetric: half the examples are turned by pi about the approach axis. The split is by object.
+A candidate is shown either with its pose before AVPP or after it, at random, with the same label (AVPP
+leaves an already collision-free pose where it is, so both are poses whose outcome after AVPP is the label).
+Parallel jaws are symmetric: half the examples are turned by pi about the approach axis. Batches are whole
+views (up to 64 candidates each), and the loss adds to the binary cross-entropy a listwise term that puts
+each view's probability mass on its force-closure candidates. An epoch is one pass's worth of candidates.
+The split is by object.
 Metrics on the validation objects: log loss, AUC and ``top1_fc``, the force-closure rate of the best-scored
 of each view's candidates (against ``random_fc``, a random candidate, and ``any_fc``, views with at least
 one force-closure candidate).
@@ -115,8 +118,9 @@ def _batch_logits(net: QualityNet, data: QualityData, idx: np.ndarray, after_avp
     poses = np.where(after_avpp[:, None, None], data.avpp_pose[idx], data.pose[idx])
     P = torch.from_numpy(poses.astype(np.float32))
     P = torch.where(torch.from_numpy(flip)[:, None, None], flip_jaws(P), P)
-    depth = torch.from_numpy(data.depth[data.view[idx]])
-    crops, feats = grasp_crops(depth, P, *_intrinsics(), crop=net.crop)
+    views, local = np.unique(data.view[idx], return_inverse=True)
+    crops, feats = grasp_crops(torch.from_numpy(data.depth[views]), P, *_intrinsics(), crop=net.crop,
+                               image_index=torch.from_numpy(local))
     return net(crops, feats)
 
 
@@ -195,7 +199,7 @@ def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict
     train, val = split_by_object(data, config.val_every_nth_object)
     net = QualityNet(config.crop, config.width)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    steps = config.epochs * (2 * len(train.fc) // config.batch_size)
+    steps = config.epochs * max(len(train.fc) // config.batch_size, 1)  # one pass over the candidates
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, config.lr, total_steps=max(steps, 1))
     groups = view_groups(train)
     history, t0 = [], time.perf_counter()

@@ -1,0 +1,125 @@
+"""An analytic grasp score on the depth image: antipodal contacts on the object's silhouette.
+
+For a parallel gripper approaching along the camera's viewing direction, the jaws meet the object where its
+silhouette is: the outline of the object's projection, formed by the surface parts whose normals are
+perpendicular to the viewing ray. Those are exactly the contacts a jaw closing in the image plane touches,
+and their outward normals are the outline's 2-D normals. A grasp holds (force closure with friction
+coefficient ``mu``) when both contacts' normals lie within the friction cone of the closing direction
+(Nguyen's antipodal condition), the object between the jaws is narrower than the opening, and the GCP
+sits at the depth where the outline is.
+
+:class:`SilhouetteScorer` scores GCP poses ``T`` (4, 4) in the network camera frame (metres):
+
+* the closing line: the GCP's pixel and the image direction of the closing axis (GCP y), sampled over the
+  jaws' opening on ``lines`` parallel lines across the pad width;
+* the outermost object pixels on each side are the contacts; their outward outline normals come from the
+  gradient of the smoothed object mask;
+* score (degrees): the smaller friction-cone margin of the two contacts, minus ``depth_weight`` degrees per
+  centimetre between the GCP depth and the contacts' depth, minus ``tilt_weight`` per degree of approach
+  tilt away from the viewing ray; ``-inf`` when the object fills the opening, misses the line, or the
+  approach is tilted more than ``max_tilt_deg``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+
+@dataclass(frozen=True)
+class SilhouetteConfig:
+    """Scorer settings: ``mu`` friction, ``aperture_m`` jaw opening, ``pad_half_width_m`` (across the
+    closing line), ``lines`` sampled across the pad, ``clearance_px`` free pixels the jaws need outside the
+    contacts, ``mask_sigma_px`` smoothing of the mask for normals, ``depth_offset_m`` GCP behind the
+    contacts' depth, and the penalty weights."""
+
+    mu: float = 0.35
+    aperture_m: float = 0.08
+    pad_half_width_m: float = 0.008
+    lines: int = 3
+    clearance_px: float = 2.0
+    mask_sigma_px: float = 2.0
+    depth_offset_m: float = 0.005
+    depth_weight: float = 4.0
+    tilt_weight: float = 0.5
+    max_tilt_deg: float = 30.0
+
+
+class SilhouetteScorer:
+    """:class:`shared.policies.ranking.Scorer` from the outline of the object in the network input."""
+
+    def __init__(self, camera, config: SilhouetteConfig = SilhouetteConfig()):
+        self.camera, self.config = camera, config
+        self._cache: tuple[int, tuple] | None = None
+
+    def _outline(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Object mask (H, W) bool and outward outline normals (H, W, 2) ``(du, dv)`` (unit where defined)."""
+        key = id(depth)
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
+        mask = depth > 0
+        smooth = ndimage.gaussian_filter(mask.astype(float), self.config.mask_sigma_px)
+        gv, gu = np.gradient(smooth)
+        g = -np.stack([gu, gv], axis=-1)
+        norm = np.linalg.norm(g, axis=-1, keepdims=True)
+        normals = np.where(norm > 1e-6, g / np.maximum(norm, 1e-12), 0.0)
+        self._cache = (key, (mask, normals))
+        return mask, normals
+
+    def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """Scores (N,) (degrees, higher is better) of GCP poses (N, 4, 4) on ``depth`` (H, W) m."""
+        cfg, cam = self.config, self.camera
+        depth = np.asarray(depth)
+        mask, normals = self._outline(depth)
+        h, w = mask.shape
+        P = np.asarray(poses, dtype=float)
+        p, y_axis, z_axis = P[:, :3, 3], P[:, :3, 1], P[:, :3, 2]
+        z = np.maximum(p[:, 2], 1e-3)
+        uv0 = np.stack([cam.fx * p[:, 0] / z + cam.cx, cam.fy * p[:, 1] / z + cam.cy], axis=1)
+        q = p + 0.01 * y_axis
+        uv1 = np.stack([cam.fx * q[:, 0] / np.maximum(q[:, 2], 1e-3) + cam.cx,
+                        cam.fy * q[:, 1] / np.maximum(q[:, 2], 1e-3) + cam.cy], axis=1)
+        e = uv1 - uv0
+        e /= np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-9)
+        perp = np.stack([-e[:, 1], e[:, 0]], axis=1)
+        half = cfg.aperture_m / 2 * cam.fx / z  # pixels from the GCP to an open jaw
+        steps = np.linspace(-1.0, 1.0, 2 * int(np.ceil(half.max())) + 1)
+        across = np.linspace(-1.0, 1.0, cfg.lines) if cfg.lines > 1 else np.zeros(1)
+        offsets = (cfg.pad_half_width_m * cam.fx / z)[:, None] * across[None]  # (N, L)
+        s = half[:, None] * steps[None]  # (N, S) pixels along the closing line
+        uv = (uv0[:, None, None] + s[:, None, :, None] * e[:, None, None]
+              + offsets[:, :, None, None] * perp[:, None, None])  # (N, L, S, 2)
+        ui = np.clip(np.rint(uv[..., 0]).astype(int), 0, w - 1)
+        vi = np.clip(np.rint(uv[..., 1]).astype(int), 0, h - 1)
+        in_image = (uv[..., 0] >= 0) & (uv[..., 0] <= w - 1) & (uv[..., 1] >= 0) & (uv[..., 1] <= h - 1)
+        inside = mask[vi, ui] & in_image
+        return self._scores(depth, normals, inside, s, ui, vi, e, z, z_axis, half)
+
+    def _scores(self, depth, normals, inside, s, ui, vi, e, z, z_axis, half) -> np.ndarray:
+        """Cone margins of the outermost object pixels on each side (see :meth:`score`)."""
+        cfg = self.config
+        n, lines, _ = inside.shape
+        any_in = inside.any(axis=(1, 2))
+        flat = inside.reshape(n, lines * inside.shape[2])
+        s_all = np.broadcast_to(s[:, None, :], inside.shape).reshape(n, -1)
+        s_plus = np.where(flat, s_all, -np.inf).max(axis=1)
+        s_minus = np.where(flat, s_all, np.inf).min(axis=1)
+        clear = cfg.clearance_px
+        fits = (s_plus < half - clear) & (s_minus > -half + clear)
+        k_plus = np.argmax(np.where(flat, s_all, -np.inf), axis=1)
+        k_minus = np.argmin(np.where(flat, s_all, np.inf), axis=1)
+        rows = np.arange(n)
+        u_flat, v_flat = ui.reshape(n, -1), vi.reshape(n, -1)
+        up, vp = u_flat[rows, k_plus], v_flat[rows, k_plus]
+        um, vm = u_flat[rows, k_minus], v_flat[rows, k_minus]
+        cone = np.degrees(np.arctan(cfg.mu))
+        ang_p = np.degrees(np.arccos(np.clip(np.einsum("ni,ni->n", normals[vp, up], e), -1, 1)))
+        ang_m = np.degrees(np.arccos(np.clip(np.einsum("ni,ni->n", normals[vm, um], -e), -1, 1)))
+        margin = cone - np.maximum(ang_p, ang_m)
+        contact_z = 0.5 * (depth[vp, up] + depth[vm, um]) + cfg.depth_offset_m
+        tilt = np.degrees(np.arccos(np.clip(np.abs(z_axis[:, 2]), -1, 1)))
+        score = margin - cfg.depth_weight * np.abs(z - contact_z) * 100.0 - cfg.tilt_weight * tilt
+        ok = any_in & fits & (tilt <= cfg.max_tilt_deg)
+        return np.where(ok, score, -np.inf)
