@@ -132,9 +132,16 @@ def _ranked(model_id: str | None, registry: ModelRegistry | None, device: str):
 
     if not (PRETRAINED_DIR / QUALITY_MODEL).is_file():
         return None
-    seed_id = str(model_id).split(":", 1)[1] if model_id and ":" in model_id else PRETRAINED_ID
-    seeder = load_predictor(seed_id, registry, device)
-    return load_ranked_predictor(PRETRAINED_DIR, seeder, model_hand(seeder.record))
+    from training.quality.policy import PolicySpec
+    from training.quality.train import load_quality_record
+
+    spec = PolicySpec.from_record(load_quality_record(PRETRAINED_DIR))
+    if model_id and ":" in model_id:
+        seeder = load_predictor(str(model_id).split(":", 1)[1], registry, device)
+    else:
+        seeder = load_predictor(PRETRAINED_ID, registry, device) if spec.network_seed else None
+    hand = model_hand(seeder.record) if seeder is not None else None
+    return load_ranked_predictor(PRETRAINED_DIR, seeder, hand, spec)
 
 
 def bundle_model(model_id: str, registry: ModelRegistry | None = None, folder: Path | None = None) -> Path:

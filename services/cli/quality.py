@@ -23,15 +23,21 @@ def generate(
     seed: Annotated[int, typer.Option("--seed")] = 0,
     workers: Annotated[int, typer.Option("--workers", min=1, max=64)] = 1,
     objects_per_part: Annotated[int, typer.Option("--objects-per-part", min=1, max=1000)] = 8,
+    candidates: Annotated[str, typer.Option("--candidates", help="grid (cells of the inference grid) or "
+                                            "random (random variations).")] = "grid",
     as_json: Annotated[bool, typer.Option("--json", help="Print the part summaries as JSON.")] = False,
 ) -> None:
     """Render built-in objects, vary seed grasps and label each candidate on the full mesh."""
+    from shared.errors import InvalidInput
     from shared.objects.catalogue import Catalogue
     from training.quality.data import QualityDataConfig, generate_dataset
 
+    if candidates not in ("grid", "random"):
+        raise InvalidInput(f"--candidates must be grid or random, got {candidates!r}")
     ids = tuple(e.id for e in Catalogue().select(objects))
     config = QualityDataConfig(objects=ids, views_per_object=views_per_object,
-                               candidates_per_view=candidates_per_view, hand=hand, seed=seed)
+                               candidates_per_view=candidates_per_view, hand=hand, seed=seed,
+                               candidates=candidates)
     quiet = (lambda _s: None) if as_json else (lambda s: console.print(s, highlight=False))
     parts = generate_dataset(config, out, workers=workers, objects_per_part=objects_per_part, progress=quiet)
     if as_json:

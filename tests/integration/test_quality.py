@@ -76,7 +76,7 @@ def test_training_writes_a_loadable_scorer_and_a_ranked_predictor(quality_data, 
     camera = CameraIntrinsics()
     result = grasp_from_depth(depth, GraspOptions(fx=camera.fx, fy=camera.fy, cx=camera.cx, cy=camera.cy),
                               policy, load_hand("panda"))
-    assert result.model == "ranked:heuristic"
+    assert result.model == "ranked" and result.hand == "panda"
     assert np.isfinite(result.T_cam_gcp).all() and result.avpp.collision_free
 
 

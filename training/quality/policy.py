@@ -8,13 +8,16 @@ predictor like any model (``model_id``, ``image_size``, ``record``, ``hand``, ``
 from __future__ import annotations
 
 import threading
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from shared.inference.pipeline import network_camera
-from shared.policies.ranking import RankedPolicy, RankingConfig
+from shared.policies.antipodal import SilhouetteScorer
+from shared.policies.candidates import CandidateGrid
+from shared.policies.ranking import RankedPolicy, RankingConfig, WeightedScorer
 from training.quality.net import QualityNet, flip_jaws
 from training.quality.train import load_quality
 
@@ -39,21 +42,74 @@ class TorchScorer:
             return (0.5 * (both[: len(P)] + both[len(P):])).numpy()
 
 
+@dataclass(frozen=True)
+class PolicyRecord:
+    """What the pipeline reads of a model record (``id``, ``config["hand"]``, ``datasets``)."""
+
+    id: str
+    config: dict
+    datasets: list
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """How the bundled policy ranks (recorded as ``policy`` in ``quality.json``): the score is
+    ``network_weight`` x the quality network's logit + ``silhouette_weight`` x the silhouette antipodal
+    margin (degrees, :mod:`shared.policies.antipodal`); ``network_seed``: the regression network's grasp
+    seeds candidates too; ``depths_m``, ``tilts_deg`` and ``top_k`` as in :class:`RankingConfig`."""
+
+    network_weight: float = 1.0
+    silhouette_weight: float = 0.0
+    network_seed: bool = False
+    depths_m: tuple[float, ...] = (-0.005, 0.005, 0.015, 0.025)
+    tilts_deg: tuple[float, ...] = (20.0,)
+    top_k: int = 6
+
+    @classmethod
+    def from_record(cls, record: dict) -> PolicySpec:
+        raw = dict(record.get("policy") or {})
+        for key in ("depths_m", "tilts_deg"):
+            if key in raw:
+                raw[key] = tuple(raw[key])
+        return cls(**raw)
+
+    def ranking(self) -> RankingConfig:
+        return RankingConfig(grid=CandidateGrid(depths_m=self.depths_m, tilts_deg=self.tilts_deg),
+                             top_k=self.top_k)
+
+
+def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
+    """The scorer ``spec`` describes (the network, the silhouette score, or their weighted sum)."""
+    parts = []
+    if spec.network_weight:
+        parts.append((TorchScorer(net, camera, symmetric), spec.network_weight))
+    if spec.silhouette_weight:
+        parts.append((SilhouetteScorer(camera), spec.silhouette_weight))
+    if not parts:
+        raise ValueError("a policy needs a non-zero network or silhouette weight")
+    if len(parts) == 1 and parts[0][1] == 1.0:
+        return parts[0][0]
+    return WeightedScorer(tuple(p[0] for p in parts), tuple(p[1] for p in parts))
+
+
 def load_ranked_predictor(folder: Path, seeder, hand_name: str | None = None,
-                          config: RankingConfig = RankingConfig(), symmetric: bool = False
-                          ) -> RankedPolicy | None:
-    """The ranked policy of the quality network in ``folder`` seeded by ``seeder`` (None if absent)."""
+                          spec: PolicySpec | None = None, symmetric: bool = False) -> RankedPolicy | None:
+    """The ranked policy of the quality network in ``folder`` (None if absent), ranked as ``spec`` (default:
+    the record's ``policy``), seeded by the heuristic and ``seeder`` (when given)."""
     from shared.hands import load_hand
 
     loaded = load_quality(folder)
     if loaded is None:
         return None
     net, record = loaded
+    spec = spec or PolicySpec.from_record(record)
     camera = network_camera(200)
     hand = load_hand(hand_name or record["hand"])
     seeders = () if seeder is None else (seeder,)
-    base = getattr(seeder, "model_id", "heuristic")
-    policy = RankedPolicy(TorchScorer(net, camera, symmetric), hand, camera, seeders, config,
-                          model_id=f"ranked:{base}", record=getattr(seeder, "record", None))
+    model_id = "ranked" if seeder is None else f"ranked:{seeder.model_id}"
+    policy_record = PolicyRecord(model_id, {"hand": hand.name, "policy": asdict(spec)},
+                                 [{"quality": record.get("config", {}).get("data", [])}])
+    policy = RankedPolicy(build_scorer(net, camera, spec, symmetric), hand, camera, seeders, spec.ranking(),
+                          model_id=model_id, record=policy_record)
     policy.quality_record = record
     return policy

@@ -239,6 +239,11 @@ def save_quality(net: QualityNet, record: dict, out: Path) -> None:
     tmp.replace(out / QUALITY_RECORD)
 
 
+def load_quality_record(folder: Path) -> dict:
+    """The record ``quality.json`` in ``folder``."""
+    return json.loads((Path(folder) / QUALITY_RECORD).read_text())
+
+
 def load_quality(folder: Path) -> tuple[QualityNet, dict] | None:
     """The quality network and its record from ``folder``, or None when absent."""
     model, rec = Path(folder) / QUALITY_MODEL, Path(folder) / QUALITY_RECORD
