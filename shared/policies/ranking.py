@@ -43,14 +43,6 @@ class WeightedScorer:
 class Seeder(Protocol):
     """A predictor: network input (h, w) float32 m -> (6,) ``(x, y, z, roll, pitch, yaw)``."""
 
-    def _final_scores(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
-        """Scores (k,) of poses (k, 4, 4): the scorer's, or the mean probability over displaced copies."""
-        if not len(self._copies):
-            return np.asarray(self.scorer.score(depth, poses), dtype=float)
-        copies = np.einsum("kij,cjl->kcil", poses, self._copies).reshape(-1, 4, 4)
-        logits = np.asarray(self.scorer.score(depth, copies), dtype=float).reshape(len(poses), -1)
-        return (1.0 / (1.0 + np.exp(-logits))).mean(axis=1)
-
     def predict(self, depth: np.ndarray) -> np.ndarray: ...
 
 
