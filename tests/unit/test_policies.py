@@ -61,7 +61,8 @@ def test_candidates_are_rigid_and_keep_their_meaning(seed):
     T_seed = heuristic_pose(_bar_points(rng.uniform(0, np.pi)))
     C = apply_params(T_seed, params)
     R = C[:, :3, :3]
-    np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-9)
+    eye = np.broadcast_to(np.eye(3), R.shape)
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), eye, atol=1e-9)
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-9)
     tilt = np.arccos(np.clip(np.einsum("i,ni->n", T_seed[:3, 2], R[:, :, 2]), -1, 1))
     np.testing.assert_allclose(tilt, params[:, 1], atol=1e-6)  # the approach tilts by exactly `tilt`
@@ -103,10 +104,10 @@ def test_ranked_policy_picks_the_best_scored_candidate(panda):
 
 def test_labels_find_force_closure_on_a_box(tmp_path, panda):
     from shared.inference.pipeline import prepare_network_input
+    from shared.policies.labels import label_candidates
     from shared.rendering.base import get_renderer
     from shared.rendering.poses import PoseSamplerConfig
     from shared.rendering.views import render_view
-    from shared.policies.labels import label_candidates
 
     path = tmp_path / "box.stl"
     trimesh.creation.box((0.04, 0.04, 0.04)).export(path)
