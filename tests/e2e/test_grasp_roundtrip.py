@@ -125,8 +125,11 @@ def test_bundled_model_grasp_lies_at_the_object(tmp_path):
 
         from training.predictor import PRETRAINED_DIR
 
-        bundled_id = json.loads((PRETRAINED_DIR / "record.json").read_text())["id"]
-        assert client.get("/readyz").json()["model"] == bundled_id  # the bundled model is the default
+        # the bundled policy is the default: the ranked policy when the quality network is bundled, else
+        # the bundled regression network
+        bundled_id = ("ranked" if (PRETRAINED_DIR / "quality.pt").is_file()
+                      else json.loads((PRETRAINED_DIR / "record.json").read_text())["id"])
+        assert client.get("/readyz").json()["model"] == bundled_id
         results = grasp_distances(client, _objects(4), np.random.default_rng(11), load_hand("panda"))
     at_object = [r for r in results if r[2] <= AT_OBJECT_M]
     assert len(at_object) >= 0.75 * len(results), results
