@@ -5,8 +5,9 @@
 Starts a real uvicorn (``services.api.app:create_app``) in a subprocess and talks to it with a real
 HTTP client (httpx, keep-alive), as a robot would:
 
-* ``POST /grasp`` with a 200 x 200 16-bit PNG and the ``lite`` model at 1 client: p50 (target <= 30 ms)
-  and p99 (target <= 80 ms) of the client-side latency;
+* ``POST /grasp`` with a 200 x 200 16-bit PNG and the default policy at 1 client: p50 (target <= 30 ms)
+  and p99 (target <= 80 ms) of the client-side latency; the same with ``model=pretrained`` (the regression
+  network alone) and ``model=heuristic``;
 * throughput (requests/s) at ``--concurrent`` clients (4), each with its own connection;
 * ``POST /grasp`` with a 640 x 480 PNG end to end (p50 / p99);
 * AVPP alone, in-process, on the 200 x 200 image's depth points (target <= 5 ms), exact and iterative,
@@ -252,6 +253,9 @@ def main(argv: list[str] | None = None) -> dict:
     try:
         results["grasp_200_1client"], results["stages_200_median_ms"] = _run_sequential(
             server.url, png200, _form(cam200), args.requests)
+        for other in ("pretrained", "heuristic"):  # the regression network alone, the geometric baseline
+            results[f"grasp_200_1client_model_{other}"], _ = _run_sequential(
+                server.url, png200, {**_form(cam200), "model": other}, max(50, args.requests // 3))
         results["grasp_200_concurrent"] = _run_concurrent(
             server.url, png200, _form(cam200), args.concurrent, max(10, args.requests // args.concurrent))
         results["grasp_640x480_1client"], results["stages_640_median_ms"] = _run_sequential(
