@@ -22,8 +22,10 @@ import typer
 from services.cli.common import console
 
 DEMO_OBJECTS = "rnd-900,rnd-901,rnd-902,pb-duck"
-EVAL_OBJECTS = "rnd-950,rnd-951,rnd-952"
-QUERY_OBJECT = "rnd-953"
+# in no shipped training set: the bundled regression network saw rnd-000..080, the bundled quality network
+# rnd-100..390 and rnd-600..999 (training/pretrained/README.md)
+EVAL_OBJECTS = "rnd-090,rnd-091,rnd-092"
+QUERY_OBJECT = "rnd-093"
 
 
 def _step(title: str) -> float:

@@ -115,3 +115,17 @@ def test_bundled_quality_network_trained_on_built_in_objects_only(ycb_dir):
     ycb_names = {p.stem for p in ycb_dir.glob("*.obj")}
     assert not objects & ycb_names
 
+
+
+def test_demo_evaluates_objects_the_bundled_networks_never_saw():
+    from services.cli.demo import EVAL_OBJECTS, QUERY_OBJECT
+    from training.predictor import PRETRAINED_DIR
+
+    path = PRETRAINED_DIR / "quality.json"
+    if not path.is_file():
+        pytest.skip("no bundled quality network in training/pretrained/")
+    trained = set(json.loads(path.read_text())["objects"])
+    shown = set(EVAL_OBJECTS.split(",")) | {QUERY_OBJECT}
+    assert not shown & trained
+    regression_objects = {f"rnd-{i:03d}" for i in range(81)}  # lite-panda-bundle-v2's training objects
+    assert not shown & regression_objects
