@@ -12,7 +12,8 @@ the grasp of least penalty.
 Default comfortable pose Phi (:func:`default_phi`): the GCP at the image centre, 0.42 m in front of the camera
 (``p_Phi = (0, 0, 0.42)``), approaching along the optical axis, with the GCP axes aligned with the camera's:
 ``R_Phi = I`` (GCP z = camera +z, the approach direction away from the camera; GCP x = image right,
-GCP y = image down), so the jaws close along the image's horizontal axis.
+GCP y = image down), so a parallel gripper that closes along GCP y (the panda) closes along the image's
+vertical axis.
 """
 
 from __future__ import annotations
