@@ -52,20 +52,15 @@ class SilhouetteScorer:
 
     def __init__(self, camera, config: SilhouetteConfig = SilhouetteConfig()):
         self.camera, self.config = camera, config
-        self._cache: tuple[int, tuple] | None = None
 
     def _outline(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Object mask (H, W) bool and outward outline normals (H, W, 2) ``(du, dv)`` (unit where defined)."""
-        key = id(depth)
-        if self._cache is not None and self._cache[0] == key:
-            return self._cache[1]
         mask = depth > 0
         smooth = ndimage.gaussian_filter(mask.astype(float), self.config.mask_sigma_px)
         gv, gu = np.gradient(smooth)
         g = -np.stack([gu, gv], axis=-1)
         norm = np.linalg.norm(g, axis=-1, keepdims=True)
         normals = np.where(norm > 1e-6, g / np.maximum(norm, 1e-12), 0.0)
-        self._cache = (key, (mask, normals))
         return mask, normals
 
     def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:

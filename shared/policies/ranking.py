@@ -80,7 +80,8 @@ class RankedPolicy:
         self.config, self.model_id, self.record = config, model_id, record
         self.image_size = int(camera.width)
         self._params = grid_params(config.grid)
-        self._copies = displacements(config.robust_copies, config.robust_sigma_m, config.robust_sigma_deg)
+        self._copies = displacements(config.robust_copies, config.robust_sigma_m, config.robust_sigma_deg,
+                                     np.random.default_rng(0))  # fixed offsets: the same for every request
 
     def seeds(self, depth: np.ndarray) -> np.ndarray:
         """Seed poses (s, 4, 4) in the network frame."""
@@ -115,13 +116,12 @@ class RankedPolicy:
         return pose_to_pos_rpy(self.choose(np.asarray(depth, dtype=np.float32)).T)
 
 
-def displacements(n: int, sigma_m: float, sigma_deg: float, seed: int = 0) -> np.ndarray:
-    """The identity and ``n`` fixed displacements (n + 1, 4, 4) (or (0, 4, 4) for ``n == 0``)."""
+def displacements(n: int, sigma_m: float, sigma_deg: float, rng: np.random.Generator) -> np.ndarray:
+    """The identity and ``n`` displacements (n + 1, 4, 4) drawn from ``rng`` (or (0, 4, 4) for ``n == 0``)."""
     if n <= 0:
         return np.zeros((0, 4, 4))
     from scipy.spatial.transform import Rotation
 
-    rng = np.random.default_rng(seed)
     R = Rotation.from_rotvec(rng.normal(0.0, np.deg2rad(sigma_deg), (n, 3))).as_matrix()
     D = make_pose(R, rng.normal(0.0, sigma_m, (n, 3)))
     return np.concatenate([np.eye(4)[None], D.reshape(n, 4, 4)])
