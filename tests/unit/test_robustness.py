@@ -19,21 +19,9 @@ from shared.grasping.robustness import (
 )
 from shared.grasping.sweep import linear_fingers
 from shared.hands import load_hand
-from shared.objects.model import ObjectModel, mass_properties
+from tests.unit.test_grasping import _model
 
 CFG = EvalConfig(ows_samples=30)
-
-
-def _model(mesh: trimesh.Trimesh, name: str) -> ObjectModel:
-    return ObjectModel(
-        id=name,
-        name=name,
-        source="test",
-        split="test",
-        mesh=mesh,
-        mass=mass_properties(mesh),
-        watertight=True,
-    )
 
 
 @pytest.fixture(scope="module")

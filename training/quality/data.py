@@ -65,11 +65,15 @@ class QualityDataConfig:
         return d
 
 
-def _seed_poses(prepared, regression, rng: np.random.Generator, p_network: float) -> np.ndarray:
-    """Seed (4, 4) for one candidate: the heuristic, or (with ``p_network``) the network's grasp."""
-    if regression is not None and rng.random() < p_network:
-        return pos_rpy_to_pose(np.asarray(regression.predict(prepared.network_input), dtype=float))
-    return heuristic_pose(prepared.camera.backproject(prepared.network_input))
+def _seed_poses(prepared, regression, rng: np.random.Generator, p_network: float, n: int) -> np.ndarray:
+    """Seeds (n, 4, 4), one per candidate: the heuristic's grasp, or (with ``p_network``) the network's.
+    Each is computed once per view; ``rng`` draws one choice per candidate."""
+    use_network = np.array([regression is not None and rng.random() < p_network for _ in range(n)])
+    heuristic = heuristic_pose(prepared.camera.backproject(prepared.network_input))
+    if not use_network.any():
+        return np.broadcast_to(heuristic, (n, 4, 4)).copy()
+    network = pos_rpy_to_pose(np.asarray(regression.predict(prepared.network_input), dtype=float))
+    return np.where(use_network[:, None, None], network, heuristic)
 
 
 def label_view(obj, hand, depth: np.ndarray, T_cam_obj: np.ndarray, camera, regression,
@@ -79,7 +83,7 @@ def label_view(obj, hand, depth: np.ndarray, T_cam_obj: np.ndarray, camera, regr
 
     prepared = prepare_network_input(depth, camera, None, True, 200)
     n = config.candidates_per_view
-    seeds = np.stack([_seed_poses(prepared, regression, rng, config.p_network_seed) for _ in range(n)])
+    seeds = _seed_poses(prepared, regression, rng, config.p_network_seed, n)
     if config.candidates == "grid":
         grid = grid_params(config.grid)
         params = grid[rng.choice(len(grid), size=n, replace=n > len(grid))]

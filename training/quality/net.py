@@ -19,7 +19,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-Z_TARGET = 0.42
+from shared.inference.zcomp import Z_TARGET_M as Z_TARGET
+
 CHANNELS = 4  # relative depth, valid mask, slope along the closing axis, slope across it
 
 
