@@ -26,7 +26,12 @@ class Scorer(Protocol):
 
 
 class WeightedScorer:
-    """A :class:`Scorer` adding the scores of several scorers with weights; ``-inf`` from any stays."""
+    """A :class:`Scorer` adding the scores of several scorers with weights; ``-inf`` from any stays.
+
+    Scorers run in the given order, each only on the poses still finite after the ones before it (a pose
+    at ``-inf`` stays there whatever the others say), so a cheap scorer that rules poses out should come
+    first: the sums are the same as scoring every pose with every scorer.
+    """
 
     def __init__(self, scorers: tuple[Scorer, ...], weights: tuple[float, ...]):
         if len(scorers) != len(weights) or not scorers:
@@ -34,9 +39,14 @@ class WeightedScorer:
         self.scorers, self.weights = tuple(scorers), tuple(float(w) for w in weights)
 
     def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        poses = np.asarray(poses)
         total = np.zeros(len(poses))
+        live = np.arange(len(poses))
         for scorer, weight in zip(self.scorers, self.weights, strict=True):
-            total = total + weight * np.asarray(scorer.score(depth, poses), dtype=float)
+            if not live.size:
+                break
+            total[live] = total[live] + weight * np.asarray(scorer.score(depth, poses[live]), dtype=float)
+            live = live[np.isfinite(total[live])]
         return total
 
 

@@ -19,7 +19,7 @@ from shared.policies.candidates import (
     random_params,
 )
 from shared.policies.heuristic import HeuristicPredictor, heuristic_pose
-from shared.policies.ranking import RankedPolicy, RankingConfig
+from shared.policies.ranking import RankedPolicy, RankingConfig, WeightedScorer
 
 
 def _bar_points(angle: float, n: int = 400, seed: int = 0) -> np.ndarray:
@@ -29,6 +29,34 @@ def _bar_points(angle: float, n: int = 400, seed: int = 0) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
     return local @ R.T + [0.01, -0.02, 0.42]
+
+
+class _TableScorer:
+    """Scores from a fixed table (one value per pose, keyed by the pose's [0, 3] entry); records its calls."""
+
+    def __init__(self, values: np.ndarray):
+        self.values, self.calls = np.asarray(values, dtype=float), []
+
+    def score(self, depth, poses):
+        index = np.asarray(poses)[:, 0, 3].astype(int)
+        self.calls.append(index)
+        return self.values[index]
+
+
+@given(st.lists(st.sampled_from([-np.inf, -2.5, 0.0, 1.0, 7.25]), min_size=1, max_size=40),
+       st.lists(st.floats(-50, 50), min_size=40, max_size=40))
+@settings(max_examples=50, deadline=None)
+def test_weighted_scorer_skips_ruled_out_poses_and_keeps_the_sums(first, second):
+    n = len(first)
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, 0, 3] = np.arange(n)
+    a, b = _TableScorer(first), _TableScorer(second[:n])
+    total = WeightedScorer((a, b), (1.0, 3.0)).score(np.zeros((4, 4)), poses)
+    full = np.asarray(first) + 3.0 * np.asarray(second[:n])
+    np.testing.assert_array_equal(total, full)
+    finite = np.flatnonzero(np.isfinite(first))
+    assert not b.calls or np.array_equal(b.calls[0], finite)  # the second scorer saw only the live poses
+    assert finite.size or not b.calls
 
 
 @given(st.floats(0.0, np.pi))

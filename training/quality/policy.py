@@ -80,11 +80,11 @@ class PolicySpec:
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
     """The scorer ``spec`` describes (the network, the silhouette score, or their weighted sum)."""
-    parts = []
-    if spec.network_weight:
-        parts.append((TorchScorer(net, camera, symmetric), spec.network_weight))
+    parts = []  # the cheap silhouette score first: the network then scores only what it left finite
     if spec.silhouette_weight:
         parts.append((SilhouetteScorer(camera), spec.silhouette_weight))
+    if spec.network_weight:
+        parts.append((TorchScorer(net, camera, symmetric), spec.network_weight))
     if not parts:
         raise ValueError("a policy needs a non-zero network or silhouette weight")
     if len(parts) == 1 and parts[0][1] == 1.0:
