@@ -1,20 +1,25 @@
-"""The coordinator: resolve objects, plan (cached) their grasps, create the pre-sized store, write its attrs.
+"""The coordinator: resolve objects, create the pre-sized store, plan (cached) grasps, finalize.
 
-The planned grasps of every object are copied into the store's ``planning`` group, so that shard tasks need
-only the store URL (and the object catalogue for the meshes).
+Two orders, one set of functions:
+
+* :func:`create_store` (``depthgrasp generate``): :func:`prepare_store`, then every object planned in this
+  process, then the ``planning`` group written; shards follow.
+* the generation service (:mod:`shared.generation.runs`): :func:`prepare_store` only; each object is planned
+  by its own task (:func:`shared.generation.planning.store_object_grasps`, through the shared plan cache) and
+  its shards render as soon as it is planned; :func:`finalize_store` writes the ``planning`` group at the end.
+
+Either way a shard reads the same float64 grasps (the plan cache returns exactly what planning returned), so
+the arrays are bit-identical whatever the order, the worker count and a cold or warm cache.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
 from shared.errors import InvalidInput, StoreError
+from shared.generation.planning import complete_planning, object_of, plan_poses, write_planning
 from shared.generation.spec import DatasetSpec
 from shared.store import schema
 from shared.store.location import StoreLocation
 from shared.store.writer import create_store_arrays
-
-#: grasp planning is delegated to shared.grasping.cache (cached under DEPTHGRASP_HOME)
 
 
 def resolve_objects(spec: DatasetSpec) -> list:
@@ -27,61 +32,55 @@ def resolve_objects(spec: DatasetSpec) -> list:
     return list(entries)
 
 
-def plan_grasps(obj, hand, spec: DatasetSpec) -> np.ndarray:
-    """Planned grasps ``T_obj_gcp`` (n, 4, 4) of ``obj`` for ``hand`` (planned once, cached on disk)."""
-    from shared.grasping.cache import planned_grasps
+def plan_grasps(obj, hand, spec: DatasetSpec, cache_url: str | None = None):
+    """Planned grasps ``T_obj_gcp`` (n, 4, 4) of ``obj`` for ``spec`` (planned once, cached).
 
-    grasps = planned_grasps(obj, hand, spec.planner, spec.grasps_per_object, spec.seed,
-                            config=spec.planner_config or None)
-    return np.asarray([g.pose for g in grasps], dtype=float).reshape(-1, 4, 4)
+    ``hand`` is accepted for compatibility; the hand used is ``spec.hand``.
+    """
+    return plan_poses(obj, spec, cache_url)
 
 
-def create_store(spec: DatasetSpec, url: str, overwrite: bool = False, progress=None) -> dict:
-    """Create the store for ``spec`` at ``url`` and return its attributes.
+def _read_attrs(location: StoreLocation) -> dict:
+    import zarr
 
-    An existing complete store made from the same spec is kept (resume); one made from another spec raises
-    :class:`StoreError` unless ``overwrite``. ``progress(done, total, name)`` is called after each object.
+    try:
+        return dict(zarr.open_group(location.zarr_store(read_only=True), mode="r",
+                                    use_consolidated=False).attrs)
+    except Exception as exc:
+        raise StoreError(f"{location.url} exists but is not a readable sample store: {exc}") from exc
+
+
+def prepare_store(spec: DatasetSpec, url: str, overwrite: bool = False, plan_cache: str | None = None,
+                  extra_attrs: dict | None = None) -> dict:
+    """Create the pre-sized store for ``spec`` at ``url`` (objects recorded, grasps not yet planned).
+
+    An existing created store made from the same spec is kept (resume) and its attributes returned; one made
+    from another spec raises :class:`StoreError` unless ``overwrite``. ``plan_cache``: the plan cache URL the
+    store's tasks use (None: the default, see :func:`shared.grasping.cache.default_cache_url`).
+    ``extra_attrs`` (for example the run id) are stored with the attributes.
     """
     import zarr
 
+    from shared.grasping.cache import default_cache_url
     from shared.hands import load_hand
-    from shared.objects.catalogue import Catalogue
 
     location = StoreLocation.parse(url)
     if location.exists() and not overwrite:
-        try:
-            attrs = dict(zarr.open_group(location.zarr_store(read_only=True), mode="r",
-                                         use_consolidated=False).attrs)
-        except Exception as exc:
-            raise StoreError(f"{location.url} exists but is not a readable sample store: {exc}") from exc
+        attrs = _read_attrs(location)
         if attrs.get("created"):
             if attrs.get("generator") != spec.to_json_dict():
                 raise StoreError(f"{location.url} already holds a dataset made from another spec "
                                  "(use another --out, or overwrite it)")
             return attrs
         overwrite = True  # the coordinator itself was interrupted: start again
-    hand = load_hand(spec.hand)
-    catalogue = Catalogue()
+    load_hand(spec.hand)  # an unknown hand fails here, before anything is written
     entries = resolve_objects(spec)
-    poses, objects = [], []
-    for i, entry in enumerate(entries):
-        obj = catalogue.load(entry)
-        grasps = plan_grasps(obj, hand, spec)
-        if len(grasps) == 0:
-            raise InvalidInput(f"the planner found no grasp for object {obj.name!r} ({obj.id}); "
-                               "remove it from the selection")
-        poses.append(grasps)
-        objects.append({"index": i, "id": obj.id, "name": obj.name, "source": obj.source,
-                        "split": entry.split, "path": str(entry.path), "scale": entry.scale,
-                        "num_grasps": int(len(grasps))})
-        if progress is not None:
-            progress(i + 1, len(entries), obj.name)
-    offsets = np.concatenate([[0], np.cumsum([len(p) for p in poses])]).astype(np.int64)
+    objects = [{"index": i, "id": e.id, "name": e.name, "source": e.source, "split": e.split,
+                "path": str(e.path), "scale": e.scale, "num_grasps": None} for i, e in enumerate(entries)]
     cam = spec.camera
-    num_samples = len(entries) * spec.samples_per_object
     attrs = {
         "schema_version": schema.SCHEMA_VERSION,
-        "num_samples": num_samples,
+        "num_samples": len(entries) * spec.samples_per_object,
         "shard_size": spec.shard_size,
         "camera": cam.model_dump(mode="json"),
         "depth_unit": schema.DEPTH_UNIT,
@@ -93,14 +92,54 @@ def create_store(spec: DatasetSpec, url: str, overwrite: bool = False, progress=
         "generator": spec.to_json_dict(),
         "seed": spec.seed,
         "k_best": spec.k_best,
+        "plan_cache": StoreLocation.parse(plan_cache or default_cache_url()).url,
+        "planning_complete": False,
+        **(extra_attrs or {}),
     }
-    create_store_arrays(location, attrs, cam.height, cam.width,
-                        planning={schema.PLANNING_GRASP_POSE: np.concatenate(poses),
-                                  schema.PLANNING_OFFSETS: offsets},
-                        k_best=spec.k_best, overwrite=overwrite)
+    create_store_arrays(location, attrs, cam.height, cam.width, planning=None, k_best=spec.k_best,
+                        overwrite=overwrite)
     group = zarr.open_group(location.zarr_store(), mode="r+", use_consolidated=False)
     group.attrs["created"] = True  # written last: a store without it is rebuilt by the next run
     return dict(group.attrs)
+
+
+def create_store(spec: DatasetSpec, url: str, overwrite: bool = False, progress=None,
+                 plan_cache: str | None = None) -> dict:
+    """Create the store for ``spec`` at ``url``, plan every object here and write its ``planning`` group.
+
+    Resume and overwrite as :func:`prepare_store`; ``progress(done, total, name)`` after each object.
+    """
+    location = StoreLocation.parse(url)
+    attrs = prepare_store(spec, location.url, overwrite=overwrite, plan_cache=plan_cache)
+    if attrs.get("planning_complete", True):
+        return attrs
+    poses = []
+    for i, record in enumerate(attrs["objects"]):
+        obj, _ = object_of(record)
+        poses.append(plan_poses(obj, spec, attrs["plan_cache"]))
+        if progress is not None:
+            progress(i + 1, len(attrs["objects"]), obj.name)
+    return write_planning(location, poses)
+
+
+def num_shards_of(attrs: dict) -> int:
+    return schema.num_shards_for(int(attrs["num_samples"]), int(attrs["shard_size"]))
+
+
+def shard_objects(attrs: dict, shard_index: int) -> range:
+    """Indices of the objects whose samples shard ``shard_index`` holds (samples are object-major)."""
+    n, size = int(attrs["num_samples"]), int(attrs["shard_size"])
+    spo = int(attrs["generator"]["samples_per_object"])
+    start, stop = schema.shard_bounds(shard_index, size, n)
+    return range(start // spo, (stop - 1) // spo + 1)
+
+
+def shards_by_last_object(attrs: dict) -> list[list[int]]:
+    """For each object ``i``: the shards whose last object is ``i`` (renderable once ``i`` is planned)."""
+    owners: list[list[int]] = [[] for _ in attrs["objects"]]
+    for s in range(num_shards_of(attrs)):
+        owners[shard_objects(attrs, s)[-1]].append(s)
+    return owners
 
 
 def pending_shards(url: str) -> list[int]:
@@ -108,16 +147,15 @@ def pending_shards(url: str) -> list[int]:
     from shared.store.writer import completed_shards
 
     location = StoreLocation.parse(url)
-    import zarr
-
-    attrs = zarr.open_group(location.zarr_store(read_only=True), mode="r", use_consolidated=False).attrs
-    num_shards = schema.num_shards_for(int(attrs["num_samples"]), int(attrs["shard_size"]))
+    num_shards = num_shards_of(_read_attrs(location))
     done = set(completed_shards(location, num_shards))
     return [i for i in range(num_shards) if i not in done]
 
 
 def finalize_store(url: str) -> dict:
-    """After every shard task ran: record shard status, consolidate metadata (see ``writer.finalize``)."""
+    """After every shard task ran: write ``planning`` if still missing, record shard status, consolidate."""
     from shared.store.writer import finalize
 
-    return finalize(StoreLocation.parse(url))
+    location = StoreLocation.parse(url)
+    complete_planning(location, _read_attrs(location))
+    return finalize(location)

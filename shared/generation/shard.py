@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from shared.errors import StoreError
+from shared.generation.planning import object_of, store_object_grasps
 from shared.generation.spec import DatasetSpec, shard_seed_sequence
 from shared.geometry.pose import pose_to_pos_rpy
 from shared.rendering.base import get_renderer
@@ -42,29 +43,13 @@ class ShardResult:
         return asdict(self)
 
 
-_OBJECTS: dict[str, tuple] = {}  # object id -> (ObjectModel, hull vertices (n, 3))
 _GRASPS: dict[tuple[str, int], np.ndarray] = {}  # (store url, object index) -> T_obj_gcp (n, 4, 4)
 _RENDERERS: dict[tuple, object] = {}
 
 
 def _object(record: dict):
-    """(ObjectModel, hull vertices) of an ``objects`` attribute record: by catalogue id, else by its file."""
-    hit = _OBJECTS.get(record["id"])
-    if hit is None:
-        from shared.errors import NotFound
-        from shared.objects.catalogue import Catalogue, ObjectEntry
-
-        catalogue = Catalogue()
-        try:
-            entry = catalogue.get(record["id"])
-        except NotFound:  # an ad-hoc folder object: load it from the recorded file
-            entry = ObjectEntry(id=record["id"], name=record["name"], source=record["source"],
-                                split=record.get("split", "test"), path=record["path"],
-                                scale=record.get("scale", 1.0))
-        obj = catalogue.load(entry)
-        hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
-        hit = _OBJECTS[record["id"]] = (obj, hull)
-    return hit
+    """(ObjectModel, hull vertices) of an ``objects`` attribute record (see ``planning.object_of``)."""
+    return object_of(record)
 
 
 def _renderer(spec: DatasetSpec):
@@ -75,16 +60,20 @@ def _renderer(spec: DatasetSpec):
     return r
 
 
-def _grasps(group, url: str, object_index: int) -> np.ndarray:
+def _grasps(group, url: str, attrs: dict, object_index: int) -> np.ndarray:
+    """Grasps of one object: from the store's ``planning`` group, else (planning still running) the cache."""
     key = (url, object_index)
     g = _GRASPS.get(key)
     if g is None:
-        sub = group[schema.PLANNING_GROUP]
-        offsets = np.asarray(sub[schema.PLANNING_OFFSETS][...])
-        allg = np.asarray(sub[schema.PLANNING_GRASP_POSE][...])
-        for i in range(len(offsets) - 1):
-            _GRASPS[(url, i)] = allg[offsets[i] : offsets[i + 1]]
-        g = _GRASPS[key]
+        if schema.PLANNING_GROUP in group and attrs.get("planning_complete", True):
+            sub = group[schema.PLANNING_GROUP]
+            offsets = np.asarray(sub[schema.PLANNING_OFFSETS][...])
+            allg = np.asarray(sub[schema.PLANNING_GRASP_POSE][...])
+            for i in range(len(offsets) - 1):
+                _GRASPS[(url, i)] = allg[offsets[i] : offsets[i + 1]]
+            g = _GRASPS[key]
+        else:
+            g = _GRASPS[key] = store_object_grasps(attrs, object_index)
     return g
 
 
@@ -133,7 +122,7 @@ def generate_shard(url: str, shard_index: int) -> ShardResult:
     for j in range(count):
         oi = (start + j) // spec.samples_per_object
         obj, hull = _object(objects[oi])
-        sample = render_sample(obj, hull, _grasps(group, location.url, oi), spec, renderer, rng)
+        sample = render_sample(obj, hull, _grasps(group, location.url, attrs, oi), spec, renderer, rng)
         depth[j] = schema.encode_depth(sample["depth"])
         obj_index[j] = oi
         obj_pose[j] = sample["T_cam_obj"]

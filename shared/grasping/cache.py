@@ -1,24 +1,32 @@
-"""Planned grasps cached per (object, hand, planner config, count, seed) under ``HOME/cache/grasps``.
+"""Planned grasps cached per (object, hand, planner config, count, seed), in a local folder or on S3.
 
-A dataset run calls :func:`planned_grasps` for every sample of an object; the first call plans and
-writes ``<object>-<hand>-<planner>-<digest>.json`` atomically, later calls read it back. The digest
-covers the object's mesh (vertices and faces), the hand description, the planner name and config,
-``count`` and ``seed``, so any change plans afresh.
+A dataset run calls :func:`planned_grasps` for every object; the first call plans and writes
+``<object>-<hand>-<planner>-<digest>.json`` (atomically on a local folder, one PUT on S3), later calls read it
+back. The digest covers the object's mesh (vertices and faces), the hand description, the planner name and
+config, ``count`` and ``seed``, so any change plans afresh.
+
+Where: ``cache_url`` (a folder or ``s3://bucket/prefix``; the generation service uses
+``STORE_ROOT/plan-cache`` so that every machine reads the same plans), else ``DEPTHGRASP_PLAN_CACHE``,
+else ``HOME/cache/grasps``.
+
+Determinism: poses are stored at full float64 precision (JSON floats round-trip exactly) and a fresh plan
+returns the grasps *as read back from the payload it wrote*, so a cold and a warm cache give bit-identical
+poses (version 1 rounded to 9 decimals and returned the unrounded plan: up to 6e-8 apart).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
-from pathlib import Path
 
 import numpy as np
 
 from shared.grasping.grasp import Grasp
 from shared.grasping.planners import get_planner, planner_config
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 
 
 def _mesh_digest(obj) -> str:
@@ -28,10 +36,18 @@ def _mesh_digest(obj) -> str:
     return h.hexdigest()
 
 
-def cache_path(obj, hand, planner: str, count: int, seed: int, config=None) -> Path:
-    """Where the grasps of this (object, hand, planner config, count, seed) are cached."""
+def default_cache_url() -> str:
+    """``DEPTHGRASP_PLAN_CACHE`` when set, else the local folder ``HOME/cache/grasps``."""
+    env = os.environ.get("DEPTHGRASP_PLAN_CACHE")
+    if env:
+        return env
     from shared.home import subdir
 
+    return str(subdir("cache", "grasps"))
+
+
+def cache_name(obj, hand, planner: str, count: int, seed: int, config=None) -> str:
+    """The cache file name of this (object, hand, planner config, count, seed): the key, as before."""
     cfg = planner_config(planner, config)
     key = {
         "version": CACHE_VERSION,
@@ -46,25 +62,86 @@ def cache_path(obj, hand, planner: str, count: int, seed: int, config=None) -> P
     }
     digest = hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:20]
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(obj.id))[:80]
-    return subdir("cache", "grasps") / f"{safe}-{hand.name}-{planner}-{digest}.json"
+    return f"{safe}-{hand.name}-{planner}-{digest}.json"
+
+
+class PlanCache:
+    """A folder of cached plans addressed by URL (local path or ``s3://``); one filesystem per process."""
+
+    def __init__(self, url: str | None = None):
+        from shared.store.location import StoreLocation
+
+        self.location = StoreLocation.parse(url or default_cache_url())
+        self.url = self.location.url
+        self._fs = None
+
+    @property
+    def fs(self):
+        if self._fs is None:
+            self._fs = self.location.filesystem()
+        return self._fs
+
+    def path(self, name: str) -> str:
+        return self.location.join(name)
+
+    def read(self, name: str) -> dict | None:
+        """The cached payload ``name``, or None when absent or damaged (a damaged file is replanned)."""
+        try:
+            data = json.loads(self.fs.cat_file(self.path(name)))
+        except (FileNotFoundError, ValueError, UnicodeDecodeError):
+            return None
+        return data if isinstance(data, dict) and isinstance(data.get("grasps"), list) else None
+
+    def write(self, name: str, payload: dict) -> None:
+        text = json.dumps(payload).encode()
+        path = self.path(name)
+        if self.location.kind == "local":
+            os.makedirs(self.location.root, exist_ok=True)
+            tmp = f"{path}.tmp{os.getpid()}"
+            with open(tmp, "wb") as fh:
+                fh.write(text)
+            os.replace(tmp, path)
+        else:
+            self.fs.pipe_file(path, text)
+
+
+def cache_path(obj, hand, planner: str, count: int, seed: int, config=None, cache_url: str | None = None):
+    """Where the grasps of this (object, hand, planner config, count, seed) are cached (a path string)."""
+    return PlanCache(cache_url).path(cache_name(obj, hand, planner, count, seed, config))
+
+
+def _grasp_record(g: Grasp) -> dict:
+    record = g.to_dict()
+    record["pose"] = np.asarray(g.pose, dtype=np.float64).tolist()  # full precision: exact round trip
+    return record
+
+
+def _grasps_from(data: dict) -> list[Grasp]:
+    return [Grasp.from_dict(g) for g in data["grasps"]]
 
 
 def planned_grasps(
-    obj, hand, planner: str = "approach", count: int = 250, seed: int = 0, config=None
+    obj, hand, planner: str = "approach", count: int = 250, seed: int = 0, config=None,
+    cache_url: str | None = None,
 ) -> list[Grasp]:
-    """Force-closure grasps of ``obj`` for ``hand`` (planned once, then read from the cache)."""
+    """Force-closure grasps of ``obj`` for ``hand`` (planned once, then read from the cache at ``cache_url``).
+
+    A fresh plan returns exactly what a later read of the cache returns (bit-identical poses).
+    """
     from shared.grasping.planners.base import check_inputs
 
     check_inputs(obj, hand, count)
-    path = cache_path(obj, hand, planner, count, seed, config)
-    if path.is_file():
+    cache = PlanCache(cache_url)
+    name = cache_name(obj, hand, planner, count, seed, config)
+    data = cache.read(name)
+    if data is not None:
         try:
-            data = json.loads(path.read_text())
-            return [Grasp.from_dict(g) for g in data["grasps"]]
-        except (ValueError, KeyError, TypeError, OSError):
+            return _grasps_from(data)
+        except (ValueError, KeyError, TypeError):
             pass  # a damaged cache file is replanned and overwritten
     result = get_planner(planner, config).run(obj, hand, count, np.random.default_rng(seed))
     payload = {
+        "version": CACHE_VERSION,
         "object": str(obj.id),
         "hand": hand.name,
         "planner": planner,
@@ -74,12 +151,11 @@ def planned_grasps(
         "seconds": round(result.seconds, 3),
         "stats": result.stats,
         "config": planner_config(planner, config).model_dump(mode="json"),
-        "grasps": [g.to_dict() for g in result.grasps],
+        "grasps": [_grasp_record(g) for g in result.grasps],
     }
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(payload))
-    tmp.replace(path)
-    return result.grasps
+    payload = json.loads(json.dumps(payload))  # what a reader of the file gets
+    cache.write(name, payload)
+    return _grasps_from(payload)
 
 
 def plan_object(
@@ -89,6 +165,7 @@ def plan_object(
     count: int = 250,
     seed: int = 0,
     config=None,
+    cache_url: str | None = None,
 ) -> dict:
     """Plan (or read from the cache) the grasps of catalogue object ``object_id`` for hand ``hand``.
 
@@ -100,7 +177,8 @@ def plan_object(
 
     h = load_hand(hand)
     obj = Catalogue().load(object_id)
-    grasps = planned_grasps(obj, h, planner=planner, count=count, seed=seed, config=config)
+    grasps = planned_grasps(obj, h, planner=planner, count=count, seed=seed, config=config,
+                            cache_url=cache_url)
     return {
         "object": obj.id,
         "hand": h.name,
@@ -108,5 +186,5 @@ def plan_object(
         "count": int(count),
         "seed": int(seed),
         "grasps": len(grasps),
-        "cache": cache_path(obj, h, planner, count, seed, config).name,
+        "cache": cache_name(obj, h, planner, count, seed, config),
     }

@@ -1,0 +1,88 @@
+"""Planned grasps of a store's objects: planned on demand through the plan cache, written to ``planning``.
+
+A store created by :func:`shared.generation.coordinator.prepare_store` records its objects and the plan cache
+URL (``plan_cache`` attribute) but not yet their grasps, so that rendering can start while later objects are
+still being planned. :func:`store_object_grasps` gives the grasps of one object (read from the cache, planned
+and cached when missing: the same deterministic call as the coordinator's); :func:`write_planning` copies
+every object's grasps into the store's ``planning`` group once they are all known.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shared.errors import InvalidInput
+from shared.generation.spec import DatasetSpec
+from shared.store import schema
+from shared.store.location import StoreLocation
+
+_OBJECTS: dict[str, tuple] = {}  # object id -> (ObjectModel, hull vertices (n, 3))
+
+
+def object_of(record: dict):
+    """(ObjectModel, hull vertices (n, 3) m) of an ``objects`` record: by catalogue id, else its file."""
+    hit = _OBJECTS.get(record["id"])
+    if hit is None:
+        from shared.errors import NotFound
+        from shared.objects.catalogue import Catalogue, ObjectEntry
+
+        catalogue = Catalogue()
+        try:
+            entry = catalogue.get(record["id"])
+        except NotFound:  # an ad-hoc folder object: load it from the recorded file
+            entry = ObjectEntry(id=record["id"], name=record["name"], source=record["source"],
+                                split=record.get("split", "test"), path=record["path"],
+                                scale=record.get("scale", 1.0))
+        obj = catalogue.load(entry)
+        hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
+        hit = _OBJECTS[record["id"]] = (obj, hull)
+    return hit
+
+
+def plan_poses(obj, spec: DatasetSpec, cache_url: str | None = None) -> np.ndarray:
+    """Planned grasps ``T_obj_gcp`` (n, 4, 4) float64 of ``obj`` for ``spec`` (through the plan cache)."""
+    from shared.grasping.cache import planned_grasps
+    from shared.hands import load_hand
+
+    grasps = planned_grasps(obj, load_hand(spec.hand), spec.planner, spec.grasps_per_object, spec.seed,
+                            config=spec.planner_config or None, cache_url=cache_url)
+    poses = np.asarray([g.pose for g in grasps], dtype=np.float64).reshape(-1, 4, 4)
+    if len(poses) == 0:
+        raise InvalidInput(f"the planner found no grasp for object {obj.name!r} ({obj.id}); "
+                           "remove it from the selection")
+    return poses
+
+
+def store_object_grasps(attrs: dict, object_index: int) -> np.ndarray:
+    """Grasps ``T_obj_gcp`` (n, 4, 4) of object ``object_index`` of the store with attributes ``attrs``."""
+    objects = attrs["objects"]
+    if not 0 <= object_index < len(objects):
+        raise InvalidInput(f"object index {object_index} out of range: the store has {len(objects)} objects")
+    obj, _ = object_of(objects[object_index])
+    return plan_poses(obj, DatasetSpec.from_json_dict(attrs["generator"]), attrs.get("plan_cache"))
+
+
+def write_planning(location: StoreLocation, poses: list[np.ndarray]) -> dict:
+    """Write the ``planning`` group (every object's grasps, in object order) and ``num_grasps``; new attrs."""
+    import zarr
+
+    group = zarr.open_group(location.zarr_store(), mode="r+", use_consolidated=False)
+    offsets = np.concatenate([[0], np.cumsum([len(p) for p in poses])]).astype(np.int64)
+    data = {schema.PLANNING_GRASP_POSE: np.ascontiguousarray(np.concatenate(poses), dtype=np.float64),
+            schema.PLANNING_OFFSETS: offsets}
+    sub = group.require_group(schema.PLANNING_GROUP)
+    for name, values in data.items():
+        arr = sub.create_array(name, shape=values.shape, dtype=values.dtype, chunks=values.shape,
+                               compressors=schema.label_compressors(), fill_value=0, overwrite=True)
+        arr[...] = values
+    objects = [dict(o, num_grasps=int(len(p))) for o, p in zip(group.attrs["objects"], poses, strict=True)]
+    group.attrs.update({"objects": objects, "planning_complete": True})
+    return dict(group.attrs)
+
+
+def complete_planning(location: StoreLocation, attrs: dict) -> dict:
+    """Plan (or read) every object of the store and write its ``planning`` group unless already there."""
+    if attrs.get("planning_complete", True):
+        return attrs
+    poses = [store_object_grasps(attrs, i) for i in range(len(attrs["objects"]))]
+    return write_planning(location, poses)

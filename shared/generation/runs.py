@@ -1,0 +1,376 @@
+"""The run coordinator: what each task of a generation run does, and who sends what next.
+
+A run's work is a small DAG, driven by these functions (each one is the whole body of one Celery task; the
+task adapter passes ``send(task_name, payload)``, which enqueues a task):
+
+1. :func:`start_run` prepares the store (objects recorded, arrays pre-sized) and sends one plan task per
+   object (queue ``plan``);
+2. :func:`plan_run_object` plans one object through the shared plan cache, then sends the render tasks of
+   the shards whose last object it is: rendering of the first objects starts while later ones are planned;
+3. :func:`render_run_shard` (the generate-shard task with a run id) writes one shard; the task that
+   completes the last shard sends the finalize task;
+4. :func:`finalize_run` writes the ``planning`` group, finalizes and verifies the store, marks the run done.
+
+The DAG is not a Celery chord on purpose: a chord waits for every member's result, so one lost task (a Redis
+restart drops queued tasks) hangs it forever. Completion is owned by :func:`reconcile_run` instead, which the
+API's coordinator loop calls: it reads the store's shard markers and sends again whatever is pending and has
+not been sent or started for ``stale_after_s``, so a run always ends done or failed. Every task is idempotent
+(a planned object is cached, a complete shard is skipped), so a duplicate is harmless.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+from collections.abc import Callable
+
+from shared.errors import DepthgraspError, InvalidInput, StoreError
+from shared.generation.coordinator import (
+    finalize_store,
+    num_shards_of,
+    pending_shards,
+    prepare_store,
+    resolve_objects,
+    shard_objects,
+    shards_by_last_object,
+)
+from shared.generation.runstate import (
+    PLANNED,
+    SHARDS,
+    TERMINAL,
+    RunError,
+    RunProgress,
+    RunRecord,
+    RunStatus,
+    RunStore,
+    RunView,
+)
+from shared.generation.spec import DatasetSpec
+from shared.store import schema
+from shared.store.location import StoreLocation
+
+#: task names (the same strings as ``shared.contract``; repeated here so the library needs no adapter)
+START, PLAN, RENDER, FINALIZE = ("depthgrasp.start_run", "depthgrasp.plan_run_object",
+                                 "depthgrasp.generate_shard", "depthgrasp.finalize_run")
+Send = Callable[[str, dict], None]
+ACTIVE = frozenset({RunStatus.QUEUED, RunStatus.PLANNING, RunStatus.RENDERING, RunStatus.FINALIZING})
+
+
+def new_run_id() -> str:
+    return "ds-" + uuid.uuid4().hex[:12]
+
+
+def validate_spec(spec: DatasetSpec) -> list:
+    """The spec's catalogue entries; ``InvalidInput`` naming the known hands / the unknown objects."""
+    from shared.errors import NotFound
+    from shared.hands import list_hands, load_hand
+
+    if "/" in spec.hand or spec.hand.endswith((".yaml", ".yml")):
+        raise InvalidInput(f"hand must be a hand name, not a path; known hands: {', '.join(list_hands())}")
+    try:
+        load_hand(spec.hand)
+    except NotFound as exc:
+        raise InvalidInput(exc.message, code="unknown_hand") from None
+    try:
+        return resolve_objects(spec)
+    except NotFound as exc:
+        raise InvalidInput(exc.message, code="unknown_object") from None
+
+
+def submit_run(runs: RunStore, spec: DatasetSpec, store_root: str, store: str | None = None,
+               run_id: str | None = None, send: Send | None = None) -> RunRecord:
+    """Record a new run (status queued) and send its start task.
+
+    ``store`` None: a new store ``STORE_ROOT/ID.zarr``, owned by the run. The plan cache is
+    ``STORE_ROOT/plan-cache`` (every worker reads and writes the same plans).
+    """
+    validate_spec(spec)
+    run_id = run_id or new_run_id()
+    root = StoreLocation.parse(store_root)
+    if store is None:
+        url, owned = root.join(f"{run_id}.zarr"), True
+        url = url if root.kind == "local" else f"s3://{url}"
+    else:
+        url, owned = StoreLocation.parse(store).url, False
+    record = RunRecord(id=run_id, spec=spec, store=url, store_owned=owned,
+                       plan_cache=StoreLocation.parse(_join(root, "plan-cache")).url, created_at=time.time())
+    runs.create(record)
+    if send is not None:
+        _send(runs, send, run_id, START, {"run_id": run_id}, "start")
+    return record
+
+
+def _join(root: StoreLocation, name: str) -> str:
+    path = root.join(name)
+    return path if root.kind == "local" else f"s3://{path}"
+
+
+def _send(runs: RunStore, send: Send, run_id: str, task: str, payload: dict, what: str) -> None:
+    runs.set_time(run_id, f"sent:{what}", time.time())
+    send(task, payload)
+
+
+def _attrs(record: RunRecord) -> dict:
+    import zarr
+
+    loc = StoreLocation.parse(record.store)
+    return dict(zarr.open_group(loc.zarr_store(read_only=True), mode="r", use_consolidated=False).attrs)
+
+
+def _skip(runs: RunStore, run_id: str) -> dict | None:
+    status = runs.status(run_id)
+    if status is None:
+        return {"skipped": True, "reason": f"no run {run_id!r}"}
+    if status in TERMINAL:
+        return {"skipped": True, "reason": status.value}
+    return None
+
+
+def start_run(runs: RunStore, run_id: str, send: Send) -> dict:
+    """Prepare the run's store and send a plan task per object (or, on a planned store, the shards)."""
+    record = runs.require(run_id)
+    if (skip := _skip(runs, run_id)) is not None:
+        return skip
+    runs.set_status(run_id, RunStatus.PLANNING, only_from=frozenset({RunStatus.QUEUED}))
+    attrs = prepare_store(record.spec, record.store, plan_cache=record.plan_cache,
+                          extra_attrs={"run_id": run_id})
+    if attrs.get("run_id") != run_id and record.store_owned:
+        raise StoreError(f"{record.store} belongs to another run ({attrs.get('run_id')})")
+    record = record.model_copy(update={"num_objects": len(attrs["objects"]),
+                                       "num_shards": num_shards_of(attrs),
+                                       "num_samples": int(attrs["num_samples"])})
+    runs.update(record)
+    runs.set_time(run_id, "started", time.time(), only_if_missing=True)
+    for i in range(record.num_objects):
+        _send(runs, send, run_id, PLAN, {"run_id": run_id, "object_index": i}, f"plan:{i}")
+    return {"run_id": run_id, "objects": record.num_objects, "shards": record.num_shards}
+
+
+def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send) -> dict:
+    """Plan object ``object_index`` (cached) and send the render tasks of the shards it completes."""
+    from shared.generation.planning import store_object_grasps
+    from shared.store.writer import read_marker
+
+    record = runs.require(run_id)
+    if (skip := _skip(runs, run_id)) is not None:
+        return skip
+    attrs = _attrs(record)
+    grasps = store_object_grasps(attrs, object_index)
+    planned = runs.add(run_id, PLANNED, object_index)
+    loc = StoreLocation.parse(record.store)
+    sent = []
+    for s in shards_by_last_object(attrs)[object_index]:
+        if read_marker(loc, s) is None:
+            _send(runs, send, run_id, RENDER, {"store_url": record.store, "shard_index": s, "run_id": run_id},
+                  f"shard:{s}")
+            sent.append(s)
+    if planned >= record.num_objects:
+        runs.set_status(run_id, RunStatus.RENDERING, only_from=frozenset({RunStatus.PLANNING}))
+    return {"run_id": run_id, "object_index": object_index, "grasps": int(len(grasps)), "shards_sent": sent}
+
+
+def render_run_shard(runs: RunStore, run_id: str, shard_index: int, send: Send,
+                     max_deliveries: int = 3) -> dict:
+    """Write shard ``shard_index`` of the run's store; the task completing the last shard sends finalize.
+
+    A shard started more than ``max_deliveries`` times (its worker keeps dying) fails the run.
+    """
+    from shared.generation.shard import generate_shard
+
+    record = runs.require(run_id)
+    if (skip := _skip(runs, run_id)) is not None:
+        return skip
+    starts = runs.incr(run_id, f"starts:{shard_index}")
+    if starts > max_deliveries:
+        fail_run(runs, run_id, RENDER, f"shard {shard_index} was started {starts} times without completing "
+                 f"(limit {max_deliveries}): its worker keeps dying", shard_index)
+        return {"skipped": True, "reason": "redelivery limit"}
+    now = time.time()
+    runs.set_time(run_id, f"start:shard:{shard_index}", now)
+    runs.set_time(run_id, "rendering", now, only_if_missing=True)
+    result = generate_shard(record.store, shard_index).to_dict()
+    done = runs.add(run_id, SHARDS, shard_index)
+    for oi in _shard_objects(record, shard_index):
+        runs.add(run_id, PLANNED, oi)
+    runs.set_time(run_id, "last_shard", time.time())
+    last = done >= record.num_shards
+    if last and runs.set_time(run_id, "sent:finalize", time.time(), only_if_missing=True):
+        send(FINALIZE, {"run_id": run_id})
+    return result
+
+
+def _shard_objects(record: RunRecord, shard_index: int) -> range:
+    fake = {"num_samples": record.num_samples, "shard_size": record.spec.shard_size,
+            "generator": {"samples_per_object": record.spec.samples_per_object}}
+    return shard_objects(fake, shard_index)
+
+
+def finalize_run(runs: RunStore, run_id: str) -> dict:
+    """Write ``planning``, finalize and verify the store; the run ends done (or failed with the problems)."""
+    import zarr
+
+    from shared.store.verify import verify_store
+
+    record = runs.require(run_id)
+    if (skip := _skip(runs, run_id)) is not None:
+        return skip
+    pending = pending_shards(record.store)
+    if pending:  # a shard marker is missing after all: the coordinator sends it again
+        return {"run_id": run_id, "finalized": False, "pending": pending}
+    runs.set_status(run_id, RunStatus.FINALIZING)
+    final = finalize_store(record.store)
+    report = verify_store(record.store, expect_samples=record.num_samples)
+    if not report.ok:
+        fail_run(runs, run_id, FINALIZE, "store verify failed: " + "; ".join(report.problems[:5]))
+        return {"run_id": run_id, "finalized": final["finalized"], "ok": False}
+    loc = StoreLocation.parse(record.store)
+    group = zarr.open_group(loc.zarr_store(), mode="r+", use_consolidated=False)
+    group.attrs["run"] = {"id": run_id, "status": RunStatus.DONE.value, "samples": report.verified_samples}
+    runs.set_time(run_id, "finished", time.time(), only_if_missing=True)
+    runs.set_status(run_id, RunStatus.DONE)
+    return {"run_id": run_id, "finalized": True, "ok": True, "samples": report.verified_samples}
+
+
+def fail_run(runs: RunStore, run_id: str, task: str, message: str, item: int | None = None) -> None:
+    """Record a task's error and end the run failed (unless it already ended)."""
+    runs.add_error(run_id, RunError(task=task, item=item, message=message[:2000], at=time.time()))
+    if runs.set_status(run_id, RunStatus.FAILED):
+        runs.set_time(run_id, "finished", time.time(), only_if_missing=True)
+
+
+def task_failed(runs: RunStore, run_id: str, task: str, exc: BaseException, item: int | None = None) -> None:
+    """A task raised ``exc`` for good (no retry left): the run fails with the error and the task's name."""
+    message = exc.message if isinstance(exc, DepthgraspError) else f"{type(exc).__name__}: {exc}"
+    fail_run(runs, run_id, task, message, item)
+
+
+def cancel_run(runs: RunStore, run_id: str) -> RunStatus:
+    """Stop the run: every task not yet started returns at once; the store is kept. Returns the status."""
+    runs.require(run_id)
+    if runs.set_status(run_id, RunStatus.CANCELLED):
+        runs.set_time(run_id, "finished", time.time(), only_if_missing=True)
+    return runs.status(run_id)
+
+
+def reconcile_run(runs: RunStore, run_id: str, send: Send, stale_after_s: float = 600.0,
+                  now: float | None = None) -> dict:
+    """Send again what a run still needs and nobody has sent or started for ``stale_after_s`` seconds.
+
+    Pending shards come from the store's markers (the truth), not from task results. Returns what was sent.
+    """
+    now = time.time() if now is None else now
+    status = runs.status(run_id)
+    if status is None or status in TERMINAL:
+        return {"run_id": run_id, "sent": []}
+    record = runs.require(run_id)
+    times = runs.times(run_id)
+
+    def stale(*names: str) -> bool:
+        return now - max([times.get(n, 0.0) for n in names] + [record.created_at]) > stale_after_s
+
+    sent: list[str] = []
+    if record.num_shards == 0:  # the start task never ran (or was lost)
+        if stale("sent:start"):
+            _send(runs, send, run_id, START, {"run_id": run_id}, "start")
+            sent.append("start")
+        return {"run_id": run_id, "sent": sent}
+    pending = pending_shards(record.store)
+    if not pending:
+        if stale("sent:finalize"):
+            runs.set_time(run_id, "sent:finalize", now)
+            send(FINALIZE, {"run_id": run_id})
+            sent.append("finalize")
+        return {"run_id": run_id, "sent": sent}
+    planned = runs.members(run_id, PLANNED)
+    for i in range(record.num_objects):
+        if i not in planned and stale(f"sent:plan:{i}"):
+            _send(runs, send, run_id, PLAN, {"run_id": run_id, "object_index": i}, f"plan:{i}")
+            sent.append(f"plan:{i}")
+    for s in pending:
+        needs = _shard_objects(record, s)
+        if all(o in planned for o in needs) and stale(f"sent:shard:{s}", f"start:shard:{s}"):
+            _send(runs, send, run_id, RENDER, {"store_url": record.store, "shard_index": s, "run_id": run_id},
+                  f"shard:{s}")
+            sent.append(f"shard:{s}")
+    return {"run_id": run_id, "sent": sent}
+
+
+def reconcile_all(runs: RunStore, send: Send, stale_after_s: float = 600.0) -> list[dict]:
+    """:func:`reconcile_run` on every active run; an error on one run is recorded there, not raised."""
+    out = []
+    for run_id in runs.active_ids():
+        try:
+            out.append(reconcile_run(runs, run_id, send, stale_after_s))
+        except DepthgraspError as exc:
+            fail_run(runs, run_id, "reconcile", exc.message)
+    return out
+
+
+def run_progress(runs: RunStore, record: RunRecord, now: float | None = None) -> RunProgress:
+    """Objects planned, shards and samples done, samples/s since the first shard started, ETA."""
+    now = time.time() if now is None else now
+    shards = runs.members(record.id, SHARDS)
+    size, n = record.spec.shard_size, record.num_samples
+    written = sum(b - a for a, b in (schema.shard_bounds(s, size, n) for s in shards)) if n else 0
+    times = runs.times(record.id)
+    end = times.get("finished", now)
+    t0 = times.get("rendering")
+    rate = written / (end - t0) if t0 is not None and written and end > t0 else None
+    eta = (n - written) / rate if rate else None
+    total = record.num_objects or None
+    return RunProgress(objects_planned=len(runs.members(record.id, PLANNED)), objects_total=total or 0,
+                       shards_done=len(shards), shards_total=record.num_shards, samples_written=written,
+                       samples_total=n or record.spec.samples_per_object * (total or 0),
+                       samples_per_s=round(rate, 2) if rate else None,
+                       eta_s=round(eta, 1) if eta is not None else None,
+                       elapsed_s=round(end - record.created_at, 3))
+
+
+def run_view(runs: RunStore, run_id: str) -> RunView:
+    """The run as the API shows it (``NotFound`` for an unknown id)."""
+    record = runs.require(run_id)
+    return RunView(id=record.id, status=runs.status(run_id), store=record.store,
+                   store_owned=record.store_owned, created_at=record.created_at,
+                   updated_at=runs.times(run_id).get("updated"),
+                   spec=record.spec.to_json_dict(), progress=run_progress(runs, record),
+                   errors=runs.errors(run_id))
+
+
+def list_runs(runs: RunStore, offset: int = 0, limit: int = 50) -> tuple[list[RunView], int]:
+    ids, total = runs.list_ids(offset, limit)
+    return [run_view(runs, i) for i in ids], total
+
+
+def delete_run_store(runs: RunStore, run_id: str, store_root: str, confirm: str) -> dict:
+    """Remove the store of an ended run, only when it is provably the run's own.
+
+    Refused (``StoreError``) unless ``confirm`` is the run id, the run ended (done, failed, cancelled), the
+    store was created by the run (``store_owned``), lies directly under ``store_root`` as ``ID.zarr``, and its
+    attributes name this run. The run record is kept (status unchanged, ``store_deleted`` time set).
+    """
+    record = runs.require(run_id)
+    if confirm != run_id:
+        raise InvalidInput(f"confirm must be the run id {run_id!r} to delete its store")
+    status = runs.status(run_id)
+    if status not in TERMINAL:
+        raise StoreError(f"run {run_id} is {status.value}: cancel it before deleting its store")
+    if not record.store_owned:
+        raise StoreError(f"the store {record.store} was given by the client, not created by run {run_id}: "
+                         "it is not deleted")
+    root = StoreLocation.parse(store_root)
+    loc = StoreLocation.parse(record.store)
+    if loc.kind != root.kind or loc.root.rstrip("/") != root.join(f"{run_id}.zarr"):
+        raise StoreError(f"the store {record.store} is not {run_id}.zarr under the store root: not deleted")
+    fs = loc.filesystem()
+    if loc.exists():
+        try:
+            owner = _attrs(record).get("run_id")
+        except Exception as exc:
+            raise StoreError(f"cannot read {record.store}'s attributes ({exc}): not deleted") from exc
+        if owner != run_id:
+            raise StoreError(f"{record.store} does not name run {run_id} as its maker: not deleted")
+        fs.rm(loc.root, recursive=True)
+    elif fs.exists(loc.root):
+        raise StoreError(f"{record.store} holds something that is not a store: not deleted")
+    runs.set_time(run_id, "store_deleted", time.time())
+    return {"run_id": run_id, "store": record.store, "deleted": True}

@@ -1,0 +1,170 @@
+"""The run coordinator's task DAG driven in-process (no broker): the same bytes as ``depthgrasp generate``.
+
+Determinism: a run through the coordinator (objects planned by their own tasks, shards rendered before later
+objects are planned, cold or warm shared plan cache, any order) writes bit-identical arrays to a local
+``generate_local`` run of the same spec; lost tasks are sent again by ``reconcile_run``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+import pytest
+import trimesh
+
+from shared.generation import runs as R
+from shared.generation.local import generate_local
+from shared.generation.runstate import RunStatus, SqliteRunStore
+from shared.generation.spec import DatasetSpec
+from shared.store.reader import SampleStore
+from shared.store.verify import verify_store
+
+
+@pytest.fixture(scope="module")
+def objects_home(tmp_path_factory):
+    home = tmp_path_factory.mktemp("dag_home")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("DEPTHGRASP_HOME", str(home))
+    from shared.objects.catalogue import Catalogue
+
+    meshes = tmp_path_factory.mktemp("dag_meshes")
+    trimesh.creation.box(extents=(0.05, 0.035, 0.09)).export(meshes / "dagbox.stl")
+    trimesh.creation.cylinder(radius=0.022, height=0.1, sections=24).export(meshes / "dagcyl.stl")
+    Catalogue().add(meshes / "dagbox.stl", name="dagbox", split="dag")
+    Catalogue().add(meshes / "dagcyl.stl", name="dagcyl", split="dag")
+    yield home
+    mp.undo()
+
+
+@pytest.fixture
+def home(objects_home, monkeypatch):
+    monkeypatch.setenv("DEPTHGRASP_HOME", str(objects_home))
+    return objects_home
+
+
+def spec(**kw) -> DatasetSpec:
+    base = dict(objects="dagbox,dagcyl", samples_per_object=6, shard_size=4, grasps_per_object=12,
+                planner="antipodal", seed=5, camera={"width": 64, "height": 64, "fx": 150.0, "fy": 150.0,
+                                                     "cx": 31.5, "cy": 31.5})
+    base.update(kw)
+    return DatasetSpec(**base)
+
+
+class Inline:
+    """A FIFO of sent tasks run in this process; ``drop`` loses the first sends of the given task names."""
+
+    def __init__(self, runs, drop: dict | None = None):
+        self.runs, self.queue, self.drop, self.log = runs, deque(), dict(drop or {}), []
+
+    def send(self, task: str, payload: dict) -> None:
+        if self.drop.get(task, 0) > 0:
+            self.drop[task] -= 1
+            return
+        self.queue.append((task, payload))
+
+    def run(self, order=None) -> None:
+        while self.queue:
+            task, p = self.queue.pop() if order == "lifo" else self.queue.popleft()
+            self.log.append(task)
+            if task == R.START:
+                R.start_run(self.runs, p["run_id"], self.send)
+            elif task == R.PLAN:
+                R.plan_run_object(self.runs, p["run_id"], p["object_index"], self.send)
+            elif task == R.RENDER:
+                R.render_run_shard(self.runs, p["run_id"], p["shard_index"], self.send)
+            elif task == R.FINALIZE:
+                R.finalize_run(self.runs, p["run_id"])
+
+
+def arrays(url: str) -> dict:
+    store = SampleStore(url)
+    out = {name: np.asarray(store.array(name)[...]) for name in store.array_names}
+    out["planning"] = np.concatenate([store.planned_grasps(i) for i in range(len(store.objects))])
+    return out
+
+
+def test_coordinated_runs_match_local_generation_bit_for_bit(home, tmp_path):
+    local = str(tmp_path / "local.zarr")
+    generate_local(spec(), local, workers=1, progress=False)  # plans into HOME/cache/grasps
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    root = str(tmp_path / "stores")
+    a = R.submit_run(runs, spec(), root, run_id="ds-cold")  # cold shared cache
+    ex = Inline(runs)
+    R.start_run(runs, a.id, ex.send)
+    ex.run(order="lifo")  # shards and plans interleaved, newest first
+    b = R.submit_run(runs, spec(), root, run_id="ds-warm")  # warm cache
+    ex2 = Inline(runs)
+    R.start_run(runs, b.id, ex2.send)
+    ex2.run()
+    assert ex.log.count(R.RENDER) == 3 and ex.log[-1] == R.FINALIZE
+    want = arrays(local)
+    for rec in (a, b):
+        assert runs.status(rec.id) == RunStatus.DONE
+        assert verify_store(rec.store, expect_samples=12).ok
+        got = arrays(rec.store)
+        assert set(got) == set(want)
+        for name in want:
+            assert got[name].tobytes() == want[name].tobytes(), (rec.id, name)
+    view = R.run_view(runs, a.id)
+    assert view.progress.samples_written == 12 and view.progress.shards_done == 3
+    assert view.progress.objects_planned == 2 and SampleStore(a.store).attrs["run_id"] == a.id
+
+
+def test_lost_tasks_are_sent_again_and_the_run_completes(home, tmp_path):
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    ex = Inline(runs, drop={R.START: 1})
+    rec = R.submit_run(runs, spec(seed=6), str(tmp_path / "stores"), send=ex.send)
+    # the start task is lost: nothing happens until the coordinator looks again
+    ex.run()
+    assert runs.record(rec.id).num_shards == 0
+    assert R.reconcile_run(runs, rec.id, ex.send, stale_after_s=3600)["sent"] == []
+    R.reconcile_run(runs, rec.id, ex.send, stale_after_s=0.0)
+    ex.run()
+    assert runs.record(rec.id).num_shards == 3
+    # now lose one plan task and two render tasks
+    ex2 = Inline(runs, drop={R.PLAN: 1, R.RENDER: 2})
+    runs2 = R.submit_run(runs, spec(seed=7), str(tmp_path / "stores"))
+    R.start_run(runs, runs2.id, ex2.send)
+    ex2.run()
+    assert runs.status(runs2.id) in (RunStatus.PLANNING, RunStatus.RENDERING)
+    for _ in range(4):
+        R.reconcile_run(runs, runs2.id, ex2.send, stale_after_s=0.0)
+        ex2.run()
+    assert runs.status(runs2.id) == RunStatus.DONE and runs.status(rec.id) == RunStatus.DONE
+    assert verify_store(runs2.store, expect_samples=12).ok
+
+
+def test_cancel_stops_every_later_task(home, tmp_path):
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    rec = R.submit_run(runs, spec(seed=8), str(tmp_path / "stores"))
+    ex = Inline(runs)
+    R.start_run(runs, rec.id, ex.send)
+    R.cancel_run(runs, rec.id)
+    ex.run()
+    assert ex.log.count(R.RENDER) == 0 and runs.status(rec.id) == RunStatus.CANCELLED
+    assert R.reconcile_run(runs, rec.id, ex.send, stale_after_s=0.0)["sent"] == []
+
+
+def test_unknown_hand_or_object_is_refused_with_the_known_names(home, tmp_path):
+    from shared.errors import InvalidInput
+
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    with pytest.raises(InvalidInput, match="known hands: .*panda"):
+        R.submit_run(runs, spec(hand="robotiq"), str(tmp_path))
+    with pytest.raises(InvalidInput, match="not a path"):
+        R.submit_run(runs, spec(hand="../../etc/panda.yaml"), str(tmp_path))
+    with pytest.raises(InvalidInput):
+        R.submit_run(runs, spec(objects="no-such-object-xyz"), str(tmp_path))
+    assert runs.list_ids() == ([], 0)
+
+
+def test_a_fresh_plan_equals_the_cached_plan_exactly(home, tmp_path):
+    from shared.grasping.cache import planned_grasps
+    from shared.hands import load_hand
+    from shared.objects.catalogue import Catalogue
+
+    obj, hand = Catalogue().load("dagcyl"), load_hand("panda")
+    cold = planned_grasps(obj, hand, "antipodal", 8, seed=9, cache_url=str(tmp_path / "c"))
+    warm = planned_grasps(obj, hand, "antipodal", 8, seed=9, cache_url=str(tmp_path / "c"))
+    assert np.stack([g.pose for g in cold]).tobytes() == np.stack([g.pose for g in warm]).tobytes()
