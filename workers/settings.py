@@ -1,20 +1,24 @@
-"""Worker settings from the environment (``DEPTHGRASP_`` prefix), built on demand."""
+"""Worker settings: the generation service's settings (``DEPTHGRASP_*``), built on demand."""
 
 from __future__ import annotations
 
 from functools import lru_cache
 
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from shared.generation.settings import GenerationSettings
 
-
-class WorkerSettings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="DEPTHGRASP_", frozen=True)
-
-    broker_url: str = "redis://127.0.0.1:6379/0"
-    result_backend: str = "redis://127.0.0.1:6379/1"
-    visibility_timeout_s: int = 6 * 3600
+WorkerSettings = GenerationSettings
 
 
 @lru_cache
-def get_settings() -> WorkerSettings:
-    return WorkerSettings()
+def get_settings() -> GenerationSettings:
+    return GenerationSettings()
+
+
+@lru_cache
+def run_store():
+    """This process's run store (Redis or the embedded SQLite file, from the settings)."""
+    import redis
+
+    from shared.generation.runstate import open_run_store
+
+    return open_run_store(get_settings().runs(), redis_client=redis.Redis.from_url)

@@ -17,14 +17,23 @@ from shared.contract import (
 )
 from workers.celery_app import app
 from workers.payloads import parse_payload
+from workers.run_tasks import RunTask, send
+from workers.settings import get_settings, run_store
 
 
-@app.task(name=TASK_GENERATE_SHARD, acks_late=True, queue=QUEUE_GENERATE)
+@app.task(name=TASK_GENERATE_SHARD, base=RunTask, queue=QUEUE_GENERATE)
 def generate_shard_task(payload: dict) -> dict:
-    """Write one whole shard of a created store; returns the shard summary."""
+    """Write one whole shard of a created store; returns the shard summary.
+
+    With a ``run_id`` the shard counts for that run (progress, redelivery cap, finalize after the last one).
+    """
+    p = parse_payload(GenerateShardPayload, payload)
+    if p.run_id is not None:
+        from shared.generation.runs import render_run_shard
+
+        return render_run_shard(run_store(), p.run_id, p.shard_index, send, get_settings().max_deliveries)
     from shared.generation.shard import generate_shard
 
-    p = parse_payload(GenerateShardPayload, payload)
     return generate_shard(p.store_url, p.shard_index).to_dict()
 
 

@@ -13,10 +13,11 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
+from services.api import runs_backend
 from services.api.errors import install_error_handlers
 from services.api.metrics import ApiMetrics
-from services.api.middleware import MetricsMiddleware, UploadLimitMiddleware
-from services.api.routes import grasp, health
+from services.api.middleware import InFlightLimitMiddleware, MetricsMiddleware, UploadLimitMiddleware
+from services.api.routes import datasets, grasp, health
 from services.api.settings import ApiSettings
 from services.api.state import ApiState
 from shared.errors import DepthgraspError
@@ -52,6 +53,7 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI):
         if settings.torch_threads:
             set_torch_threads(settings.torch_threads)
+        state.start_executor()
         if settings.load_model_on_startup:
             try:
                 predictor = state.cache.load_default()
@@ -61,7 +63,10 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
             except DepthgraspError as exc:
                 state.load_error = exc.message
                 log.warning("no default model loaded: %s", exc.message)
+        runs_backend.startup(state)
         yield
+        state.stop_executor()
+        runs_backend.shutdown(state)
 
     import shared
 
@@ -75,7 +80,11 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
     install_error_handlers(app)
     app.include_router(health.router)
     app.include_router(grasp.router)
-    # outermost last: metrics see every response, including the limit's 413
-    app.add_middleware(UploadLimitMiddleware, max_bytes=settings.max_upload_bytes)
+    app.include_router(datasets.router)
+    # outermost last: metrics see every response, including the limits' 503, 413 and 408
+    app.add_middleware(UploadLimitMiddleware, max_bytes=settings.max_upload_bytes,
+                       timeout_s=settings.body_timeout_s)
+    app.add_middleware(InFlightLimitMiddleware, max_in_flight=settings.resolved_max_in_flight(),
+                       retry_after_s=settings.retry_after_s, metrics=metrics)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     return app

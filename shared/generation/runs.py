@@ -24,6 +24,7 @@ import time
 import uuid
 from collections.abc import Callable
 
+from shared.contract import TASK_FINALIZE_RUN, TASK_GENERATE_SHARD, TASK_PLAN_RUN_OBJECT, TASK_START_RUN
 from shared.errors import DepthgraspError, InvalidInput, StoreError
 from shared.generation.coordinator import (
     finalize_store,
@@ -49,9 +50,7 @@ from shared.generation.spec import DatasetSpec
 from shared.store import schema
 from shared.store.location import StoreLocation
 
-#: task names (the same strings as ``shared.contract``; repeated here so the library needs no adapter)
-START, PLAN, RENDER, FINALIZE = ("depthgrasp.start_run", "depthgrasp.plan_run_object",
-                                 "depthgrasp.generate_shard", "depthgrasp.finalize_run")
+START, PLAN, RENDER, FINALIZE = TASK_START_RUN, TASK_PLAN_RUN_OBJECT, TASK_GENERATE_SHARD, TASK_FINALIZE_RUN
 Send = Callable[[str, dict], None]
 ACTIVE = frozenset({RunStatus.QUEUED, RunStatus.PLANNING, RunStatus.RENDERING, RunStatus.FINALIZING})
 
@@ -146,7 +145,8 @@ def start_run(runs: RunStore, run_id: str, send: Send) -> dict:
     return {"run_id": run_id, "objects": record.num_objects, "shards": record.num_shards}
 
 
-def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send) -> dict:
+def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send,
+                    max_deliveries: int = 3) -> dict:
     """Plan object ``object_index`` (cached) and send the render tasks of the shards it completes."""
     from shared.generation.planning import store_object_grasps
     from shared.store.writer import read_marker
@@ -154,6 +154,12 @@ def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send) 
     record = runs.require(run_id)
     if (skip := _skip(runs, run_id)) is not None:
         return skip
+    if object_index in runs.members(run_id, PLANNED):
+        return {"run_id": run_id, "object_index": object_index, "skipped": True}
+    if (starts := runs.incr(run_id, f"starts:plan:{object_index}")) > max_deliveries:
+        fail_run(runs, run_id, PLAN, f"planning object {object_index} was started {starts} times without "
+                 f"completing (limit {max_deliveries}): its worker keeps dying", object_index)
+        return {"skipped": True, "reason": "redelivery limit"}
     attrs = _attrs(record)
     grasps = store_object_grasps(attrs, object_index)
     planned = runs.add(run_id, PLANNED, object_index)
@@ -241,7 +247,21 @@ def fail_run(runs: RunStore, run_id: str, task: str, message: str, item: int | N
 def task_failed(runs: RunStore, run_id: str, task: str, exc: BaseException, item: int | None = None) -> None:
     """A task raised ``exc`` for good (no retry left): the run fails with the error and the task's name."""
     message = exc.message if isinstance(exc, DepthgraspError) else f"{type(exc).__name__}: {exc}"
+    record = runs.record(run_id)
+    if record is None:
+        return
+    if task == RENDER and item is not None and _shard_written(record, item):
+        return  # the shard is written: whatever failed after that is not the shard's failure
     fail_run(runs, run_id, task, message, item)
+
+
+def _shard_written(record: RunRecord, shard_index: int) -> bool:
+    from shared.store.writer import read_marker
+
+    try:
+        return read_marker(StoreLocation.parse(record.store), shard_index) is not None
+    except Exception:
+        return False
 
 
 def cancel_run(runs: RunStore, run_id: str) -> RunStatus:

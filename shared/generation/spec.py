@@ -91,4 +91,40 @@ def shard_seed_sequence(seed: int, shard_index: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(entropy=int(seed), spawn_key=(int(shard_index),))
 
 
-__all__ = ["CameraSpec", "DatasetSpec", "shard_seed_sequence"]
+
+
+
+#: the ``--noise`` preset of ``depthgrasp generate`` and ``POST /datasets``: Kinect-like axial noise, 1 mm
+#: steps, 1 % dropout, 30 % edge dropout
+NOISE_PRESET = {"axial": True, "quantization": 0.001, "dropout": 0.01, "edge_dropout": 0.3}
+
+
+def spec_from_options(objects: str, samples_per_object: int, hand: str = "panda", planner: str = "approach",
+                      grasps_per_object: int = 250, seed: int = 0, shard_size: int = 512,
+                      renderer: str = "pybullet", distance: float = 0.42, distance_range: float = 0.05,
+                      k_best: int = 1, noise: bool = False, table: bool = False,
+                      camera: dict | None = None, phi: list[list[float]] | None = None,
+                      theta: float | None = None, omega: float | None = None) -> DatasetSpec:
+    """The :class:`DatasetSpec` of the CLI/API options (their defaults are the CLI's); ``InvalidInput``."""
+    from pydantic import ValidationError
+
+    extra: dict[str, Any] = {}
+    if camera is not None:
+        extra["camera"] = camera
+    if phi is not None:
+        extra["phi"] = phi
+    if theta is not None:
+        extra["theta"] = theta
+    if omega is not None:
+        extra["omega"] = omega
+    try:
+        return DatasetSpec(
+            objects=objects, samples_per_object=samples_per_object, hand=hand, planner=planner,
+            grasps_per_object=grasps_per_object, seed=seed, shard_size=shard_size, renderer=renderer,
+            pose=PoseSamplerConfig(distance=distance, distance_range=distance_range), k_best=k_best,
+            noise=NoiseConfig(**NOISE_PRESET) if noise else NoiseConfig(), table=TableConfig(enabled=table),
+            **extra,
+        )
+    except (ValidationError, ValueError) as exc:
+        raise InvalidInput(f"invalid dataset settings: {exc}") from None
+__all__ = ["CameraSpec", "DatasetSpec", "NOISE_PRESET", "shard_seed_sequence", "spec_from_options"]

@@ -1,0 +1,91 @@
+"""``/datasets``: launch, follow, list, cancel and delete generation runs (thin: one library call each).
+
+The run coordinator is :mod:`shared.generation.runs`; tasks go to the workers by name through the broker.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Body, Depends, Path, Query, Response
+
+from services.api.auth import require_key, require_read_key
+from services.api.dataset_schemas import DatasetCreate, DatasetCreated, DatasetDelete, DatasetList
+from services.api.runs_backend import get_backend
+from services.api.schemas import ErrorPublic
+from services.api.state import State
+from shared.errors import InvalidInput
+from shared.generation.runstate import RunView
+
+router = APIRouter(prefix="/datasets", tags=["datasets"])
+RunId = Annotated[str, Path(pattern=r"^[A-Za-z0-9_-]{1,64}$", description="the run id")]
+ERRORS = {401: {"model": ErrorPublic}, 404: {"model": ErrorPublic}, 409: {"model": ErrorPublic},
+          422: {"model": ErrorPublic}}
+
+
+def _store_url(requested: str | None, root: str) -> str | None:
+    """A client's store URL: S3, or a folder under the store root (never anywhere else on this machine)."""
+    if requested is None:
+        return None
+    from shared.store.location import StoreLocation
+
+    loc, base = StoreLocation.parse(requested), StoreLocation.parse(root)
+    if loc.kind == "s3":
+        return loc.url
+    if base.kind != "local" or not loc.root.startswith(base.root.rstrip("/") + "/"):
+        raise InvalidInput(f"store: a local store must lie under the store root {base.url} "
+                           "(or give an s3:// URL)")
+    return loc.url
+
+
+@router.post("", status_code=202, response_model=DatasetCreated, responses=ERRORS,
+             dependencies=[Depends(require_key)], summary="Launch a generation run")
+def create_dataset(body: DatasetCreate, state: State, response: Response) -> dict:
+    from shared.generation.runs import submit_run
+    from shared.generation.spec import spec_from_options
+
+    backend = get_backend(state)
+    fields = body.model_dump(exclude={"objects", "store", "camera"})
+    camera = body.camera.model_dump() if body.camera is not None else None
+    spec = spec_from_options(objects=body.object_spec(), camera=camera, **fields)
+    root = backend.settings.stores()
+    record = submit_run(backend.runs, spec, root, _store_url(body.store, root), send=backend.send)
+    response.headers["Location"] = f"/datasets/{record.id}"
+    return {"id": record.id, "status": "queued", "store": record.store, "location": f"/datasets/{record.id}"}
+
+
+@router.get("/{run_id}", response_model=RunView, responses=ERRORS, dependencies=[Depends(require_read_key)],
+            summary="Status, progress and errors of a run")
+def get_dataset(run_id: RunId, state: State) -> RunView:
+    from shared.generation.runs import run_view
+
+    return run_view(get_backend(state).runs, run_id)
+
+
+@router.get("", response_model=DatasetList, responses=ERRORS, dependencies=[Depends(require_read_key)],
+            summary="Runs, newest first")
+def list_datasets(state: State, offset: int = Query(0, ge=0, le=10**9),
+                  limit: int = Query(20, ge=1, le=200)) -> dict:
+    from shared.generation.runs import list_runs
+
+    items, total = list_runs(get_backend(state).runs, offset, limit)
+    return {"items": items, "total": total, "offset": offset, "limit": limit}
+
+
+@router.post("/{run_id}/cancel", response_model=RunView, responses=ERRORS,
+             dependencies=[Depends(require_key)], summary="Stop scheduling a run's tasks")
+def cancel_dataset(run_id: RunId, state: State) -> RunView:
+    from shared.generation.runs import cancel_run, run_view
+
+    runs = get_backend(state).runs
+    cancel_run(runs, run_id)
+    return run_view(runs, run_id)
+
+
+@router.delete("/{run_id}", responses=ERRORS, dependencies=[Depends(require_key)],
+               summary="Delete an ended run's store (only one the run created)")
+def delete_dataset(run_id: RunId, state: State, body: Annotated[DatasetDelete, Body()]) -> dict:
+    from shared.generation.runs import delete_run_store
+
+    backend = get_backend(state)
+    return delete_run_store(backend.runs, run_id, backend.settings.stores(), body.confirm)

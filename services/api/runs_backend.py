@@ -1,0 +1,96 @@
+"""The API's side of the generation service: run store, task sending, the coordinator loop.
+
+Built lazily on first use (``POST /grasp`` never needs a broker). Settings: ``DEPTHGRASP_*`` through
+:class:`shared.generation.settings.GenerationSettings`, the same ones the workers read. The API only sends
+tasks by name (``shared.contract``): it never imports ``workers``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import dataclass, field
+
+from shared.contract import TASK_QUEUES
+from shared.generation.settings import GenerationSettings
+
+log = logging.getLogger("depthgrasp.api")
+
+
+@dataclass
+class RunsBackend:
+    settings: GenerationSettings
+    runs: object
+    celery: object
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _thread: threading.Thread | None = None
+
+    def send(self, task: str, payload: dict) -> None:
+        self.celery.send_task(task, args=[payload], queue=TASK_QUEUES[task])
+
+    def start_coordinator(self, interval_s: float) -> None:
+        """Every ``interval_s``: send again whatever an active run lost (:func:`reconcile_all`)."""
+        if interval_s <= 0 or self._thread is not None:
+            return
+        self._thread = threading.Thread(target=self._loop, args=(interval_s,), name="run-coordinator",
+                                        daemon=True)
+        self._thread.start()
+
+    def _loop(self, interval_s: float) -> None:
+        from shared.generation.runs import reconcile_all
+
+        while not self._stop.wait(interval_s):
+            try:
+                reconcile_all(self.runs, self.send, self.settings.stale_after_s)
+            except Exception as exc:  # the broker or run store is down: try again next time
+                log.warning("run coordinator: %s: %s", type(exc).__name__, exc)
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+
+
+_LOCK = threading.Lock()
+
+
+def build_backend(settings: GenerationSettings | None = None) -> RunsBackend:
+    import redis
+    from celery import Celery
+
+    from shared.generation.runstate import open_run_store
+
+    s = settings or GenerationSettings()
+    app = Celery("depthgrasp-api", broker=s.broker(), backend=s.backend())
+    app.conf.update(broker_transport_options=s.transport_options(), broker_connection_retry_on_startup=True,
+                    task_routes={name: {"queue": q} for name, q in TASK_QUEUES.items()})
+    runs = open_run_store(s.runs(), redis_client=redis.Redis.from_url)
+    return RunsBackend(settings=s, runs=runs, celery=app)
+
+
+def get_backend(state) -> RunsBackend:
+    """The app's backend (``state.extra["runs"]``), built on first use."""
+    backend = state.extra.get("runs")
+    if backend is None:
+        with _LOCK:
+            backend = state.extra.get("runs")
+            if backend is None:
+                backend = state.extra["runs"] = build_backend()
+                backend.start_coordinator(state.settings.coordinator_interval_s)
+    return backend
+
+
+def startup(state) -> None:
+    """At API start: build the backend and start the coordinator loop (a run survives an API restart)."""
+    if state.settings.coordinator_interval_s <= 0:
+        return
+    try:
+        get_backend(state)
+    except Exception as exc:  # a bad broker URL must not stop POST /grasp from being served
+        log.warning("generation service unavailable: %s: %s", type(exc).__name__, exc)
+
+
+def shutdown(state) -> None:
+    backend = state.extra.pop("runs", None)
+    if backend is not None:
+        backend.close()

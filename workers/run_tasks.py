@@ -1,0 +1,78 @@
+"""Celery tasks of a generation run (``shared.generation.runs``): start, plan per object, finalize.
+
+Each task parses its payload, calls one coordinator function with ``send`` (which enqueues the follow-up
+tasks by name on their queues) and returns its small JSON summary. Transient store errors (``OSError``:
+network, S3, a full disk) are retried with backoff a bounded number of times; any other error, or the last
+retry, fails the run with the error and the task's name (:class:`RunTask.on_failure`).
+"""
+
+from __future__ import annotations
+
+from celery import Task
+
+from shared.contract import (
+    TASK_FINALIZE_RUN,
+    TASK_PLAN_RUN_OBJECT,
+    TASK_QUEUES,
+    TASK_START_RUN,
+    RunObjectPayload,
+    RunPayload,
+)
+from shared.errors import DepthgraspError
+from workers.celery_app import app
+from workers.payloads import parse_payload
+from workers.settings import get_settings, run_store
+
+_S = get_settings()
+
+
+def send(task: str, payload: dict) -> None:
+    """Enqueue ``task`` with ``payload`` on its queue (the coordinator's ``send``)."""
+    app.send_task(task, args=[payload], queue=TASK_QUEUES[task])
+
+
+class RunTask(Task):
+    """A task of a run: an error that is not retried fails the run (never a shard that was written)."""
+
+    autoretry_for = (OSError,)
+    dont_autoretry_for = (DepthgraspError,)
+    max_retries = _S.task_retries
+    retry_backoff = 2
+    retry_backoff_max = 60
+    retry_jitter = True
+    acks_late = True
+    time_limit = _S.task_time_limit_s
+
+    def on_failure(self, exc, task_id, args, kwargs, einfo):
+        payload = args[0] if args and isinstance(args[0], dict) else {}
+        run_id = payload.get("run_id")
+        if isinstance(run_id, str):
+            from shared.generation.runs import task_failed
+
+            item = payload.get("object_index", payload.get("shard_index"))
+            task_failed(run_store(), run_id, self.name, exc, item)
+
+
+@app.task(name=TASK_START_RUN, base=RunTask, queue=TASK_QUEUES[TASK_START_RUN])
+def start_run_task(payload: dict) -> dict:
+    """Prepare the run's store and send one plan task per object."""
+    from shared.generation.runs import start_run
+
+    return start_run(run_store(), parse_payload(RunPayload, payload).run_id, send)
+
+
+@app.task(name=TASK_PLAN_RUN_OBJECT, base=RunTask, queue=TASK_QUEUES[TASK_PLAN_RUN_OBJECT])
+def plan_run_object_task(payload: dict) -> dict:
+    """Plan one object of a run (shared plan cache) and send the shards it completes."""
+    from shared.generation.runs import plan_run_object
+
+    p = parse_payload(RunObjectPayload, payload)
+    return plan_run_object(run_store(), p.run_id, p.object_index, send, _S.max_deliveries)
+
+
+@app.task(name=TASK_FINALIZE_RUN, base=RunTask, queue=TASK_QUEUES[TASK_FINALIZE_RUN])
+def finalize_run_task(payload: dict) -> dict:
+    """Write the planning group, finalize and verify the store, mark the run done."""
+    from shared.generation.runs import finalize_run
+
+    return finalize_run(run_store(), parse_payload(RunPayload, payload).run_id)
