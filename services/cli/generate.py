@@ -28,13 +28,14 @@ def generate(
     noise: bool = typer.Option(False, "--noise/--no-noise", help="Kinect-like axial noise, 1 mm steps, "
                                "1%% dropout, 30%% edge dropout."),
     table: bool = typer.Option(False, "--table/--no-table", help="Render a table plane under the object."),
-    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a store made from another spec."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a sample store made from another spec "
+                                   "(only a depthgrasp store: any other folder is refused)."),
     as_json: bool = typer.Option(False, "--json", help="Print the run summary as JSON."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress bar."),
 ) -> None:
     """Generate (or resume) a dataset: plan grasps once per object, render, label, write shards."""
     from shared.errors import InvalidInput
-    from shared.generation.local import generate_local
+    from shared.generation.local import GenerationInterrupted, generate_local
     from shared.generation.spec import DatasetSpec
     from shared.rendering.noise import NoiseConfig
     from shared.rendering.poses import PoseSamplerConfig, TableConfig
@@ -50,8 +51,12 @@ def generate(
         )
     except ValueError as exc:  # pydantic validation
         raise InvalidInput(f"invalid dataset settings: {exc}") from None
-    summary = generate_local(spec, out, workers=workers, progress=progress and not as_json,
-                             overwrite=overwrite)
+    try:
+        summary = generate_local(spec, out, workers=workers, progress=progress and not as_json,
+                                 overwrite=overwrite)
+    except GenerationInterrupted as exc:  # SIGTERM / SIGHUP: workers are stopped; rerun to resume
+        console.print(f"[bold red]stopped:[/] {exc}; rerun the same command to resume", highlight=False)
+        raise typer.Exit(128 + exc.signum) from None
     if as_json:
         emit_json(summary)
     else:
@@ -59,6 +64,9 @@ def generate(
         console.print(f"[green]done[/] {summary['url']}: {summary['num_samples']} samples in "
                       f"{summary['num_shards']} shards ({summary['generated']} generated now"
                       + (f", {rate:.0f} samples/s" if rate else "") + ")", highlight=False)
+    if summary["repaired_shards"]:
+        console.print(f"[yellow]regenerated damaged shards[/] {summary['repaired_shards']} (their data did "
+                      "not match the digest written with it)", highlight=False)
 
 
 def register(app: typer.Typer) -> None:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
+import signal
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -13,6 +16,19 @@ from shared.generation.shard import generate_shard
 from shared.generation.spec import DatasetSpec
 from shared.store import schema
 from shared.store.location import StoreLocation
+from shared.store.verify import invalidate_damaged_shards
+
+#: seconds between two checks of a pool worker that the generating process is still alive
+WATCHDOG_PERIOD_S = 0.5
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+class GenerationInterrupted(KeyboardInterrupt):
+    """SIGTERM or SIGHUP reached ``generate_local``: it stops like Ctrl-C (workers stopped, no shard lost)."""
+
+    def __init__(self, signum: int):
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+        self.signum = signum
 
 
 def _context():
@@ -32,24 +48,126 @@ def _worker_env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k.startswith(("DEPTHGRASP_", "AWS_"))}
 
 
-def _init_worker(env: dict[str, str]) -> None:
+def _init_worker(env: dict[str, str], owner_pid: int | None = None) -> None:
+    """Pool worker start-up: the owner's settings; exit when the generating process ``owner_pid`` dies."""
     for key in [k for k in os.environ if k.startswith(("DEPTHGRASP_", "AWS_")) and k not in env]:
         del os.environ[key]
     os.environ.update(env)
+    _die_with_parent()
+    if owner_pid is not None:
+        _start_watchdog(owner_pid)
+
+
+def _die_with_parent() -> None:
+    """Linux: SIGKILL this process when its parent (the forkserver) dies (``prctl(PR_SET_PDEATHSIG)``)."""
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):  # no libc prctl: the watchdog still covers it
+        pass
+
+
+def _start_time(pid: int) -> str | None:
+    """Start time of ``pid`` (``/proc/PID/stat`` field 22), to tell a reused pid apart; None without /proc."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[19].decode()
+    except (OSError, IndexError):
+        return None
+
+
+def _owner_alive(pid: int, started: str | None) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    return started is None or _start_time(pid) == started
+
+
+def _start_watchdog(owner_pid: int) -> None:
+    """A daemon thread that ends this worker within :data:`WATCHDOG_PERIOD_S` of ``owner_pid`` dying.
+
+    Pool workers are children of the forkserver, not of the generating process, so the death signal above
+    does not fire when only the generating process is killed (SIGKILL, OOM): this thread does. A shard
+    being written then has no completion marker and is rewritten by the next run.
+    """
+    started = _start_time(owner_pid)
+
+    def watch() -> None:
+        while _owner_alive(owner_pid, started):
+            time.sleep(WATCHDOG_PERIOD_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="depthgrasp-owner-watchdog", daemon=True).start()
+
+
+@contextlib.contextmanager
+def _signals_interrupt():
+    """Within the block SIGTERM and SIGHUP raise :class:`GenerationInterrupted` (as SIGINT raises
+    KeyboardInterrupt), so the pool is stopped by the same code; only in the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, _frame):
+        raise GenerationInterrupted(signum)
+
+    sigs = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    previous = {s: signal.signal(s, handler) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def _stop_pool(pool: ProcessPoolExecutor, futures) -> None:
+    """Cancel queued shards and end the running workers now (the forkserver and the resource tracker then
+    exit by themselves: they live while a worker holds their pipes)."""
+    for fut in futures:
+        fut.cancel()
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    deadline = time.monotonic() + 5.0
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
 
 
 def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool = True,
                    overwrite: bool = False) -> dict:
     """Create (or resume) the store at ``url`` and generate every missing shard with ``workers`` processes.
 
-    Returns ``{"url", "num_samples", "num_shards", "generated", "skipped_shards", "seconds", "samples_per_s",
-    "finalized", "shard_cpu_seconds"}``; ``samples_per_s`` counts the samples generated by this run only,
-    ``shard_cpu_seconds`` is the CPU time the shard tasks used (all workers together).
+    Returns ``{"url", "num_samples", "num_shards", "generated", "skipped_shards", "repaired_shards",
+    "seconds", "samples_per_s", "finalized", "shard_cpu_seconds"}``; ``samples_per_s`` counts the samples
+    generated by this run only, ``shard_cpu_seconds`` is the CPU time the shard tasks used (all workers
+    together). A rerun first checks the digest of every complete shard and regenerates the damaged ones
+    (``repaired_shards``). SIGTERM and SIGHUP stop the run like Ctrl-C (:class:`GenerationInterrupted`):
+    queued shards are cancelled, pool workers ended; a pool worker also exits when this process dies.
     """
     if workers < 1:
         raise InvalidInput(f"workers must be >= 1, got {workers}")
     location = StoreLocation.parse(url)
+    with _signals_interrupt():
+        return _generate(spec, location, workers, progress, overwrite)
+
+
+def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress: bool,
+              overwrite: bool) -> dict:
     attrs = create_store(spec, location.url, overwrite=overwrite)
+    repaired = invalidate_damaged_shards(location.url)  # a rerun checks the digests of what it would skip
     n, size = int(attrs["num_samples"]), int(attrs["shard_size"])
     num_shards = schema.num_shards_for(n, size)
     pending = pending_shards(location.url)
@@ -66,15 +184,14 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool
                 bar.advance(sizes[i])
         else:
             with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_context(),
-                                     initializer=_init_worker, initargs=(_worker_env(),)) as pool:
+                                     initializer=_init_worker, initargs=(_worker_env(), os.getpid())) as pool:
                 futures = {pool.submit(generate_shard, location.url, i): i for i in pending}
                 try:
                     for fut in as_completed(futures):
                         cpu += fut.result().cpu_seconds
                         bar.advance(sizes[futures[fut]])
-                except BaseException:  # a failed shard or Ctrl-C: do not start the queued ones
-                    for fut in futures:
-                        fut.cancel()
+                except BaseException:  # a failed shard, Ctrl-C, SIGTERM, SIGHUP: stop the workers too
+                    _stop_pool(pool, futures)
                     raise
     seconds = time.perf_counter() - t0
     final = finalize_store(location.url)
@@ -84,6 +201,7 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool
         "num_shards": num_shards,
         "generated": total_pending,
         "skipped_shards": len(done),
+        "repaired_shards": sorted(repaired),
         "seconds": round(seconds, 3),
         "samples_per_s": round(total_pending / seconds, 1) if seconds > 0 and total_pending else None,
         "finalized": final["finalized"],

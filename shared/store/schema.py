@@ -32,11 +32,21 @@ Group attributes (:data:`ATTR_KEYS`): ``schema_version``, ``num_samples``, ``sha
 list, ``T_cam_phi``), ``theta`` (m), ``omega`` (rad), ``objects`` (list of {index, id, name, source}),
 ``generator`` (the ``DatasetSpec`` as JSON), ``seed``, ``shard_status`` (``"pending"``/``"complete"`` per
 shard, written by finalize; the markers are authoritative before finalize), ``finalized`` (bool).
+``format`` (:data:`FORMAT_NAME`) and ``schema_version`` are written when the group is created, before any
+array, and ``created`` once the coordinator is done: they prove that a location is a depthgrasp store.
+
+Ownership (what may ever be deleted): only a location that :func:`is_sample_store` proves to be a store, and
+in it only the keys this module names (:data:`OWNED_ARRAYS`, :data:`OWNED_GROUPS`, the completion markers
+of :func:`is_marker_name`). Anything else found there (a user's file) is never touched;
+see :mod:`shared.store.safety`.
 """
 
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -61,6 +71,11 @@ PLANNING_GRASP_POSE = "grasp_pose"
 PLANNING_OFFSETS = "offsets"
 
 MARKER_PREFIX = "shards"
+ROOT_METADATA = "zarr.json"  # Zarr v3 group / array metadata document
+CHUNK_PREFIX = "c"  # Zarr v3 default chunk key encoding: NAME/c/i/j/k
+FORMAT_ATTR = "format"
+FORMAT_NAME = "depthgrasp-sample-store"
+_MARKER_NAME = re.compile(r"^\d{6}\.json(\.tmp\d+)?$")  # a marker, or its temporary file (writer)
 
 REQUIRED_ARRAYS = (DEPTH, GRASP, GRASP_POSE, OBJECT_INDEX, OBJECT_POSE, PENALTY)
 ATTR_KEYS = (
@@ -79,6 +94,33 @@ ATTR_KEYS = (
     "seed",
     "shard_status",
 )
+
+
+#: every array path (relative to the store root) a store may hold, in deletion order
+OWNED_ARRAYS = (DEPTH, GRASP, GRASP_POSE, OBJECT_INDEX, OBJECT_POSE, PENALTY, KBEST_GRASP_POSE, KBEST_PENALTY,
+                f"{PLANNING_GROUP}/{PLANNING_GRASP_POSE}", f"{PLANNING_GROUP}/{PLANNING_OFFSETS}")
+#: every group path (relative to the store root; "" = the root), deleted after their arrays, root last
+OWNED_GROUPS = (PLANNING_GROUP, "")
+
+
+def is_sample_store(attrs: Mapping[str, Any] | None) -> bool:
+    """True when root group attributes ``attrs`` prove the group is a depthgrasp sample store.
+
+    Proof: ``format == FORMAT_NAME`` and our ``schema_version`` (written before any array, so an interrupted
+    creation is provable too), or, for stores made before ``format`` existed, ``created`` together with
+    ``schema_version``, ``num_samples``, ``shard_size`` and the ``generator`` spec.
+    """
+    if not isinstance(attrs, Mapping) or attrs.get("schema_version") != SCHEMA_VERSION:
+        return False
+    if attrs.get(FORMAT_ATTR) == FORMAT_NAME:
+        return True
+    return (attrs.get("created") is True and isinstance(attrs.get("generator"), dict)
+            and isinstance(attrs.get("num_samples"), int) and isinstance(attrs.get("shard_size"), int))
+
+
+def is_marker_name(name: str) -> bool:
+    """True for a file name inside ``shards/`` that the writer makes (``NNNNNN.json`` or its temp file)."""
+    return bool(_MARKER_NAME.match(name))
 
 
 def array_layout(num_samples: int, height: int, width: int, shard_size: int, k_best: int = 1) -> dict:

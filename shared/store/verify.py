@@ -115,18 +115,9 @@ def verify_store(url: str, expect_samples: int | None = None) -> VerifyReport:
             report.problems.append(f"shard {i} (samples {start}-{stop - 1}) is incomplete: "
                                    "no completion marker")
             continue
-        marker = store.marker(i) or {}
-        if marker.get("count") != stop - start:
-            report.problems.append(f"shard {i}: marker counts {marker.get('count')} samples, expected "
-                                   f"{stop - start}")
-            continue
-        try:
-            data = store.read_shard(i, raw_depth=True)
-        except Exception as exc:  # a chunk that does not decode
-            report.problems.append(f"shard {i}: cannot read: {exc}")
-            continue
-        if marker.get("digest") and shard_digest(data) != marker["digest"]:
-            report.problems.append(f"shard {i}: data does not match the digest written with it (corrupted)")
+        problem, data = _read_checked(store, i)
+        if problem is not None:
+            report.problems.append(f"shard {i}: {problem}")
             continue
         problems = check_shard_arrays(data, start, len(store.objects), (cam.height, cam.width))
         report.problems += [f"shard {i}: {p}" for p in problems]
@@ -135,3 +126,58 @@ def verify_store(url: str, expect_samples: int | None = None) -> VerifyReport:
     if expect_samples is not None and report.verified_samples != expect_samples:
         report.problems.append(f"{report.verified_samples} samples verified, expected {expect_samples}")
     return report
+
+
+def _read_checked(store, shard_index: int) -> tuple[str | None, dict | None]:
+    """``(problem, data)`` of a complete shard: its marker count, that it decodes, its digest.
+
+    ``problem`` is None and ``data`` the raw arrays when the shard is intact.
+    """
+    start, stop = store.shard_bounds(shard_index)
+    marker = store.marker(shard_index) or {}
+    if marker.get("count") != stop - start:
+        return f"marker counts {marker.get('count')} samples, expected {stop - start}", None
+    try:
+        data = store.read_shard(shard_index, raw_depth=True)
+    except Exception as exc:  # a chunk that does not decode (truncated, flipped bytes)
+        return f"cannot read: {exc}", None
+    if marker.get("digest") and shard_digest(data) != marker["digest"]:
+        return "data does not match the digest written with it (corrupted or missing chunk files)", None
+    return None, data
+
+
+def damaged_shards(url: str, shards=None) -> dict[int, str]:
+    """``{shard index: problem}`` of the complete shards of ``url`` (or of ``shards``) that fail their check.
+
+    A complete shard is one with a completion marker; it is damaged when its marker count is wrong, a chunk
+    does not decode (truncated, flipped) or the data does not match the marker's digest (a chunk file
+    deleted reads as zeros). Reads every checked shard once (about as long as one pass of training).
+    """
+    from shared.store.reader import SampleStore
+
+    store = SampleStore(url)
+    done = set(store.completed_shards())
+    wanted = sorted(done if shards is None else done & {int(i) for i in shards})
+    out = {}
+    for i in wanted:
+        problem, _ = _read_checked(store, i)
+        if problem is not None:
+            out[i] = problem
+    return out
+
+
+def invalidate_damaged_shards(url: str) -> dict[int, str]:
+    """Delete the completion markers of the damaged shards of ``url`` so that a rerun regenerates them.
+
+    Returns ``{shard index: problem}`` of the shards invalidated (empty for an intact store or no store).
+    """
+    from shared.store.location import StoreLocation
+    from shared.store.writer import remove_marker
+
+    location = StoreLocation.parse(url)
+    if not location.exists():
+        return {}
+    damaged = damaged_shards(location.url)
+    for i in damaged:
+        remove_marker(location, i)
+    return damaged

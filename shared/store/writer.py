@@ -31,15 +31,23 @@ def create_store_arrays(
 ):
     """Create the group, every pre-sized root array, the ``planning`` sub-group and the attributes.
 
-    ``attrs`` must hold ``num_samples`` and ``shard_size``. Returns the zarr group.
+    ``attrs`` must hold ``num_samples`` and ``shard_size``. Returns the zarr group. Only an empty location
+    is written, or, with ``overwrite``, one that provably holds a sample store (whose own keys are deleted
+    first, nothing else); anything else raises :class:`StoreError` (:mod:`shared.store.safety`).
     """
     import zarr
 
-    store = location.zarr_store()
+    from shared.store.safety import prepare_target
+
     num_samples = int(attrs["num_samples"])
     shard_size = int(attrs["shard_size"])
-    try:
-        group = zarr.open_group(store, mode="w" if overwrite else "w-", zarr_format=3)
+    state = prepare_target(location, overwrite)
+    leftovers = state.kind == "store"  # a user's file inside the old store stays: append beside it
+    store = location.zarr_store()
+    try:  # never mode "w": zarr would delete the whole tree
+        group = zarr.open_group(store, mode="a" if leftovers else "w-", zarr_format=3,
+                                attributes={schema.FORMAT_ATTR: schema.FORMAT_NAME,
+                                            "schema_version": schema.SCHEMA_VERSION})
     except (FileExistsError, zarr.errors.ContainsGroupError, zarr.errors.ContainsArrayError) as exc:
         raise StoreError(f"{location.url} already holds data; choose another location or overwrite") from exc
     except OSError as exc:  # missing bucket, read-only folder, ...
@@ -64,6 +72,7 @@ def create_store_arrays(
     full = dict(attrs)
     full.setdefault("schema_version", schema.SCHEMA_VERSION)
     full.setdefault("depth_unit", schema.DEPTH_UNIT)
+    full[schema.FORMAT_ATTR] = schema.FORMAT_NAME
     full["num_shards"] = schema.num_shards_for(num_samples, shard_size)
     full["shard_status"] = ["pending"] * full["num_shards"]
     full["finalized"] = False
@@ -129,6 +138,17 @@ def write_marker(location: StoreLocation, shard_index: int, marker: Mapping[str,
         os.replace(tmp, path)
     else:
         fs.pipe_file(path, payload)
+
+
+def remove_marker(location: StoreLocation, shard_index: int) -> None:
+    """Delete shard ``shard_index``'s completion marker (the shard is pending again); no-op if absent."""
+    fs = location.filesystem()
+    try:
+        fs.rm_file(location.join(schema.marker_key(shard_index)))
+    except FileNotFoundError:
+        pass
+    if location.kind != "local":
+        fs.invalidate_cache(location.join(schema.MARKER_PREFIX))
 
 
 def read_marker(location: StoreLocation, shard_index: int, fs=None) -> dict | None:
