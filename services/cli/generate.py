@@ -32,6 +32,8 @@ def generate(
                                    "(only a depthgrasp store: any other folder is refused)."),
     as_json: bool = typer.Option(False, "--json", help="Print the run summary as JSON."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress bar."),
+    enqueue: bool = typer.Option(False, "--enqueue", help="Submit through the broker to `depthgrasp worker`s "
+                                 "(DEPTHGRASP_BROKER_URL, or the embedded one) instead of the local pool."),
 ) -> None:
     """Generate (or resume) a dataset: plan grasps once per object, render, label, write shards."""
     from shared.errors import InvalidInput
@@ -51,6 +53,15 @@ def generate(
         )
     except ValueError as exc:  # pydantic validation
         raise InvalidInput(f"invalid dataset settings: {exc}") from None
+    if enqueue:
+        from services.cli.datasets import enqueue_and_follow
+
+        run = enqueue_and_follow(spec, out, as_json=as_json)
+        if as_json:
+            emit_json(run)
+        if run["status"] != "done":
+            raise typer.Exit(1)
+        return
     try:
         summary = generate_local(spec, out, workers=workers, progress=progress and not as_json,
                                  overwrite=overwrite)

@@ -26,6 +26,8 @@ COMMAND_MODULES = (
     "evaluate",
     "quality",
     "serve",
+    "worker",
+    "datasets",
     "demo",
 )
 
