@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -18,6 +19,7 @@ _HTTP_CODES = {
     404: "not_found",
     405: "method_not_allowed",
     406: "not_acceptable",
+    408: "request_timeout",
     413: "payload_too_large",
     415: "unsupported_media_type",
     422: "invalid_input",
@@ -25,9 +27,35 @@ _HTTP_CODES = {
 }
 
 
+# An absolute filesystem path: "/" or "~/" not inside a word, a URL ("s3://b/p") or a relative path,
+# with at least two components ("/grasp" alone is a route, not a path).
+_PATH = re.compile(r"(?<![\w.:/~-])~?/[^\s'\"()<>,;/]+(?:/[^\s'\"()<>,;/]*)+")
+REDACTED = "<server path>"
+
+
+def redact_paths(text: str) -> str:
+    """``text`` with every absolute filesystem path replaced by ``<server path>``.
+
+    Error messages of the library name paths (useful on the CLI); over HTTP they would tell a client
+    the server's layout (home folder, registry, store), so every error body goes through this.
+    """
+    return _PATH.sub(REDACTED, text)
+
+
+def _redact(value):
+    if isinstance(value, str):
+        return redact_paths(value)
+    if isinstance(value, dict):
+        return {k: _redact(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_redact(v) for v in value]
+    return value
+
+
 def error_body(code: str, message: str, **extra) -> dict:
-    body = {"error": {"code": code, "message": message}}
-    body["error"].update(extra)
+    """``{"error": {"code", "message", **extra}}`` with filesystem paths redacted from every string."""
+    body = {"error": {"code": code, "message": redact_paths(message)}}
+    body["error"].update(_redact(extra))
     return body
 
 

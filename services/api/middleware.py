@@ -1,33 +1,77 @@
-"""Pure ASGI middlewares: the upload size limit (413 while streaming) and request metrics."""
+"""Pure ASGI middlewares: requests in flight (503 beyond), the upload size limit and body-read timeout
+(413 / 408 while streaming) and request metrics.
+
+Order, outermost first: metrics, in-flight limit, upload limit, the app; so a shed request is counted
+and refused before its body is read.
+"""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import time
 
 from services.api.metrics import ApiMetrics
 
+UNLIMITED_PATHS = frozenset({"/healthz", "/readyz", "/metrics"})
 
-async def _send_json(send, status: int, body: dict) -> None:
+
+async def _send_json(send, status: int, body: dict, headers: tuple = ()) -> None:
     data = json.dumps(body).encode()
     await send({"type": "http.response.start", "status": status,
                 "headers": [(b"content-type", b"application/json"),
-                            (b"content-length", str(len(data)).encode()), (b"connection", b"close")]})
+                            (b"content-length", str(len(data)).encode()), (b"connection", b"close"),
+                            *headers]})
     await send({"type": "http.response.body", "body": data})
 
 
+class InFlightLimitMiddleware:
+    """At most ``max_in_flight`` requests at once (all but ``UNLIMITED_PATHS``); beyond it 503 with
+    ``Retry-After`` at once, before the body is read. One event loop: a plain counter is exact."""
+
+    def __init__(self, app, max_in_flight: int, retry_after_s: int, metrics: ApiMetrics):
+        self.app = app
+        self.max_in_flight = int(max_in_flight)
+        self.retry_after = str(int(retry_after_s)).encode()
+        self.metrics = metrics
+        self.in_flight = 0
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope.get("path") in UNLIMITED_PATHS:
+            await self.app(scope, receive, send)
+            return
+        if self.in_flight >= self.max_in_flight:
+            self.metrics.shed.inc()
+            await _send_json(send, 503, {"error": {
+                "code": "overloaded",
+                "message": f"the server is at its limit of {self.max_in_flight} requests in flight; "
+                           f"retry after {self.retry_after.decode()} s"}},
+                headers=((b"retry-after", self.retry_after),))
+            return
+        self.in_flight += 1
+        self.metrics.in_flight.set(self.in_flight)
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            self.in_flight -= 1
+            self.metrics.in_flight.set(self.in_flight)
+
+
 class UploadLimitMiddleware:
-    """Reject request bodies larger than ``max_bytes`` with 413.
+    """Reject request bodies larger than ``max_bytes`` with 413, or slower than ``timeout_s`` with 408.
 
     A declared ``Content-Length`` above the limit is refused before reading. Otherwise
     (including chunked bodies without ``Content-Length``) the body is read chunk by
     chunk, counting bytes, and refused as soon as the count passes the limit; a body
-    within the limit is replayed to the application unchanged.
+    within the limit is replayed to the application unchanged. The whole body must arrive
+    within ``timeout_s`` of the first read (a total deadline, so a drip of one byte at a
+    time is cut too); both refusals close the connection.
     """
 
-    def __init__(self, app, max_bytes: int):
+    def __init__(self, app, max_bytes: int, timeout_s: float = 10.0):
         self.app = app
         self.max_bytes = int(max_bytes)
+        self.timeout_s = float(timeout_s)
 
     def _too_large(self) -> dict:
         mib = self.max_bytes / (1024 * 1024)
@@ -50,20 +94,18 @@ class UploadLimitMiddleware:
                 if declared > self.max_bytes:
                     await _send_json(send, 413, self._too_large())
                     return
-        chunks: list[bytes] = []
-        total = 0
-        while True:
-            message = await receive()
-            if message["type"] == "http.disconnect":
-                return
-            body = message.get("body", b"")
-            total += len(body)
-            if total > self.max_bytes:
-                await _send_json(send, 413, self._too_large())
-                return
-            chunks.append(body)
-            if not message.get("more_body", False):
-                break
+        try:
+            chunks = await asyncio.wait_for(self._read_body(receive), self.timeout_s)
+        except TimeoutError:
+            await _send_json(send, 408, {"error": {
+                "code": "request_timeout",
+                "message": f"the request body was not received within {self.timeout_s:g} s"}})
+            return
+        if chunks is None:  # the client went away
+            return
+        if chunks is False:
+            await _send_json(send, 413, self._too_large())
+            return
         replay = [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
 
         async def replay_receive():
@@ -72,6 +114,23 @@ class UploadLimitMiddleware:
             return await receive()
 
         await self.app(scope, replay_receive, send)
+
+
+    async def _read_body(self, receive) -> list[bytes] | None | bool:
+        """The body's chunks; None when the client disconnected, False when it passed ``max_bytes``."""
+        chunks: list[bytes] = []
+        total = 0
+        while True:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return None
+            body = message.get("body", b"")
+            total += len(body)
+            if total > self.max_bytes:
+                return False
+            chunks.append(body)
+            if not message.get("more_body", False):
+                return chunks
 
 
 class MetricsMiddleware:
@@ -85,7 +144,13 @@ class MetricsMiddleware:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        status = {"code": 500}
+        status = {"code": None, "disconnected": False}
+
+        async def receive_wrapper():
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                status["disconnected"] = True
+            return message
 
         async def send_wrapper(message):
             if message["type"] == "http.response.start":
@@ -94,9 +159,12 @@ class MetricsMiddleware:
 
         t0 = time.perf_counter()
         try:
-            await self.app(scope, receive, send_wrapper)
+            await self.app(scope, receive_wrapper, send_wrapper)
         finally:
             route = scope.get("route")
             path = getattr(route, "path", None) or "unmatched"
             elapsed = time.perf_counter() - t0
-            self.metrics.observe_request(scope.get("method", "?"), path, status["code"], elapsed)
+            code = status["code"]
+            if code is None:  # no response: the client left first (499, as nginx logs it), else a failure
+                code = 499 if status["disconnected"] else 500
+            self.metrics.observe_request(scope.get("method", "?"), path, code, elapsed)

@@ -1,7 +1,11 @@
-"""Per-app state (model cache, metrics, settings) and the Annotated dependencies that hand it to routes."""
+"""Per-app state (model cache, metrics, settings, the inference executor) and the Annotated dependencies
+that hand it to routes."""
 
 from __future__ import annotations
 
+import asyncio
+import functools
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Annotated
 
@@ -21,10 +25,49 @@ class ApiState:
     limits: DepthLimits
     load_error: str | None = None
     extra: dict = field(default_factory=dict)
+    executor: ThreadPoolExecutor | None = None
+
+    def start_executor(self) -> ThreadPoolExecutor:
+        """The inference executor (``settings.resolved_inference_workers()`` threads), made on first use.
+
+        Inference runs here, never in the event loop or in the thread pool of sync routes, so
+        /healthz and load shedding answer whatever the inference load. The lifespan shuts it down.
+        """
+        if self.executor is None:
+            self.executor = ThreadPoolExecutor(max_workers=self.settings.resolved_inference_workers(),
+                                               thread_name_prefix="depthgrasp-inference")
+        return self.executor
+
+    def stop_executor(self) -> None:
+        """Shut the executor down (queued work is cancelled, running work finishes)."""
+        if self.executor is not None:
+            self.executor.shutdown(wait=True, cancel_futures=True)
+            self.executor = None
+
+    async def run(self, fn, *args, **kwargs):
+        """``fn(*args, **kwargs)`` on the inference executor, awaited from the event loop."""
+        loop = asyncio.get_running_loop()
+        return await loop.run_in_executor(self.start_executor(), functools.partial(fn, *args, **kwargs))
 
 
-def get_state(request: Request) -> ApiState:
+async def get_state(request: Request) -> ApiState:
+    """The app's state (async: FastAPI would run a sync dependency in its thread pool)."""
     return request.app.state.depthgrasp
 
 
 State = Annotated[ApiState, Depends(get_state)]
+
+
+class ModelUnavailable(Exception):
+    """No model can be loaded for a request that needs the default one: answered 503 ``model_unavailable``
+    (:func:`model_unavailable_response`, installed by ``create_app``)."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
+
+
+async def model_unavailable_response(request: Request, exc: ModelUnavailable):
+    from services.api.errors import error_response
+
+    return error_response(503, "model_unavailable", exc.message)

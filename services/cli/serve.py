@@ -13,8 +13,12 @@ def serve(
     """Serve POST /grasp, /healthz, /readyz and /metrics (settings from DEPTHGRASP_API_* variables)."""
     import uvicorn
 
+    from services.api.server import uvicorn_options
+    from services.api.settings import ApiSettings
+
+    # header timeout, connection cap, keep-alive (DEPTHGRASP_API_HEADER_TIMEOUT_S, _MAX_CONNECTIONS, ...)
     uvicorn.run("services.api.app:create_app", factory=True, host=host, port=port, log_level=log_level,
-                access_log=False)
+                access_log=False, **uvicorn_options(ApiSettings()))
 
 
 def register(app: typer.Typer) -> None:

@@ -39,12 +39,19 @@ _EXPECTED = (
 )
 
 
+# The largest frame of common depth cameras: Zivid 2 1944 x 1200 (2.33 Mpx); RealSense D4xx 1280 x 720,
+# Azure Kinect 1024 x 1024 and Kinect v2 512 x 424 are smaller. Decoding and the pipeline need about
+# 60 bytes per pixel, so the cap bounds a request's memory (the network sees 200 x 200 anyway).
+DEFAULT_MAX_PIXELS = 2_400_000
+DEFAULT_MAX_SIDE = 4096
+
+
 @dataclass(frozen=True)
 class DepthLimits:
     """Bounds on an uploaded depth image: ``max_pixels`` = width * height, ``max_side`` in pixels."""
 
-    max_pixels: int = 4096 * 4096
-    max_side: int = 8192
+    max_pixels: int = DEFAULT_MAX_PIXELS
+    max_side: int = DEFAULT_MAX_SIDE
 
 
 def detect_format(data: bytes, filename: str | None = None) -> str:
@@ -92,6 +99,37 @@ def png_header(data: bytes) -> tuple[int, int, int, int]:
     return width, height, bit_depth, colour_type
 
 
+def check_upload_header(data: bytes, limits: DepthLimits = DepthLimits()) -> None:
+    """Refuse (InvalidInput) an upload whose PNG or ``.npy`` header declares more pixels than ``limits``.
+
+    Reads only the header (microseconds, no pixel is decoded), so a server can refuse a large image
+    before queueing any work for it. Anything else (unknown format, truncated or malformed header, a
+    non-2-D array) passes: the decoder rejects it with the precise reason.
+    """
+    if data.startswith(PNG_SIGNATURE) and len(data) >= 33 and data[12:16] == b"IHDR":
+        width, height, _, _ = png_header(data)
+    elif data.startswith(NPY_MAGIC):
+        try:
+            shape, _, _ = _npy_header(io.BytesIO(data))
+        except Exception:  # the decoder reports the unreadable header
+            return
+        if len(shape) != 2:
+            return
+        height, width = shape
+    else:
+        return
+    if width > 0 and height > 0:
+        _check_dims(width, height, limits)
+
+
+def _npy_header(buf: io.BytesIO):
+    """``(shape, fortran_order, dtype)`` of the ``.npy`` in ``buf`` (positioned at its start)."""
+    version = np.lib.format.read_magic(buf)
+    if version == (1, 0):
+        return np.lib.format.read_array_header_1_0(buf)
+    return np.lib.format.read_array_header_2_0(buf)
+
+
 def decode_png(data: bytes, depth_scale: float = DEFAULT_DEPTH_SCALE, limits: DepthLimits = DepthLimits()):
     """16-bit single-channel PNG bytes -> depth (H, W) float32 metres (0 = invalid)."""
     width, height, bit_depth, colour_type = png_header(data)
@@ -132,13 +170,8 @@ def decode_png(data: bytes, depth_scale: float = DEFAULT_DEPTH_SCALE, limits: De
 
 def decode_npy(data: bytes, limits: DepthLimits = DepthLimits()) -> np.ndarray:
     """``.npy`` bytes holding a 2-D float array in metres -> depth (H, W) float32 metres."""
-    buf = io.BytesIO(data)
     try:
-        version = np.lib.format.read_magic(buf)
-        if version == (1, 0):
-            shape, fortran, dtype = np.lib.format.read_array_header_1_0(buf)
-        else:
-            shape, fortran, dtype = np.lib.format.read_array_header_2_0(buf)
+        shape, fortran, dtype = _npy_header(io.BytesIO(data))
     except Exception as exc:
         raise InvalidInput(f".npy header cannot be read: {exc}") from None
     if dtype.hasobject or dtype.kind != "f":

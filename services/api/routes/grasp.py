@@ -9,8 +9,9 @@ from fastapi import APIRouter, File, Form, Query, UploadFile
 
 from services.api.errors import error_response
 from services.api.schemas import ErrorPublic, GraspPublic
-from services.api.state import State
+from services.api.state import ApiState, State
 from shared.errors import DepthgraspError
+from shared.inference.depth_io import check_upload_header
 from shared.inference.pipeline import GraspOptions
 from shared.inference.visualize import grasp_overlay_png
 from training.inference import predict_grasp
@@ -19,16 +20,17 @@ router = APIRouter(tags=["grasp"])
 
 _ERRORS = {
     404: {"model": ErrorPublic, "description": "unknown model or hand"},
+    408: {"model": ErrorPublic, "description": "the body did not arrive within the body timeout"},
     413: {"model": ErrorPublic, "description": "upload larger than the limit"},
     422: {"model": ErrorPublic, "description": "bad image, intrinsics or parameters"},
-    503: {"model": ErrorPublic, "description": "no model is loaded"},
+    503: {"model": ErrorPublic, "description": "no model loaded, or too many requests in flight"},
 }
 
 Num = Annotated[float | None, Form(allow_inf_nan=False)]
 
 
 @router.post("/grasp", response_model=GraspPublic, responses=_ERRORS, summary="A grasp from one depth image")
-def grasp(
+async def grasp(
     state: State,
     depth: Annotated[UploadFile, File(description="16-bit single-channel PNG (depth_scale units per metre, "
                                                   "0 = invalid) or float32 .npy in metres")],
@@ -53,19 +55,25 @@ def grasp(
     avpp_step: Annotated[float, Form(gt=0, le=0.1, allow_inf_nan=False)] = 0.005,
     visualize: Annotated[bool, Query(description="add a PNG of the grasp (base64)")] = False,
 ):
-    if state.cache.default is None and model is None:
-        try:
-            state.cache.load_default()
-            state.metrics.model_loaded.set(1)
-        except DepthgraspError as exc:
-            return error_response(503, "model_unavailable", f"no model is loaded: {exc.message}")
     options = GraspOptions(
         fx=fx, fy=fy, cx=cx, cy=cy, K=K, depth_scale=depth_scale, hand=hand or None, model=model or None,
         table_height=table_height, table_transform=table_transform, segment=segment,
         avpp_method=avpp_method, avpp_step=avpp_step,
     )
-    data = depth.file.read()
-    result = predict_grasp(data, depth.filename, options, state.cache, state.limits)
+    data = await depth.read()
+    check_upload_header(data, state.limits)  # a too-large image is refused from its header, before any work
+    return await state.run(_grasp_work, state, data, depth.filename, options, visualize)
+
+
+def _grasp_work(state: ApiState, data: bytes, filename: str | None, options: GraspOptions, visualize: bool):
+    """The blocking part of ``POST /grasp``, run on the app's inference executor."""
+    if state.cache.default is None and options.model is None:
+        try:
+            state.cache.load_default()
+            state.metrics.model_loaded.set(1)
+        except DepthgraspError as exc:
+            return error_response(503, "model_unavailable", f"no model is loaded: {exc.message}")
+    result = predict_grasp(data, filename, options, state.cache, state.limits)
     state.metrics.observe_stages(result.timings_ms)
     state.metrics.grasps.labels(str(result.avpp.applied).lower()).inc()
     body = result.to_dict()

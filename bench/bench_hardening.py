@@ -1,0 +1,494 @@
+"""Hardening probes of the HTTP API (issue 12, "Requests"): each starts a fresh ``depthgrasp serve``.
+
+Probes (``--probe``, several allowed; default all):
+
+* ``big``: one 4096 x 4096 16-bit PNG upload, then 8 at once: status, time, server peak RSS;
+* ``max``: the largest image the server accepts by default, every pixel valid: time, peak RSS;
+* ``load``: ``--clients`` (96) looping ``POST /grasp`` clients for ``--seconds`` while one prober times
+  ``/healthz`` every 50 ms: /grasp status counts, p50 / p99 of the 200s, /healthz p50 / p99 / max;
+* ``slowloris``: 1,000 connections that send half a request header and stop: server open files,
+  RSS and how long until the server closes them; /healthz latency meanwhile;
+* ``bodies``: 30 ``POST /grasp`` that declare 15 MiB and send 15 MiB - 64 KiB: peak RSS, open files,
+  time until closed;
+* ``errors``: 404 for an unknown model and /readyz with a missing default model (does a message name a
+  filesystem path?), /readyz against a hung S3 endpoint (time, server threads before / after).
+
+Usage (repo root): ``python -m bench.bench_hardening --label after [--probe load] [--json out.json]``.
+Server-side figures are read from ``/proc/<pid>`` of the uvicorn process (Linux only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+MIB = 1024 * 1024
+
+
+# ---------------------------------------------------------------- server and /proc
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    """``python -m services.cli.main serve`` on a free port with its own DEPTHGRASP_HOME."""
+
+    def __init__(self, env: dict | None = None):
+        import httpx
+
+        self.home = Path(tempfile.mkdtemp(prefix="dg-bench-home-"))
+        self.port = _free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        full = dict(os.environ, DEPTHGRASP_HOME=str(self.home), **(env or {}))
+        self.log = open(self.home / "serve.log", "wb")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "services.cli.main", "serve", "--port", str(self.port), "--log-level",
+             "warning"], cwd=REPO, env=full, stdout=self.log, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"server exited: {(self.home / 'serve.log').read_text()[-2000:]}")
+            try:
+                if httpx.get(self.url + "/healthz", timeout=1).status_code == 200:
+                    httpx.get(self.url + "/readyz", timeout=10)
+                    return
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.2)
+        raise RuntimeError("server did not start")
+
+    def status(self) -> dict:
+        out = {}
+        for line in Path(f"/proc/{self.proc.pid}/status").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key in ("VmRSS", "VmHWM"):
+                out[key] = int(value.split()[0]) / 1024  # MiB
+            elif key == "Threads":
+                out[key] = int(value)
+        out["fds"] = len(os.listdir(f"/proc/{self.proc.pid}/fd"))
+        return out
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(15)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+        self.log.close()
+
+
+class PeakSampler:
+    """Sample the server's RSS every 10 ms in a thread; ``peak`` MiB above ``base``."""
+
+    def __init__(self, server: Server):
+        self.server, self.peak, self.base = server, 0.0, server.status()["VmRSS"]
+        self.peak_fds = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            try:
+                st = self.server.status()
+            except (FileNotFoundError, ProcessLookupError):
+                return
+            self.peak = max(self.peak, st["VmRSS"])
+            self.peak_fds = max(self.peak_fds, st["fds"])
+            time.sleep(0.01)
+
+    def stop(self) -> dict:
+        self._stop.set()
+        self._thread.join()
+        return {"rss_base_mib": round(self.base), "rss_peak_mib": round(self.peak),
+                "rss_added_mib": round(self.peak - self.base), "fds_peak": self.peak_fds}
+
+
+# ---------------------------------------------------------------- images
+def _png(depth_m: np.ndarray) -> bytes:
+    from shared.inference.depth_io import encode_png16
+
+    return encode_png16(depth_m)
+
+
+def big_png(side: int = 4096) -> tuple[bytes, dict]:
+    """A ``side`` x ``side`` depth PNG: a 0.6 m plane with a box in the middle (compresses to ~40 KiB)."""
+    depth = np.full((side, side), 0.6, np.float32)
+    q = side // 3
+    depth[q:2 * q, q:2 * q] = 0.5
+    f = 525.0 * side / 640
+    return _png(depth), {"fx": str(f), "fy": str(f), "cx": str(side / 2 - 0.5), "cy": str(side / 2 - 0.5)}
+
+
+def full_png(width: int, height: int) -> tuple[bytes, dict]:
+    """Every pixel valid and in one cluster: a tilted plane with noise (does not compress)."""
+    rng = np.random.default_rng(0)
+    y = np.arange(height, dtype=np.float32)[:, None]
+    depth = 0.45 + 0.0001 * y + rng.uniform(0, 0.002, (height, width)).astype(np.float32)
+    f = 525.0 * width / 640
+    return _png(depth), {"fx": str(f), "fy": str(f), "cx": str(width / 2 - 0.5), "cy": str(height / 2 - 0.5)}
+
+
+def scene_png() -> tuple[bytes, dict]:
+    """A rendered 640 x 480 Kinect view of a capsule on nothing (the tests' upload)."""
+    import trimesh
+
+    from shared.geometry.camera import CameraIntrinsics
+    from shared.geometry.pose import make_pose
+    from shared.rendering.pybullet_renderer import PyBulletRenderer
+
+    cam = CameraIntrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
+    mesh = trimesh.creation.capsule(height=0.07, radius=0.025)
+    depth = PyBulletRenderer(cam).render(mesh, make_pose(np.eye(3), (0.02, -0.01, 0.45)))
+    return _png(depth), {"fx": "525", "fy": "525", "cx": "319.5", "cy": "239.5"}
+
+
+def _post(url: str, png: bytes, form: dict, timeout: float = 120.0):
+    import httpx
+
+    t0 = time.perf_counter()
+    try:
+        r = httpx.post(url + "/grasp", files={"depth": ("d.png", png, "image/png")}, data=form,
+                       timeout=timeout)
+        return r.status_code, time.perf_counter() - t0, r.text[:200]
+    except httpx.HTTPError as exc:
+        return type(exc).__name__, time.perf_counter() - t0, str(exc)[:200]
+
+
+def _pct(values, q) -> float | None:
+    if not values:
+        return None
+    return float(np.percentile(np.asarray(values) * 1e3, q))
+
+
+# ---------------------------------------------------------------- probes
+def probe_big(env) -> dict:
+    png, form = big_png()
+    srv = Server(env)
+    try:
+        sampler = PeakSampler(srv)
+        code, dt, text = _post(srv.url, png, form)
+        one = {"status": code, "ms": round(dt * 1e3, 1), **sampler.stop(), "png_kib": round(len(png) / 1024)}
+        time.sleep(0.5)
+        sampler = PeakSampler(srv)
+        results: list = [None] * 8
+        t0 = time.perf_counter()
+
+        def run(i):
+            results[i] = _post(srv.url, png, form)
+
+        threads = [threading.Thread(target=run, args=(i,)) for i in range(8)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        wall = time.perf_counter() - t0
+        eight = {"statuses": sorted(str(r[0]) for r in results), "wall_ms": round(wall * 1e3),
+                 "max_ms": round(max(r[1] for r in results) * 1e3), **sampler.stop()}
+        return {"one": one, "message": text[:160], "eight": eight}
+    finally:
+        srv.stop()
+
+
+def probe_max(env, width: int, height: int) -> dict:
+    png, form = full_png(width, height)
+    srv = Server(env)
+    try:
+        _post(srv.url, *scene_png())  # warm up
+        sampler = PeakSampler(srv)
+        code, dt, text = _post(srv.url, png, form)
+        return {"size": f"{width}x{height}", "png_kib": round(len(png) / 1024), "status": code,
+                "ms": round(dt * 1e3, 1), **sampler.stop(), "message": text[:160]}
+    finally:
+        srv.stop()
+
+
+async def _load(url: str, png: bytes, form: dict, clients: int, seconds: float) -> dict:
+    import httpx
+
+    grasp_ms: list[float] = []
+    codes: dict[str, int] = {}
+    health: list[float] = []
+    health_fail = 0
+    stop_at = time.perf_counter() + seconds
+    limits = httpx.Limits(max_connections=clients + 8, max_keepalive_connections=clients + 8)
+    async with httpx.AsyncClient(base_url=url, timeout=30.0, limits=limits) as client:
+
+        async def worker():
+            while time.perf_counter() < stop_at:
+                t0 = time.perf_counter()
+                try:
+                    r = await client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
+                    key = str(r.status_code)
+                    if r.status_code == 200:
+                        grasp_ms.append(time.perf_counter() - t0)
+                    elif r.status_code == 503:
+                        await asyncio.sleep(float(r.headers.get("retry-after", "1")))
+                except httpx.HTTPError as exc:
+                    key = type(exc).__name__
+                codes[key] = codes.get(key, 0) + 1
+
+        async def prober():
+            nonlocal health_fail
+            async with httpx.AsyncClient(base_url=url, timeout=30.0) as hc:
+                while time.perf_counter() < stop_at:
+                    t0 = time.perf_counter()
+                    try:
+                        r = await hc.get("/healthz")
+                        if r.status_code == 200:
+                            health.append(time.perf_counter() - t0)
+                        else:
+                            health_fail += 1
+                    except httpx.HTTPError:
+                        health_fail += 1
+                    await asyncio.sleep(0.05)
+
+        t0 = time.perf_counter()
+        await asyncio.gather(prober(), *[worker() for _ in range(clients)])
+        wall = time.perf_counter() - t0
+    return {"clients": clients, "seconds": round(wall, 1), "codes": codes,
+            "grasp_ok_per_s": round(len(grasp_ms) / wall, 1),
+            "grasp_p50_ms": _pct(grasp_ms, 50), "grasp_p99_ms": _pct(grasp_ms, 99),
+            "healthz_n": len(health), "healthz_fail": health_fail, "healthz_p50_ms": _pct(health, 50),
+            "healthz_p99_ms": _pct(health, 99), "healthz_max_ms": _pct(health, 100)}
+
+
+def probe_load(env, clients: int, seconds: float) -> dict:
+    png, form = scene_png()
+    srv = Server(env)
+    try:
+        _post(srv.url, png, form)
+        sampler = PeakSampler(srv)
+        out = asyncio.run(_load(srv.url, png, form, clients, seconds))
+        out.update(sampler.stop())
+        return out
+    finally:
+        srv.stop()
+
+
+def _healthz_ms(url: str) -> float | str:
+    import httpx
+
+    t0 = time.perf_counter()
+    try:
+        httpx.get(url + "/healthz", timeout=10)
+        return round((time.perf_counter() - t0) * 1e3, 1)
+    except httpx.HTTPError as exc:
+        return type(exc).__name__
+
+
+def _watch_close(srv: Server, socks: list[socket.socket], limit_s: float) -> dict:
+    """Wait until the server closed every socket (or ``limit_s``): when, and peak server figures."""
+    import selectors
+
+    sel = selectors.DefaultSelector()
+    for s in socks:
+        s.setblocking(False)
+        sel.register(s, selectors.EVENT_READ)
+    open_n, t0 = len(socks), time.perf_counter()
+    first_close = None
+    status_mid = srv.status()
+    health_mid = _healthz_ms(srv.url)
+    answers: dict[str, int] = {}
+    while open_n and time.perf_counter() - t0 < limit_s:
+        for key, _ in sel.select(timeout=0.5):
+            try:
+                data = key.fileobj.recv(65536)
+            except OSError:
+                data = b""
+            if data:
+                line = data.split(b"\r\n", 1)[0].decode(errors="replace")[:40]
+                answers[line] = answers.get(line, 0) + 1
+                continue
+            sel.unregister(key.fileobj)
+            open_n -= 1
+            first_close = first_close or time.perf_counter() - t0
+    closed_after = time.perf_counter() - t0 if not open_n else None
+    for s in socks:
+        s.close()
+    closed = round(closed_after, 1) if closed_after else f"> {limit_s:g} (still open)"
+    return {"server_closed_all_after_s": closed,
+            "first_close_s": round(first_close, 1) if first_close else None, "still_open": open_n,
+            "answers": answers, "server_fds_while_open": status_mid["fds"],
+            "server_rss_while_open_mib": round(status_mid["VmRSS"]), "healthz_ms_while_open": health_mid}
+
+
+def probe_slowloris(env, n: int, limit_s: float) -> dict:
+    srv = Server(env)
+    try:
+        base = srv.status()
+        sampler = PeakSampler(srv)
+        socks, refused = [], 0
+        t0 = time.perf_counter()
+        for _ in range(n):
+            s = socket.socket()
+            try:
+                s.connect(("127.0.0.1", srv.port))
+                s.sendall(b"POST /grasp HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: multipart/form-data")
+                socks.append(s)
+            except OSError:
+                refused += 1
+                s.close()
+        out = {"connections": n, "connect_refused": refused, "open_s": round(time.perf_counter() - t0, 1),
+               "server_fds_before": base["fds"]}
+        out.update(_watch_close(srv, socks, limit_s))
+        out.update(sampler.stop())
+        time.sleep(0.5)
+        out["server_fds_after"] = srv.status()["fds"]
+        return out
+    finally:
+        srv.stop()
+
+
+def probe_bodies(env, n: int, limit_s: float) -> dict:
+    srv = Server(env)
+    try:
+        base = srv.status()
+        sampler = PeakSampler(srv)
+        declared = 15 * MIB
+        head = (b"POST /grasp HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                b"Content-Type: multipart/form-data; boundary=b\r\n"
+                b"Content-Length: " + str(declared).encode() + b"\r\n\r\n")
+        chunk = b"\0" * MIB
+        socks, send_err = [], 0
+
+        def fill(s):
+            nonlocal send_err
+            try:
+                s.sendall(head)
+                for _ in range(14):
+                    s.sendall(chunk)
+                s.sendall(chunk[: MIB - 64 * 1024])
+            except OSError:
+                send_err += 1
+
+        t0 = time.perf_counter()
+        threads = []
+        for _ in range(n):
+            s = socket.socket()
+            s.connect(("127.0.0.1", srv.port))
+            socks.append(s)
+            threads.append(threading.Thread(target=fill, args=(s,), daemon=True))
+            threads[-1].start()
+        for t in threads:
+            t.join(30)
+        out = {"bodies": n, "declared_mib": 15, "send_errors": send_err,
+               "sent_s": round(time.perf_counter() - t0, 1), "server_fds_before": base["fds"]}
+        out.update(_watch_close(srv, socks, limit_s))
+        out.update(sampler.stop())
+        time.sleep(0.5)
+        out["server_rss_after_mib"] = round(srv.status()["VmRSS"])
+        return out
+    finally:
+        srv.stop()
+
+
+def _hung_listener() -> tuple[socket.socket, int]:
+    """A TCP listener that accepts connections (kernel backlog) and never answers: a hung S3 endpoint."""
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen(64)
+    return s, s.getsockname()[1]
+
+
+def probe_errors(env) -> dict:
+    import httpx
+
+    out: dict = {}
+    srv = Server(env)
+    try:
+        png, form = scene_png()
+        r = httpx.post(srv.url + "/grasp", files={"depth": ("d.png", png, "image/png")},
+                       data={**form, "model": "lite-missing"}, timeout=30)
+        out["unknown_model"] = {"status": r.status_code, "message": r.json()["error"]["message"]}
+    finally:
+        srv.stop()
+    srv = Server({**env, "DEPTHGRASP_API_DEFAULT_MODEL": "lite-missing"})
+    try:
+        r = httpx.get(srv.url + "/readyz", timeout=30)
+        out["readyz_missing_model"] = {"status": r.status_code, "message": r.json()["error"]["message"][:200]}
+    finally:
+        srv.stop()
+    hung, port = _hung_listener()
+    s3env = {**env, "DEPTHGRASP_API_STORE_URL": "s3://bucket/store", "DEPTHGRASP_S3_ENDPOINT": f"http://127.0.0.1:{port}",
+             "DEPTHGRASP_S3_KEY": "k", "DEPTHGRASP_S3_SECRET": "s", "AWS_EC2_METADATA_DISABLED": "true"}
+    srv = Server(s3env)
+    try:
+        before = srv.status()["Threads"]
+        times, codes = [], []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            try:
+                r = httpx.get(srv.url + "/readyz", timeout=120)
+                codes.append(r.status_code)
+                msg = r.json().get("error", {}).get("message", "")[:200]
+            except httpx.HTTPError as exc:
+                codes.append(type(exc).__name__)
+                msg = ""
+            times.append(round(time.perf_counter() - t0, 2))
+        right_after = srv.status()["Threads"]
+        time.sleep(5)
+        out["readyz_hung_s3"] = {"statuses": codes, "seconds": times, "threads_before": before,
+                                 "threads_right_after": right_after,
+                                 "threads_5s_later": srv.status()["Threads"],
+                                 "message": msg}
+    finally:
+        srv.stop()
+        hung.close()
+    return out
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--label", default="run")
+    ap.add_argument("--probe", action="append",
+                    choices=["big", "max", "load", "slowloris", "bodies", "errors"])
+    ap.add_argument("--clients", type=int, default=96)
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--max-size", default="1920x1200", help="WxH of the 'max' probe's image")
+    ap.add_argument("--close-limit", type=float, default=60.0, help="seconds to wait for the server to close")
+    ap.add_argument("--json", help="append the results as one JSON line to this file")
+    args = ap.parse_args(argv)
+    env = {"OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+    probes = args.probe or ["big", "max", "load", "slowloris", "bodies", "errors"]
+    results = {"label": args.label, "load_avg": os.getloadavg()[0], "cpus": os.cpu_count()}
+    for name in probes:
+        t0 = time.perf_counter()
+        if name == "big":
+            results[name] = probe_big(env)
+        elif name == "max":
+            w, h = (int(v) for v in args.max_size.split("x"))
+            results[name] = probe_max(env, w, h)
+        elif name == "load":
+            results[name] = probe_load(env, args.clients, args.seconds)
+        elif name == "slowloris":
+            results[name] = probe_slowloris(env, 1000, args.close_limit)
+        elif name == "bodies":
+            results[name] = probe_bodies(env, 30, args.close_limit)
+        else:
+            results[name] = probe_errors(env)
+        print(json.dumps({name: results[name], "probe_s": round(time.perf_counter() - t0, 1),
+                          "load_avg": os.getloadavg()[0]}, default=str), flush=True)
+    results["load_avg_end"] = os.getloadavg()[0]
+    if args.json:
+        with open(args.json, "a") as fh:
+            fh.write(json.dumps(results, default=str) + "\n")
+
+
+if __name__ == "__main__":
+    main()
