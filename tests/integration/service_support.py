@@ -1,0 +1,126 @@
+"""Helpers for the generation-service tests: worker subprocesses, a live ``depthgrasp serve``, a tiny spec."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+REPO = Path(__file__).resolve().parents[2]
+TINY_CAMERA = {"width": 64, "height": 64, "fx": 150.0, "fy": 150.0, "cx": 31.5, "cy": 31.5}
+
+
+def tiny_body(objects: str, samples: int, shard_size: int, **kw) -> dict:
+    """A ``POST /datasets`` body that plans and renders in seconds (64 x 64 images, 12 antipodal grasps)."""
+    body = {"objects": objects, "samples_per_object": samples, "shard_size": shard_size,
+            "planner": "antipodal", "grasps_per_object": 12, "seed": 1, "camera": TINY_CAMERA}
+    body.update(kw)
+    return body
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def service_env(home: Path, broker: str | None, **extra: str) -> dict:
+    """The environment of every process of one test service (no inherited DEPTHGRASP_* settings)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DEPTHGRASP_")}
+    env.update({"DEPTHGRASP_HOME": str(home), "DEPTHGRASP_STALE_AFTER_S": "6",
+                "DEPTHGRASP_RECONCILE_INTERVAL_S": "1", "DEPTHGRASP_API_COORDINATOR_INTERVAL_S": "1",
+                "DEPTHGRASP_VISIBILITY_TIMEOUT_S": "60", "DEPTHGRASP_API_LOAD_MODEL_ON_STARTUP": "false"})
+    if broker:
+        env["DEPTHGRASP_BROKER_URL"] = broker
+    env.update(extra)
+    return env
+
+
+class Worker:
+    """``depthgrasp worker`` in a subprocess, its log in a file."""
+
+    def __init__(self, env: dict, log: Path, queues: str = "plan,generate"):
+        self.log = log
+        self.fh = open(log, "w")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen([sys.executable, "-m", "services.cli.main", "worker", "--queues", queues,
+                                      "--log-level", "INFO"], env=env, cwd=REPO, stdout=self.fh,
+                                     stderr=subprocess.STDOUT)
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def running_shard_task(self) -> bool:
+        """A generate_shard task was received and has not finished."""
+        text = self.text()
+        received = set(re.findall(r"Task depthgrasp\.generate_shard\[([0-9a-f-]+)\] received", text))
+        finished = set(re.findall(r"Task depthgrasp\.generate_shard\[([0-9a-f-]+)\] (?:succeeded|raised)",
+                                  text))
+        return bool(received - finished)
+
+    def shards_done(self) -> int:
+        return len(re.findall(r"Task depthgrasp\.generate_shard\[[0-9a-f-]+\] succeeded", self.text()))
+
+    def kill(self) -> None:
+        self.proc.send_signal(signal.SIGKILL)
+        self.proc.wait()
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.fh.close()
+
+
+class Server:
+    """``depthgrasp serve`` on a free port (with its embedded worker when no broker is configured)."""
+
+    def __init__(self, env: dict, log: Path, workers: int = 1):
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.fh = open(log, "w")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen([sys.executable, "-m", "services.cli.main", "serve", "--port",
+                                      str(self.port), "--workers", str(workers), "--log-level", "warning"],
+                                     env=env, cwd=REPO, stdout=self.fh, stderr=subprocess.STDOUT)
+        self.client = httpx.Client(base_url=self.url, timeout=30)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                if self.client.get("/healthz").status_code == 200:
+                    return
+            except httpx.HTTPError:
+                time.sleep(0.3)
+        raise RuntimeError(f"the server did not start: {log.read_text()[-2000:]}")
+
+    def stop(self) -> None:
+        self.client.close()
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.fh.close()
+
+
+def wait_for(get, until, timeout_s: float, what: str, step_s: float = 0.3):
+    """Poll ``get()`` until ``until(value)``; AssertionError with the last value after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    value = get()
+    while not until(value):
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}: {value}")
+        time.sleep(step_s)
+        value = get()
+    return value

@@ -1,0 +1,121 @@
+"""The generation service end to end: ``POST /datasets`` on a live ``depthgrasp serve`` with real worker
+subprocesses, on the real Redis at 127.0.0.1:6379 (database 11) and on the embedded default (no Redis).
+
+Fault tests: one of two workers SIGKILLed in the middle of a render task (the run still completes with
+exactly the requested samples and verifies); a task that always fails ends the run failed with its error.
+"""
+
+from __future__ import annotations
+
+import pytest
+import trimesh
+
+from shared.store.reader import SampleStore
+from shared.store.verify import verify_store
+from tests.integration.celery_support import redis_up
+from tests.integration.service_support import Server, Worker, service_env, tiny_body, wait_for
+
+REDIS_DB = "redis://127.0.0.1:6379/11"
+TERMINAL = ("done", "failed", "cancelled")
+
+
+@pytest.fixture
+def home(tmp_path, monkeypatch):
+    """A home whose catalogue holds two generated meshes (every service process reads it)."""
+    home = tmp_path / "home"
+    monkeypatch.setenv("DEPTHGRASP_HOME", str(home))
+    from shared.objects.catalogue import Catalogue
+
+    trimesh.creation.box(extents=(0.05, 0.035, 0.09)).export(tmp_path / "svcbox.stl")
+    trimesh.creation.cylinder(radius=0.022, height=0.1, sections=24).export(tmp_path / "svccyl.stl")
+    Catalogue().add(tmp_path / "svcbox.stl", name="svcbox", split="svc")
+    Catalogue().add(tmp_path / "svccyl.stl", name="svccyl", split="svc")
+    return home
+
+
+@pytest.fixture
+def redis_service(home, tmp_path):
+    """A live API and two workers on Redis database 11 (flushed first); skips without Redis."""
+    if not redis_up():
+        pytest.skip("Redis is not running at 127.0.0.1:6379")
+    import redis
+
+    redis.Redis.from_url(REDIS_DB).flushdb()
+    env = service_env(home, REDIS_DB, DEPTHGRASP_STORE_ROOT=str(tmp_path / "stores"))
+    workers = [Worker(env, tmp_path / f"worker{i}.log") for i in range(2)]
+    server = Server(env, tmp_path / "serve.log", workers=0)
+    yield server, workers
+    server.stop()
+    for w in workers:
+        w.stop()
+    redis.Redis.from_url(REDIS_DB).flushdb()
+
+
+def _run(server, run_id):
+    return server.client.get(f"/datasets/{run_id}").json()
+
+
+def _post(server, body) -> str:
+    r = server.client.post("/datasets", json=body)
+    assert r.status_code == 202, r.text
+    return r.json()["id"]
+
+
+@pytest.mark.redis
+@pytest.mark.slow
+def test_four_shard_run_through_the_api_on_two_workers(redis_service):
+    server, workers = redis_service
+    run_id = _post(server, tiny_body("svcbox,svccyl", 8, 4))
+    run = wait_for(lambda: _run(server, run_id), lambda r: r["status"] in TERMINAL, 180, "the run")
+    assert run["status"] == "done", run
+    p = run["progress"]
+    assert (p["shards_done"], p["samples_written"], p["objects_planned"]) == (4, 16, 2)
+    assert verify_store(run["store"], expect_samples=16).ok
+    assert SampleStore(run["store"]).attrs["run"]["status"] == "done"
+    assert sum(w.shards_done() for w in workers) >= 4
+    assert all(w.shards_done() > 0 for w in workers), [w.shards_done() for w in workers]
+    listed = server.client.get("/datasets").json()
+    assert listed["total"] == 1 and listed["items"][0]["id"] == run_id
+
+
+@pytest.mark.redis
+@pytest.mark.slow
+def test_sigkill_a_worker_mid_render_and_the_run_still_completes(redis_service):
+    server, workers = redis_service
+    # 6 shards of 16 samples: long enough to catch a worker inside one
+    run_id = _post(server, tiny_body("svcbox,svccyl", 48, 16, seed=2))
+    victim = wait_for(lambda: next((w for w in workers if w.running_shard_task()), None),
+                      lambda w: w is not None, 120, "a worker inside a render task", step_s=0.05)
+    victim.kill()
+    run = wait_for(lambda: _run(server, run_id), lambda r: r["status"] in TERMINAL, 240, "the run")
+    assert run["status"] == "done", run
+    assert run["progress"]["samples_written"] == 96
+    report = verify_store(run["store"], expect_samples=96)
+    assert report.ok and report.verified_samples == 96, report
+
+
+@pytest.mark.redis
+def test_a_task_that_always_fails_fails_the_run_with_its_error(redis_service):
+    server, _ = redis_service
+    # an object smaller than the pixel minimum in every view: every render task raises InvalidInput
+    body = tiny_body("svcbox", 4, 4, camera={"width": 64, "height": 64, "fx": 20.0, "fy": 20.0, "cx": 31.5,
+                                             "cy": 31.5})
+    run_id = _post(server, body)
+    run = wait_for(lambda: _run(server, run_id), lambda r: r["status"] in TERMINAL, 120, "the run")
+    assert run["status"] == "failed"
+    [err] = run["errors"][:1]
+    assert err["task"] == "depthgrasp.generate_shard" and "fewer than" in err["message"]
+
+
+@pytest.mark.slow
+def test_embedded_default_completes_a_run_without_redis(home, tmp_path):
+    env = service_env(home, None)
+    server = Server(env, tmp_path / "serve.log", workers=1)
+    try:
+        run_id = _post(server, tiny_body("svcbox,svccyl", 4, 4))
+        run = wait_for(lambda: _run(server, run_id), lambda r: r["status"] in TERMINAL, 180, "the run")
+        assert run["status"] == "done", (run, (tmp_path / "serve.log").read_text()[-3000:])
+        assert verify_store(run["store"], expect_samples=8).ok
+        assert run["store"].startswith(str(home))
+    finally:
+        server.stop()
