@@ -56,6 +56,7 @@ class OraclePredictor:
     model_id = "oracle"
     record = None
     image_size = 200
+    camera = CameraIntrinsics()  # the 200 px training camera (shared.inference.predictor.Predictor)
 
     def __init__(self, hand, config: OracleConfig | None = None):
         self.hand = hand
@@ -102,6 +103,8 @@ class MeanPredictor:
     model_id = "mean"
     record = None
     image_size = 200
+    camera = CameraIntrinsics()  # the 200 px training camera (shared.inference.predictor.Predictor)
+    hand = None  # any hand
 
     def __init__(self, mean):
         self.mean = np.asarray(mean, dtype=float).reshape(6)

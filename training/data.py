@@ -141,6 +141,8 @@ class StoreDataset(IterableDataset):
                     "num_shards": store.num_shards,
                     "seed": store.attrs.get("seed"),
                     "num_objects": len(store.objects),
+                    "camera": store.attrs.get("camera"),  # the network's camera (training.predictor)
+                    "hand": store.attrs.get("hand"),
                 }
             )
         all_ids = [k for keys in keys_per_store for k in keys]

@@ -11,16 +11,19 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 
+from shared.geometry.camera import CameraIntrinsics
 from shared.inference.depth_io import DepthLimits
 from shared.inference.pipeline import GraspOptions, GraspResult, run_grasp_pipeline
-from training.predictor import Predictor, load_predictor
+from shared.inference.predictor import Predictor
+from training.predictor import load_predictor
 from training.registry import ModelRegistry
 
 DEFAULT_KEY = "__default__"
 
 
 class PredictorCache:
-    """Thread-safe LRU of loaded :class:`Predictor` objects keyed by model id (None = default model).
+    """Thread-safe LRU of loaded predictors (:class:`shared.inference.predictor.Predictor`) keyed by
+    model id (None = default model).
 
     ``registry``: where model ids are looked up (None: ``DEPTHGRASP_HOME/models``);
     ``default_id``: the default model (None: bundled, else the registry's newest complete one);
@@ -97,12 +100,14 @@ def predict_grasp(
     options: GraspOptions,
     cache: PredictorCache | None = None,
     limits: DepthLimits = DepthLimits(),
+    camera_file: CameraIntrinsics | None = None,
 ) -> GraspResult:
     """Depth upload bytes -> grasp (see :func:`shared.inference.pipeline.run_grasp_pipeline`).
 
-    The model is ``options.model`` (None: the default model of ``cache``). Raises
-    :class:`shared.errors.DepthgraspError` subclasses on bad input or unknown model / hand.
+    The model is ``options.model`` (None: the default model of ``cache``); ``camera_file``: the upload's
+    intrinsics read from a camera file. Raises :class:`shared.errors.DepthgraspError` subclasses on bad
+    input or unknown model / hand.
     """
     cache = cache or shared_cache()
     predictor = cache.get(options.model)
-    return run_grasp_pipeline(data, filename, options, predictor, None, limits)
+    return run_grasp_pipeline(data, filename, options, predictor, None, limits, camera_file)

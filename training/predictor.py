@@ -20,6 +20,8 @@ import numpy as np
 import torch
 
 from shared.errors import InvalidInput, NotFound
+from shared.geometry.camera import CameraIntrinsics
+from shared.inference.pipeline import model_hand, network_camera
 from training.nets import output_to_grasp
 from training.registry import MODEL, RECORD, ModelRecord, ModelRegistry, module_from_state
 
@@ -29,15 +31,40 @@ DEFAULT_ID = "default"
 RANKED_ID = "ranked"
 
 
-class Predictor:
-    """A network in eval mode with its :class:`ModelRecord`; thread-safe, CPU by default."""
+def recorded_camera(record: ModelRecord, image_size: int) -> CameraIntrinsics:
+    """The camera of a model's training images: the ``camera`` attribute of its training stores, as
+    recorded in ``record.datasets`` (all stores must agree). Records made before stores' cameras were
+    recorded (the bundled model's) get the paper's 45-degree camera at the network's input size, the
+    camera every store of this project used by default."""
+    cams = [ds["camera"] for ds in record.datasets
+            if isinstance(ds, dict) and isinstance(ds.get("camera"), dict)]
+    if not cams:
+        return network_camera(image_size)
+    camera = CameraIntrinsics(**cams[0])
+    if any(CameraIntrinsics(**c) != camera for c in cams[1:]):
+        raise InvalidInput(f"model {record.id} was trained on stores with different cameras")
+    if (camera.width, camera.height) != (image_size, image_size):
+        raise InvalidInput(f"model {record.id} records a {camera.width} x {camera.height} camera but takes "
+                           f"{image_size} x {image_size} images")
+    return camera
+
+
+class NetworkPredictor:
+    """A regression network in eval mode with its :class:`ModelRecord`; thread-safe, CPU by default.
+
+    A :class:`shared.inference.predictor.Predictor`: ``model_id`` (the record's id), ``camera``
+    (:func:`recorded_camera`), ``hand`` (the record's hand, see
+    :func:`shared.inference.pipeline.model_hand`; None when not recorded) and ``predict``.
+    """
 
     def __init__(self, net: torch.nn.Module, record: ModelRecord, device: str | torch.device = "cpu"):
         self.device = torch.device(device)
         self.net = net.to(self.device).eval()
         self.record = record
-        self.rotation = getattr(net, "rotation", record.rotation)
-        self.image_size = int(getattr(net, "image_size", 200))
+        self.rotation = net.rotation if hasattr(net, "rotation") else record.rotation
+        self.image_size = net_image_size(net)
+        self.camera = recorded_camera(record, self.image_size)
+        self.hand = model_hand(record)
         self._lock = threading.Lock()
 
     @property
@@ -70,6 +97,16 @@ class Predictor:
         if depth.ndim != 2:
             raise InvalidInput(f"predict takes one (H, W) depth image, got shape {depth.shape}")
         return self.predict_batch(depth[None])[0]
+
+
+Predictor = NetworkPredictor  # the name other modules import
+
+
+def net_image_size(net: torch.nn.Module) -> int:
+    """The square input size (pixels) of a network module (every architecture here sets
+    ``image_size``; 200, the paper's, for modules saved before it was an attribute)."""
+    size = net.image_size if hasattr(net, "image_size") else 200
+    return int(size)
 
 
 def load_pretrained(folder: Path | None = None) -> tuple[torch.nn.Module, ModelRecord] | None:
@@ -106,8 +143,9 @@ def resolve_model(model_id: str | None = None, registry: ModelRegistry | None = 
 
 def load_predictor(model_id: str | None = None, registry: ModelRegistry | None = None,
                    device: str = "cpu"):
-    """The predictor of ``model_id`` (see the module doc): a :class:`Predictor`, the heuristic or a
-    ranked policy; all share ``model_id``, ``image_size``, ``record`` and ``predict``."""
+    """The predictor of ``model_id`` (see the module doc): a :class:`NetworkPredictor`, the heuristic or
+    a ranked policy; each is a :class:`shared.inference.predictor.Predictor` (``model_id``, ``camera``,
+    ``hand``, ``predict``)."""
     from shared.policies.heuristic import HEURISTIC_ID, HeuristicPredictor
 
     if model_id == HEURISTIC_ID:
@@ -126,7 +164,6 @@ def load_predictor(model_id: str | None = None, registry: ModelRegistry | None =
 
 def _ranked(model_id: str | None, registry: ModelRegistry | None, device: str):
     """The ranked policy for None, ``default``, ``ranked`` or ``ranked:<id>``; None without a quality net."""
-    from shared.inference.pipeline import model_hand
     from training.quality.policy import load_ranked_predictor
     from training.quality.train import QUALITY_MODEL
 
@@ -140,7 +177,7 @@ def _ranked(model_id: str | None, registry: ModelRegistry | None, device: str):
         seeder = load_predictor(str(model_id).split(":", 1)[1], registry, device)
     else:
         seeder = load_predictor(PRETRAINED_ID, registry, device) if spec.network_seed else None
-    hand = model_hand(seeder.record) if seeder is not None else None
+    hand = seeder.hand if seeder is not None else None
     return load_ranked_predictor(PRETRAINED_DIR, seeder, hand, spec)
 
 
@@ -195,7 +232,7 @@ def export_onnx(model_id: str | None, path: str | Path, registry: ModelRegistry 
     if path.suffix.lower() != ".onnx":
         raise InvalidInput(f"ONNX output path should end in .onnx, got {path.name!r}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    size = int(getattr(net, "image_size", 200))
+    size = net_image_size(net)
     dummy = torch.full((1, 1, size, size), 0.42)
     tmp = path.with_name(f".{path.name}.tmp")
     torch.onnx.export(net, (dummy,), str(tmp), input_names=["depth"], output_names=["output"],

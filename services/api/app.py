@@ -19,7 +19,7 @@ from services.api.metrics import ApiMetrics
 from services.api.middleware import InFlightLimitMiddleware, MetricsMiddleware, UploadLimitMiddleware
 from services.api.routes import datasets, grasp, health
 from services.api.settings import ApiSettings
-from services.api.state import ApiState
+from services.api.state import ApiState, ModelUnavailable, model_unavailable_response
 from shared.errors import DepthgraspError
 from shared.inference.depth_io import DepthLimits
 from training.inference import PredictorCache, set_torch_threads
@@ -30,10 +30,11 @@ log = logging.getLogger("depthgrasp.api")
 def _warm_up(predictor) -> None:
     """Load the model's hand and build its AVPP hulls now, not on the first request."""
     from shared.avpp.core import gcp_interval_hulls
-    from shared.inference.pipeline import model_hand, resolve_hand
+    from shared.inference.pipeline import resolve_hand
+    from shared.inference.predictor import hand_name
 
     try:
-        gcp_interval_hulls(resolve_hand(None, model_hand(predictor.record)))
+        gcp_interval_hulls(resolve_hand(None, hand_name(predictor.hand)))
     except DepthgraspError as exc:
         log.warning("hand warm-up failed: %s", exc.message)
 
@@ -78,6 +79,7 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
     )
     app.state.depthgrasp = state
     install_error_handlers(app)
+    app.add_exception_handler(ModelUnavailable, model_unavailable_response)
     app.include_router(health.router)
     app.include_router(grasp.router)
     app.include_router(datasets.router)

@@ -32,6 +32,13 @@ class AvppPublic(_Public):
     method: Literal["exact", "iterative"]
     collision_free: bool = Field(description="open hand free of the depth primitives")
     iterations: int = Field(description="steps taken by the iterative method (0 for exact)")
+    obstacles: list[str] = Field(default_factory=list, description=(
+        "what the open hand was kept free of: the object's depth points, and the support plane when one "
+        "was found or given"))
+    limited_by: str | None = Field(None, description="the obstacle that set the shift (null: no shift)")
+    table_clearance_m: float | None = Field(None, description=(
+        "lowest point of the open hand above the support plane after the shift, metres"))
+    reason: str | None = Field(None, description="why no collision-free shift exists (never on a 200)")
 
 
 class CameraPublic(_Public):
@@ -41,6 +48,27 @@ class CameraPublic(_Public):
     fy: float
     cx: float
     cy: float
+
+
+class PlanePublic(_Public):
+    """The support plane ``normal . p + offset_m = 0``, camera optical frame (normal towards the camera)."""
+
+    normal: list[float] = Field(min_length=3, max_length=3)
+    offset_m: float = Field(description="height of the optical centre above the plane, metres")
+    source: Literal["fitted", "request"] = Field(description="RANSAC fit, or the request's table")
+    inlier_pixels: int
+    area_m2: float = Field(description="surface seen on the plane, m^2 (0 for a given table)")
+    tilt_deg: float = Field(description="angle between the optical axis and straight down, degrees")
+
+
+class SegmentationPublic(_Public):
+    """What segmentation kept: the object cluster, and the plane removed under it."""
+
+    plane: PlanePublic | None
+    planes_removed: int
+    object_pixels: int
+    image_fraction: float = Field(description="object pixels / image pixels")
+    border_fraction: float = Field(description="image border pixels on the object / border pixels")
 
 
 class GraspPublic(_Public):
@@ -54,6 +82,8 @@ class GraspPublic(_Public):
     z_compensation_m: float = Field(description="Z-Compensation shift added back to the grasp's z, metres")
     camera: CameraPublic
     object_pixels: int = Field(description="depth pixels kept by segmentation")
+    segmentation: SegmentationPublic | None = None
+    warnings: list[str] = Field(default_factory=list, description="borderline segmentation or grasp")
     timings_ms: dict[str, float] = Field(description="milliseconds per pipeline stage, and total")
     visualization_png_base64: str | None = Field(None, description="PNG, with visualize=true")
 

@@ -1,71 +1,111 @@
-"""`depthgrasp predict DEPTH`: one grasp from a depth image file (same pipeline as ``POST /grasp``)."""
+"""`depthgrasp predict DEPTH`: one grasp from a depth image file (same pipeline as ``POST /grasp``).
+
+The option help comes from :class:`shared.inference.options.GraspOptions`, the one definition of a
+request's fields (the API's form reads the same model).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from services.cli.common import console, emit_json
 from shared.errors import InvalidInput, NotFound
+from shared.inference.options import GraspOptions
+
+
+def _help(name: str) -> str:
+    text = GraspOptions.model_fields[name].description or ""
+    return text[:1].upper() + text[1:] + "."
 
 
 def predict(
     depth: Path = typer.Argument(..., help="16-bit PNG (depth_scale units/m) or float32 .npy (m)."),
-    fx: float = typer.Option(None, "--fx", help="Focal length x, pixels."),
-    fy: float = typer.Option(None, "--fy", help="Focal length y, pixels."),
-    cx: float = typer.Option(None, "--cx", help="Principal point x, pixels."),
-    cy: float = typer.Option(None, "--cy", help="Principal point y, pixels."),
-    K: str = typer.Option(None, "--K", help="9 numbers, row-major (ROS K), instead of --fx/--fy/--cx/--cy."),
-    depth_scale: float = typer.Option(1000.0, "--depth-scale", help="PNG units per metre (1000 = mm)."),
-    hand: str = typer.Option(None, "--hand", help="Hand name [default: the model's hand, else panda]."),
-    model: str = typer.Option(None, "--model", help="Model id [default: bundled, else newest registered]."),
-    table_height: float = typer.Option(None, "--table-height", help="Table surface height, metres."),
-    table_transform: str = typer.Option(None, "--table-transform", help="16 numbers, row-major T_table_cam."),
+    fx: float = typer.Option(None, "--fx", help=_help("fx")),
+    fy: float = typer.Option(None, "--fy", help=_help("fy")),
+    cx: float = typer.Option(None, "--cx", help=_help("cx")),
+    cy: float = typer.Option(None, "--cy", help=_help("cy")),
+    K: str = typer.Option(None, "--K", help=_help("K")),
+    camera: Path = typer.Option(None, "--camera", help=(
+        "Camera file instead of --fx/--fy/--cx/--cy or --K: ROS CameraInfo or calibration YAML/JSON, or a "
+        "RealSense intrinsics JSON.")),
+    depth_scale: float = typer.Option(1000.0, "--depth-scale", help=_help("depth_scale")),
+    hand: str = typer.Option(None, "--hand", help=_help("hand")),
+    model: str = typer.Option(None, "--model", help=_help("model")),
+    table_height: float = typer.Option(None, "--table-height", help=_help("table_height")),
+    table_transform: str = typer.Option(None, "--table-transform", help=_help("table_transform")),
+    roi: str = typer.Option(None, "--roi", help=_help("roi")),
+    seed_pixel: str = typer.Option(None, "--seed-pixel", help=_help("seed_pixel")),
+    no_plane: bool = typer.Option(False, "--no-plane-removal", help="Do not fit and remove a support plane."),
     avpp_method: str = typer.Option("exact", "--avpp", help="AVPP method: exact or iterative."),
-    avpp_step: float = typer.Option(0.005, "--avpp-step", help="Iterative AVPP step, metres."),
-    no_segment: bool = typer.Option(False, "--no-segment", help="Keep every valid pixel (no clustering)."),
-    png: Path = typer.Option(None, "--png", help="Write the depth image with the grasp drawn to this PNG."),
+    avpp_step: float = typer.Option(0.005, "--avpp-step", help=_help("avpp_step")),
+    no_segment: bool = typer.Option(False, "--no-segment", help="Keep every valid pixel (no segmentation)."),
+    png: Path = typer.Option(None, "--png", help=(
+        "Write the depth image with the grasp drawn to this PNG (colour-mapped, 8-bit).")),
     as_json: bool = typer.Option(False, "--json", help="Print the full result as JSON."),
 ) -> None:
     """Infer a grasp for the object in DEPTH; prints the pose in the camera optical frame."""
-    from shared.inference.pipeline import GraspOptions, resolve_hand
+    from shared.inference.camera_file import parse_camera_file
+    from shared.inference.pipeline import resolve_hand
     from training.inference import predict_grasp, set_torch_threads
 
     if not depth.is_file():
         raise NotFound(f"depth file {depth} does not exist")
+    if camera is not None and not camera.is_file():
+        raise NotFound(f"camera file {camera} does not exist")
     if avpp_method not in ("exact", "iterative"):
         raise InvalidInput(f"--avpp must be exact or iterative, got {avpp_method!r}")
-    options = GraspOptions(
+    options = GraspOptions.build(
         fx=fx, fy=fy, cx=cx, cy=cy, K=K, depth_scale=depth_scale, hand=hand, model=model,
         table_height=table_height, table_transform=table_transform, segment=not no_segment,
-        avpp_method=avpp_method, avpp_step=avpp_step,
+        plane_removal=not no_plane, roi=roi, seed_pixel=seed_pixel, avpp_method=avpp_method,
+        avpp_step=avpp_step,
     )
+    cam, warnings = (None, []) if camera is None else parse_camera_file(camera.read_bytes())
     set_torch_threads(1)
-    result = predict_grasp(depth.read_bytes(), depth.name, options)
+    result = predict_grasp(depth.read_bytes(), depth.name, options, camera_file=cam)
     body = result.to_dict()
+    body["warnings"] = warnings + body["warnings"]
     if png is not None:
         from shared.inference.visualize import grasp_overlay_png
 
         png.parent.mkdir(parents=True, exist_ok=True)
-        image = grasp_overlay_png(result.depth, result.camera, result.T_cam_gcp, resolve_hand(result.hand))
+        image = grasp_overlay_png(result.depth, result.camera, result.T_cam_gcp, resolve_hand(result.hand),
+                                  plane=None if result.segmentation is None else result.segmentation.plane,
+                                  object_depth=result.object_depth)
         png.write_bytes(image)
         body["png"] = str(png)
     if as_json:
         emit_json(body)
         return
-    pose = body["pose"]
+    _print(body, png)
+
+
+def _print(body: dict, png: Path | None) -> None:
+    pose, cam = body["pose"], body["camera"]
     fmt = ", ".join
     console.print(f"model {body['model']}  hand {body['hand']}  object pixels {body['object_pixels']}",
                   highlight=False)
+    typer.echo(f"camera {cam['width']} x {cam['height']}  fx {cam['fx']:.2f}  fy {cam['fy']:.2f}  "
+               f"cx {cam['cx']:.2f}  cy {cam['cy']:.2f}")
+    plane = (body.get("segmentation") or {}).get("plane")
+    if plane:
+        typer.echo(f"support plane ({plane['source']}): tilt {plane['tilt_deg']:.1f} deg, camera "
+                   f"{plane['offset_m']:.3f} m above it")
     typer.echo(f"position (m)        {fmt(f'{v:+.4f}' for v in pose['position'])}")
     typer.echo(f"quaternion (xyzw)   {fmt(f'{v:+.4f}' for v in pose['quaternion_xyzw'])}")
     typer.echo(f"rpy (rad, {pose['rpy_convention']}) {fmt(f'{v:+.4f}' for v in pose['rpy'])}")
     a = body["avpp"]
     applied = "applied" if a["applied"] else "not needed"
-    typer.echo(f"AVPP {a['method']}: {applied}, shift {a['shift_m'] * 1e3:.1f} mm")
+    by = f" (set by the {a['limited_by']})" if a.get("limited_by") else ""
+    typer.echo(f"AVPP {a['method']}: {applied}, shift {a['shift_m'] * 1e3:.1f} mm{by}; free of "
+               f"{' and '.join(a.get('obstacles') or [])}")
     zc, total = body["z_compensation_m"] * 1e3, body["timings_ms"]["total"]
     typer.echo(f"Z-compensation {zc:+.1f} mm, total {total:.1f} ms")
+    for w in body.get("warnings") or []:
+        console.print("[yellow]warning:[/] " + escape(w), highlight=False)
     if png is not None:
         typer.echo(f"wrote {png}")
 

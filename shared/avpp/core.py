@@ -41,6 +41,7 @@ class AvppConfig:
     step: float = 0.005
     max_shift: float = 0.5
     primitive: Primitive = "cube"
+    table_clearance: float = 0.001
 
     def __post_init__(self) -> None:
         if self.method not in ("exact", "iterative"):
@@ -51,6 +52,8 @@ class AvppConfig:
             raise InvalidInput(f"AVPP step must be between 1e-5 and 0.1 m, got {self.step}")
         if not (np.isfinite(self.max_shift) and 0 < self.max_shift <= 5.0):
             raise InvalidInput(f"AVPP max_shift must be in (0, 5] m, got {self.max_shift}")
+        if not (np.isfinite(self.table_clearance) and 0 <= self.table_clearance <= 0.05):
+            raise InvalidInput(f"AVPP table_clearance must be in [0, 0.05] m, got {self.table_clearance}")
 
 
 @dataclass(frozen=True)
@@ -70,7 +73,11 @@ class AvppResult:
 
     def to_dict(self) -> dict:
         return {"method": self.method, "shift_m": self.shift_m, "applied": self.applied,
-                "collision_free": self.collision_free, "iterations": self.iterations}
+                "collision_free": self.collision_free, "iterations": self.iterations,
+                "obstacles": self.extra.get("obstacles", ["object depth points"]),
+                "limited_by": self.extra.get("limited_by"),
+                "table_clearance_m": self.extra.get("table_clearance_m"),
+                "reason": self.extra.get("reason")}
 
 
 def depth_primitives(depth: np.ndarray, camera: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
@@ -125,6 +132,29 @@ def gcp_interval_hulls(hand) -> list[IntervalHull]:
     return cached
 
 
+def table_interval(ihulls: list[IntervalHull], T: np.ndarray, plane: tuple[np.ndarray, float],
+                   clearance: float) -> tuple[float, float, float, float]:
+    """Shifts ``(lo, hi)`` (metres along -Z_gcp) at which the open hand's hulls reach below
+    ``clearance`` above the plane ``normal . p + offset = 0`` (camera frame, normal to the camera's
+    side), the hand's lowest height ``h0`` above the plane at shift 0 and ``rate``, the height gained
+    per metre of shift: ``(lo, hi, h0, rate)``.
+
+    Exact for the convex hulls: a hull is above a plane when its lowest vertex is. Moving by ``s``
+    changes every height by ``-s (normal . z_gcp)``, so the collision set is one interval: ``(-inf,
+    s0)`` when backing off raises the hand, ``(s0, inf)`` when it lowers it, all or nothing when level.
+    """
+    normal, offset = np.asarray(plane[0], dtype=float), float(plane[1])
+    R, t = T[:3, :3], T[:3, 3]
+    verts = np.concatenate([ih.hull.vertices for ih in ihulls])  # GCP frame
+    h0 = float((verts @ (R.T @ normal)).min() + normal @ t + offset)
+    rate = -float(normal @ R[:, 2])  # d height / d shift
+    gap = h0 - clearance
+    if abs(rate) < 1e-9:
+        return (-np.inf, np.inf, h0, 0.0) if gap < 0 else (0.0, 0.0, h0, 0.0)
+    s0 = -gap / rate
+    return (-np.inf, s0, h0, rate) if rate > 0 else (s0, np.inf, h0, rate)
+
+
 def avpp(
     hand,
     T_cam_gcp: np.ndarray,
@@ -133,6 +163,7 @@ def avpp(
     step: float = 0.005,
     half_sizes: float | np.ndarray = 0.0,
     config: AvppConfig | None = None,
+    plane: tuple[np.ndarray, float] | None = None,
 ) -> AvppResult:
     """Move the open ``hand`` back from ``T_cam_gcp`` (4, 4, camera frame, metres) until free.
 
@@ -140,6 +171,10 @@ def avpp(
     primitive half-size, see :func:`depth_primitives`; cubes are axis-aligned in the
     camera frame). ``config`` overrides ``method`` and ``step`` when given. The work is
     done in the GCP frame, where the shift direction is -Z and the hand's hulls are fixed.
+    ``plane``: ``(normal (3,), offset)`` of a support plane ``normal . p + offset = 0`` (camera
+    frame, normal towards the camera): an obstacle too; the hand must stay ``config.table_clearance``
+    above it (:func:`table_interval`). ``collision_free`` is False when no shift up to
+    ``config.max_shift`` frees the hand; ``extra["reason"]`` then says why.
     """
     t0 = time.perf_counter()
     cfg = config or AvppConfig(method=method, step=step)
@@ -173,23 +208,34 @@ def avpp(
         idx = ih.candidates(p_gcp, reach)
         subsets.append((ih, p_gcp[idx], half[idx]))
 
+    table = None if plane is None else table_interval(ihulls, T, plane, cfg.table_clearance)
     if cfg.method == "exact":
         los, his = [], []
         for ih, pts, hs in subsets:
             lo, hi = ih.intervals(pts, hs, cfg.primitive, R)
             los.append(lo)
             his.append(hi)
+        points_need = smallest_free_shift(np.concatenate(los).astype(float),
+                                          np.concatenate(his).astype(float))
+        if table is not None:
+            los.append(np.array([table[0]]))
+            his.append(np.array([table[1]]))
         lo = np.concatenate(los).astype(float)
         hi = np.concatenate(his).astype(float)
         initial = bool(((lo < 0) & (hi > 0)).any())
         shift = smallest_free_shift(lo, hi)
         if shift > 0:
             shift += _CLEARANCE
-        free, iterations = True, 0
+        free, iterations = bool(np.isfinite(shift) and shift <= cfg.max_shift), 0
     else:
         shift, iterations, free, initial = 0.0, 0, False, False
+
+        def under_table(s: float) -> bool:
+            return table is not None and table[0] < s < table[1]
+
         while True:
-            hit = any(collides_at([ih.hull], p, s, _EZ, shift, cfg.primitive, R) for ih, p, s in subsets)
+            hit = under_table(shift) or any(
+                collides_at([ih.hull], p, s, _EZ, shift, cfg.primitive, R) for ih, p, s in subsets)
             if iterations == 0:
                 initial = hit
             if not hit:
@@ -199,6 +245,15 @@ def avpp(
                 break
             iterations += 1
             shift = iterations * cfg.step
+        points_need = 0.0
+        if table is not None and shift > 0:
+            pairs = [ih.intervals(p, s, cfg.primitive, R) for ih, p, s in subsets]
+            los, his = [a for a, _ in pairs], [b for _, b in pairs]
+            points_need = smallest_free_shift(np.concatenate(los).astype(float),
+                                              np.concatenate(his).astype(float))
+    extra = _explain(cfg, table, free, shift, points_need)
+    if not np.isfinite(shift):
+        shift = 0.0
     return AvppResult(
         method=cfg.method,
         shift_m=float(shift),
@@ -208,4 +263,35 @@ def avpp(
         iterations=iterations,
         num_points=int(points.shape[0]),
         elapsed_ms=(time.perf_counter() - t0) * 1e3,
+        extra=extra,
     )
+
+
+def _explain(cfg: AvppConfig, table, free: bool, shift: float, points_need: float) -> dict:
+    """What AVPP resolved: its obstacles, which one set the shift (``points_need``: the shift the
+    depth points alone need), the table clearance at the result, and a failure reason."""
+    extra: dict = {"obstacles": ["object depth points"] + (["support plane"] if table is not None else [])}
+    table_need = 0.0
+    if table is not None:
+        lo, hi, h0, rate = table
+        table_need = hi if lo <= 0 < hi else 0.0
+        if np.isfinite(shift):
+            extra["table_clearance_m"] = float(h0 + shift * rate)
+    if not free:
+        if not np.isfinite(shift) and table is not None and table[3] < 0:
+            extra["reason"] = ("the open hand reaches into the support plane and backing off along the "
+                               "approach axis only lowers it (the grasp approaches from below the table)")
+        elif not np.isfinite(shift):
+            extra["reason"] = "the open hand reaches into the support plane at every shift (level approach)"
+        else:
+            extra["reason"] = (f"no collision-free shift within max_shift {cfg.max_shift} m "
+                               f"(the first free one is {shift:.3f} m)")
+    if shift <= 0 and free:
+        extra["limited_by"] = None
+    elif not np.isfinite(shift) or (table is not None and table_need >= shift - _CLEARANCE - 1e-6):
+        extra["limited_by"] = "support plane"
+    elif points_need >= shift - _CLEARANCE - 1e-6:
+        extra["limited_by"] = "object depth points"
+    else:  # each alone would need less: their intervals overlap
+        extra["limited_by"] = "object depth points and support plane"
+    return extra

@@ -1,31 +1,37 @@
 """The grasp inference pipeline (paper section III-F): one implementation for the API and the CLI.
 
-``decode -> intrinsics -> segmentation -> resample -> Z-compensation -> predict ->
-un-resample -> AVPP``, each stage timed. The network is any object with
-``predict(depth (h, w) float32 metres, Z-compensated) -> (6,)`` ``(x, y, z, roll,
-pitch, yaw)`` in its camera frame and an ``image_size`` (``training.predictor.Predictor``);
-this module never imports torch. :func:`training.inference.predict_grasp` loads
-the predictor and calls :func:`run_grasp_pipeline`.
+``decode -> intrinsics -> segmentation (support plane + object cluster) -> resample -> Z-compensation
+-> predict -> un-resample -> AVPP (object points + support plane) -> checks``, each stage timed. The
+model is any :class:`shared.inference.predictor.Predictor` (``model_id``, ``camera``, ``hand``,
+``predict``); this module never imports torch. :func:`training.inference.predict_grasp` loads the
+predictor and calls :func:`run_grasp_pipeline`.
+
+A result is returned only when it is physically possible: the grasp centre in front of the camera,
+near the observed object and above the support plane, and the open hand free of the object's depth
+points and of the plane. Anything else is a :class:`shared.errors.InvalidInput` (422) with the reason;
+borderline segmentations and grasps come back with ``warnings``.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 
-from shared.avpp import AvppConfig, AvppResult, avpp, depth_primitives
+from shared.avpp import AvppResult, avpp, depth_primitives
 from shared.errors import InvalidInput, NotFound
 from shared.geometry.camera import CameraIntrinsics
 from shared.geometry.pose import pos_rpy_to_pose, pose_to_pos_quat, pose_to_pos_rpy
-from shared.inference.depth_io import DEFAULT_DEPTH_SCALE, DepthLimits, decode_depth_upload
-from shared.inference.intrinsics import intrinsics_for_image, parse_numbers
+from shared.inference.checks import check_grasp
+from shared.inference.depth_io import DepthLimits, decode_depth_upload
+from shared.inference.options import GraspOptions
+from shared.inference.plane import PlaneConfig
+from shared.inference.predictor import Predictor, hand_name
 from shared.inference.resample import Resampled, resample_to_network
-from shared.inference.segmentation import SegmentationConfig, TableSpec, segment_object
+from shared.inference.scene import ObjectPick, Segmentation, segment_scene
+from shared.inference.segmentation import SegmentationConfig, TableSpec
 from shared.inference.zcomp import Z_TARGET_M, z_compensate
 
 RPY_CONVENTION_NAME = "extrinsic-xyz"
@@ -35,43 +41,6 @@ RPY_CONVENTION_TEXT = (
 )
 STAGES = ("hand", "decode", "intrinsics", "segmentation", "resample", "zcomp", "predict", "unresample",
           "avpp")
-
-
-@dataclass(frozen=True)
-class GraspOptions:
-    """Everything about a grasp request except the depth bytes.
-
-    Intrinsics: ``fx, fy, cx, cy`` (pixels) or ``K`` (9 numbers, row-major). ``depth_scale``:
-    PNG units per metre. ``hand``: a hand name (None: the model's hand, else ``panda``).
-    ``model``: a registry id (None: the default model). Table: ``table_height`` (metres) and
-    / or ``table_transform`` (16 numbers, row-major ``T_table_cam``), see
-    :mod:`shared.inference.segmentation`. ``segment``: keep only the nearest depth cluster.
-    """
-
-    fx: float | None = None
-    fy: float | None = None
-    cx: float | None = None
-    cy: float | None = None
-    K: str | Sequence[float] | None = None
-    depth_scale: float = DEFAULT_DEPTH_SCALE
-    hand: str | None = None
-    model: str | None = None
-    table_height: float | None = None
-    table_transform: str | Sequence[float] | None = None
-    segment: bool = True
-    avpp_method: Literal["exact", "iterative"] = "exact"
-    avpp_step: float = 0.005
-    avpp_primitive: Literal["cube", "sphere"] = "cube"
-
-    def table(self) -> TableSpec | None:
-        T = parse_numbers(self.table_transform, 16, "table_transform")
-        if T is None and self.table_height is None:
-            return None
-        height = 0.0 if self.table_height is None else float(self.table_height)
-        return TableSpec(height=height, T_table_cam=None if T is None else T.reshape(4, 4))
-
-    def avpp_config(self) -> AvppConfig:
-        return AvppConfig(method=self.avpp_method, step=self.avpp_step, primitive=self.avpp_primitive)
 
 
 @dataclass
@@ -96,6 +65,8 @@ class GraspResult:
     network_input: np.ndarray
     resampled: Resampled
     timings_ms: dict[str, float] = field(default_factory=dict)
+    segmentation: Segmentation | None = None
+    warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         """JSON-ready dict (the API's ``GraspPublic`` and ``depthgrasp predict --json``)."""
@@ -108,6 +79,8 @@ class GraspResult:
             "z_compensation_m": float(self.z_compensation_m),
             "camera": self.camera.to_dict(),
             "object_pixels": int((self.object_depth > 0).sum()),
+            "segmentation": None if self.segmentation is None else self.segmentation.to_dict(),
+            "warnings": list(self.warnings),
             "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
         }
 
@@ -173,12 +146,13 @@ class _Timer:
 class NetworkInput:
     """The stages before the network: ``object_depth`` (H, W) m (segmented, upload camera),
     ``resampled`` (the network's virtual camera, :class:`Resampled`), ``network_input`` (h, w) float32 m
-    (Z-compensated) and ``shift`` (m, add back to a grasp's z in the network frame)."""
+    (Z-compensated), ``shift`` (m, add back to a grasp's z in the network frame) and ``segmentation``."""
 
     object_depth: np.ndarray
     resampled: Resampled
     network_input: np.ndarray
     shift: float
+    segmentation: Segmentation | None = None
 
     @property
     def camera(self) -> CameraIntrinsics:
@@ -186,100 +160,116 @@ class NetworkInput:
         return self.resampled.camera
 
 
-def network_size(predictor) -> int:
-    """The square input size (pixels) a predictor takes (200 for the paper's network)."""
-    return int(getattr(predictor, "image_size", 200))
-
-
 def network_camera(size: int) -> CameraIntrinsics:
-    """The virtual camera of a ``size`` x ``size`` network: the paper's 45-degree camera."""
+    """The paper's 45-degree virtual camera at ``size`` x ``size`` pixels (200: the training camera of
+    every bundled model; models record their own camera, ``Predictor.camera``)."""
     return CameraIntrinsics() if size == 200 else CameraIntrinsics.from_fov(size, size, 45.0)
 
 
 def prepare_network_input(depth: np.ndarray, camera: CameraIntrinsics, table: TableSpec | None,
-                          segment: bool, size: int, timer: _Timer | None = None) -> NetworkInput:
-    """Segmentation, resampling to the ``size`` px network camera and Z-compensation of ``depth`` (H, W) m."""
+                          segment: bool, network: CameraIntrinsics | int, timer: _Timer | None = None,
+                          pick: ObjectPick = ObjectPick(),
+                          plane_config: PlaneConfig = PlaneConfig()) -> NetworkInput:
+    """Segmentation (:func:`shared.inference.scene.segment_scene`), resampling to the ``network``
+    camera (intrinsics, or a size for :func:`network_camera`) and Z-compensation of ``depth`` (H, W) m."""
     timer = timer or _Timer()
+    target = network if isinstance(network, CameraIntrinsics) else network_camera(int(network))
     with timer.stage("segmentation"):
-        obj = segment_object(depth, camera, table, SegmentationConfig(cluster=segment))
+        seg = segment_scene(depth, camera, table, SegmentationConfig(cluster=segment), plane_config, pick)
     with timer.stage("resample"):
-        res = resample_to_network(obj, camera, network_camera(size))
+        res = resample_to_network(seg.depth, camera, target, mode="soft")
     with timer.stage("zcomp"):
         net_in, shift = z_compensate(res.depth, Z_TARGET_M)
-    return NetworkInput(obj, res, net_in, float(shift))
+    return NetworkInput(seg.depth, res, net_in, float(shift), seg)
 
 
 def run_grasp_pipeline(
     data: bytes,
     filename: str | None,
     options: GraspOptions,
-    predictor,
+    predictor: Predictor,
     hand=None,
     limits: DepthLimits = DepthLimits(),
+    camera_file: CameraIntrinsics | None = None,
 ) -> GraspResult:
     """Depth upload bytes -> :class:`GraspResult` with ``predictor`` (see the module doc).
 
-    ``hand``: a Hand object (None: resolved from ``options.hand`` and the model's record).
+    ``hand``: a Hand object (None: resolved from ``options.hand`` and the predictor's hand);
+    ``camera_file``: intrinsics read from a camera file (:mod:`shared.inference.camera_file`).
     Raises :class:`shared.errors.DepthgraspError` subclasses on bad input.
     """
     t_start = time.perf_counter()
     timer = _Timer()
     with timer.stage("decode"):
         depth = decode_depth_upload(data, filename, options.depth_scale, None, limits)
-    return grasp_from_depth(depth, options, predictor, hand, timer, t_start)
+    return grasp_from_depth(depth, options, predictor, hand, timer, t_start, camera_file)
 
 
 def grasp_from_depth(
     depth: np.ndarray,
     options: GraspOptions,
-    predictor,
+    predictor: Predictor,
     hand=None,
     timer: _Timer | None = None,
     t_start: float | None = None,
+    camera_file: CameraIntrinsics | None = None,
 ) -> GraspResult:
     """Decoded depth (H, W) float32 metres (0 = invalid) -> :class:`GraspResult`.
 
+    ``camera_file``: the upload camera read from a camera file (instead of the numbers in ``options``).
     Every stage after decoding (intrinsics from ``options``, segmentation, resampling,
-    Z-compensation, the network, AVPP): the evaluation harness and the demo call it on rendered images.
+    Z-compensation, the network, AVPP, the checks): the evaluation harness and the demo call it on
+    rendered images.
     """
     timer = timer or _Timer()
     t_start = time.perf_counter() if t_start is None else t_start
-    record = getattr(predictor, "record", None)
     with timer.stage("hand"):
         if hand is None:
-            hand = resolve_hand(options.hand, model_hand(record))
+            hand = resolve_hand(options.hand, hand_name(predictor.hand))
+        elif options.hand and options.hand != hand.name:
+            raise InvalidInput(f"the request names hand {options.hand!r} but the grasp is planned for "
+                               f"{hand.name!r}")
     with timer.stage("intrinsics"):
         h, w = depth.shape
-        camera = intrinsics_for_image(w, h, options.fx, options.fy, options.cx, options.cy, options.K)
+        camera = options.intrinsics(w, h, camera_file)
         table = options.table()
         avpp_cfg = options.avpp_config()
-    prepared = prepare_network_input(depth, camera, table, options.segment, network_size(predictor), timer)
+        pick = options.pick()
+    plane_cfg = PlaneConfig(enabled=options.plane_removal)
+    prepared = prepare_network_input(depth, camera, table, options.segment, predictor.camera, timer, pick,
+                                     plane_cfg)
     obj, res, net_in = prepared.object_depth, prepared.resampled, prepared.network_input
-    shift = prepared.shift
+    seg = prepared.segmentation
+    plane = None if seg is None or seg.plane is None else seg.plane
     with timer.stage("predict"):
         g = np.asarray(predictor.predict(net_in), dtype=float).reshape(-1)
     with timer.stage("unresample"):
         if g.shape != (6,) or not np.isfinite(g).all():
             raise InvalidInput(f"the network produced an unusable grasp {g.tolist()}", code="model_output")
         g = g.copy()
-        g[2] += shift
+        g[2] += prepared.shift
         T_cam_net = res.to_camera(pos_rpy_to_pose(g))
     with timer.stage("avpp"):
         points, half = depth_primitives(obj, camera)
-        result = avpp(hand, T_cam_net, points, half_sizes=half, config=avpp_cfg)
+        plane_arg = None if plane is None else (plane.normal, plane.offset)
+        result = avpp(hand, T_cam_net, points, half_sizes=half, config=avpp_cfg, plane=plane_arg)
+    with timer.stage("checks"):
+        warnings = list(seg.warnings) if seg is not None else []
+        warnings += check_grasp(T_cam_net, result, points, plane)
     timer.timings["total"] = (time.perf_counter() - t_start) * 1e3
     return GraspResult(
         T_cam_gcp=result.T_cam_gcp,
         T_cam_gcp_network=T_cam_net,
         hand=hand.name,
-        model=str(getattr(predictor, "model_id", getattr(record, "id", "unknown"))),
+        model=str(predictor.model_id),
         avpp=result,
-        z_compensation_m=float(shift),
+        z_compensation_m=float(prepared.shift),
         camera=camera,
         depth=depth,
         object_depth=obj,
         network_input=net_in,
         resampled=res,
         timings_ms=timer.timings,
+        segmentation=seg,
+        warnings=warnings,
     )
-

@@ -34,7 +34,11 @@ import numpy as np
 from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
 
-RecenterMode = Literal["auto", "always", "never"]
+RecenterMode = Literal["auto", "always", "never", "soft"]
+
+#: "soft" recentring leaves an object this far off the optical axis (degrees) where it is: the training
+#: views had their object up to about 4 degrees off the axis (lateral 0.03 m at 0.42 m)
+SOFT_RECENTRE_DEG = 4.0
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,25 @@ def rotation_onto(direction: np.ndarray) -> np.ndarray:
         return np.diag([1.0, -1.0, -1.0])
     vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
     return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+def partial_rotation_onto(direction: np.ndarray, free_deg: float) -> np.ndarray:
+    """Rotation (3, 3) about ``e_z x direction`` by ``max(0, angle - free_deg)``, ``angle`` the angle
+    between ``e_z`` and ``direction`` (3,): continuous in ``direction``, the identity near the axis."""
+    d = np.asarray(direction, dtype=float)
+    n = np.linalg.norm(d)
+    if not np.isfinite(n) or n == 0:
+        raise InvalidInput("cannot aim the virtual camera: object centroid is at the optical centre")
+    d = d / n
+    angle = float(np.arccos(np.clip(d[2], -1.0, 1.0)))
+    turn = max(0.0, angle - np.radians(free_deg))
+    axis = np.array([-d[1], d[0], 0.0])  # e_z x d
+    norm = np.linalg.norm(axis)
+    if turn == 0.0 or norm < 1e-12:
+        return np.eye(3) if turn == 0.0 else rotation_onto(d)
+    k = axis / norm
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(turn) * K + (1 - np.cos(turn)) * K @ K
 
 
 def same_intrinsics(a: CameraIntrinsics, b: CameraIntrinsics, tol: float = 1e-6) -> bool:
@@ -123,7 +146,11 @@ def resample_to_network(
     ``target`` defaults to the training camera (``CameraIntrinsics()``). ``mode``:
     ``"auto"`` passes an image that already has the target intrinsics through
     unchanged and recentres every other one; ``"always"`` always recentres;
-    ``"never"`` keeps the orientation (pure intrinsics change: crop and scale).
+    ``"never"`` keeps the orientation (pure intrinsics change: crop and scale); ``"soft"`` turns the
+    virtual camera towards the object's centroid only by the part of its angle off the axis beyond
+    :data:`SOFT_RECENTRE_DEG` (:func:`partial_rotation_onto`), so the result is continuous in the
+    intrinsics and in the object's position, and a training-camera image of a centred object passes
+    unchanged (the inference pipeline uses this mode).
     """
     target = target or CameraIntrinsics()
     depth = np.asarray(depth, dtype=np.float32)
@@ -139,7 +166,8 @@ def resample_to_network(
         points = camera.backproject(depth)
         if points.shape[0] == 0:
             raise InvalidInput("depth image has no valid (non-zero) pixels: no object to grasp")
-        R = rotation_onto(points.mean(axis=0))
+        centroid = points.mean(axis=0)
+        R = partial_rotation_onto(centroid, SOFT_RECENTRE_DEG) if mode == "soft" else rotation_onto(centroid)
     out = warp_depth(depth, camera, target, R)
     if not (out > 0).any():
         raise InvalidInput("the object falls outside the network's field of view after resampling")

@@ -198,6 +198,7 @@ def segment_object(
 
     Table removal by height when ``table`` is given, then (``config.cluster``) the
     nearest significant depth cluster. Raises InvalidInput when nothing remains.
+    No plane is fitted here: :func:`shared.inference.scene.segment_scene` does that.
     """
     depth = np.asarray(depth, dtype=np.float32)
     if not (depth > 0).any():
@@ -210,3 +211,24 @@ def segment_object(
         mask = select_cluster(depth, camera, config)
         depth = np.where(mask, depth, np.float32(0)).astype(np.float32)
     return depth
+
+
+def significant_clusters(depth: np.ndarray, camera: CameraIntrinsics,
+                         config: SegmentationConfig = SegmentationConfig()):
+    """``(labels (H, W) int, -1 invalid; ids (k,) of the clusters large enough to be an object)``.
+
+    Clusters as in :func:`select_cluster`; when none is large enough, the largest one alone.
+    Raises InvalidInput when ``depth`` has no valid pixel.
+    """
+    count, labels = depth_clusters(depth, config.tol_m, config.tol_rel)
+    count, labels = merge_touching(depth, labels, count, config.merge_gap_m)
+    if count == 0:
+        raise InvalidInput("depth image has no valid (non-zero) pixels: no object to grasp")
+    flat = labels[labels >= 0]
+    sizes = np.bincount(flat, minlength=count)
+    z = depth[labels >= 0].astype(np.float64)
+    area = np.bincount(flat, weights=z * z / (camera.fx * camera.fy), minlength=count)
+    significant = np.nonzero((sizes >= config.min_pixels) & (area >= config.min_area_m2))[0]
+    if significant.size == 0:
+        significant = np.array([int(np.argmax(sizes))])
+    return labels, significant

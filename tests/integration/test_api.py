@@ -91,7 +91,9 @@ def test_table_height_segmentation(client):
 
 
 def test_per_request_model(client, registry_root, png200):
-    other = register_lite(registry_root, seed=1)
+    # started as training starts a network (at a grasp by the object): a raw random output can lie behind
+    # the camera, which the API refuses as physically impossible
+    other = register_lite(registry_root, seed=1, label_mean=(0.0, 0.0, 0.42, 0.0, 0.0, 0.0))
     r = client.post("/grasp", files={"depth": ("d.png", png200, "image/png")},
                     data={**intrinsics_form(), "model": other})
     assert r.status_code == 200, r.text

@@ -2,7 +2,8 @@
 
 :func:`load_ranked_predictor` builds a :class:`shared.policies.ranking.RankedPolicy` from a folder holding a
 quality network (``quality.pt`` + ``quality.json``) and a regression predictor (its seeder). The result is a
-predictor like any model (``model_id``, ``image_size``, ``record``, ``hand``, ``predict``).
+predictor like any model: a :class:`shared.inference.predictor.Predictor` (``model_id``, ``camera`` (the
+quality record's), ``hand`` (a Hand), ``predict``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from shared.geometry.camera import CameraIntrinsics
 from shared.inference.pipeline import network_camera
 from shared.policies.antipodal import SilhouetteScorer
 from shared.policies.candidates import CandidateGrid
@@ -56,7 +58,8 @@ class PolicySpec:
     """How the bundled policy ranks (recorded as ``policy`` in ``quality.json``): the score is
     ``network_weight`` x the quality network's logit + ``silhouette_weight`` x the silhouette antipodal
     margin (degrees, :mod:`shared.policies.antipodal`); ``network_seed``: the regression network's grasp
-    seeds candidates too; ``depths_m``, ``tilts_deg`` and ``top_k`` as in :class:`RankingConfig`."""
+    seeds candidates too; ``depths_m``, ``tilts_deg``, ``top_k`` and ``face_below`` (the score under which
+    the face grasp of :mod:`shared.policies.faces` is returned instead) as in :class:`RankingConfig`."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -64,6 +67,7 @@ class PolicySpec:
     depths_m: tuple[float, ...] = (-0.005, 0.005, 0.015, 0.025)
     tilts_deg: tuple[float, ...] = (20.0,)
     top_k: int = 6
+    face_below: float | None = None
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -75,7 +79,7 @@ class PolicySpec:
 
     def ranking(self) -> RankingConfig:
         return RankingConfig(grid=CandidateGrid(depths_m=self.depths_m, tilts_deg=self.tilts_deg),
-                             top_k=self.top_k)
+                             top_k=self.top_k, face_below=self.face_below)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
@@ -103,7 +107,8 @@ def load_ranked_predictor(folder: Path, seeder, hand_name: str | None = None,
         return None
     net, record = loaded
     spec = spec or PolicySpec.from_record(record)
-    camera = network_camera(200)
+    recorded = record.get("camera")
+    camera = CameraIntrinsics(**recorded) if isinstance(recorded, dict) else network_camera(200)
     hand = load_hand(hand_name or record["hand"])
     seeders = () if seeder is None else (seeder,)
     model_id = "ranked" if seeder is None else f"ranked:{seeder.model_id}"
