@@ -72,23 +72,28 @@ def _die_with_parent() -> None:
         pass
 
 
-def _start_time(pid: int) -> str | None:
-    """Start time of ``pid`` (``/proc/PID/stat`` field 22), to tell a reused pid apart; None without /proc."""
+def _proc_stat(pid: int) -> tuple[str, str] | None:
+    """``(state, start time)`` of ``pid`` from ``/proc/PID/stat`` (fields 3 and 22); None when unreadable."""
     try:
         with open(f"/proc/{pid}/stat", "rb") as fh:
-            return fh.read().rsplit(b")", 1)[1].split()[19].decode()
+            fields = fh.read().rsplit(b")", 1)[1].split()
+        return fields[0].decode(), fields[19].decode()
     except (OSError, IndexError):
         return None
 
 
 def _owner_alive(pid: int, started: str | None) -> bool:
+    """True while ``pid`` runs: not gone, not a zombie (its parent may not have reaped it yet), not reused."""
+    if started is not None:  # /proc is there
+        stat = _proc_stat(pid)
+        return stat is not None and stat[0] not in ("Z", "X") and stat[1] == started
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         pass
-    return started is None or _start_time(pid) == started
+    return True
 
 
 def _start_watchdog(owner_pid: int) -> None:
@@ -98,7 +103,8 @@ def _start_watchdog(owner_pid: int) -> None:
     does not fire when only the generating process is killed (SIGKILL, OOM): this thread does. A shard
     being written then has no completion marker and is rewritten by the next run.
     """
-    started = _start_time(owner_pid)
+    stat = _proc_stat(owner_pid)
+    started = stat[1] if stat else None
 
     def watch() -> None:
         while _owner_alive(owner_pid, started):
