@@ -5,6 +5,10 @@
 grid (:func:`shared.policies.candidates.grid_params`), scores every candidate with ``scorer``, runs AVPP on
 the network input for the ``top_k`` best, scores the shifted poses again and returns the candidate (before
 AVPP, so that the pipeline's own AVPP reports the shift) whose shifted pose scores best.
+
+With ``RankingConfig.face_below`` set, a view whose best score after AVPP is below it (or where every
+candidate was ruled out, typically an object wider than the opening in every image direction) gets the
+face grasp of :mod:`shared.policies.faces` instead, when the object has a face thin enough for the jaws.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import numpy as np
 
 from shared.geometry.pose import make_pose, pos_rpy_to_pose, pose_to_pos_rpy
 from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params
+from shared.policies.faces import FaceConfig, best_face_grasp
 from shared.policies.heuristic import heuristic_pose
 
 
@@ -61,7 +66,8 @@ class RankingConfig:
     """``grid`` of candidates per seed; ``top_k`` candidates re-scored after AVPP. With ``robust_copies`` >
     0, each of those is scored by the mean probability over itself and that many displaced copies (fixed
     offsets: ``robust_sigma_m`` per axis, ``robust_sigma_deg`` per rotation axis, in the GCP frame), a
-    proxy of the force-closure rate under pose uncertainty."""
+    proxy of the force-closure rate under pose uncertainty. ``face_below``: the score under which the
+    face grasp (``faces``) replaces the ranked choice (None: never)."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -69,11 +75,14 @@ class RankingConfig:
     robust_copies: int = 0
     robust_sigma_m: float = 0.005
     robust_sigma_deg: float = 4.0
+    face_below: float | None = None
+    faces: FaceConfig = FaceConfig()
 
 
 @dataclass(frozen=True)
 class RankedChoice:
-    """The chosen candidate ``T`` (4, 4) (before AVPP), its score after AVPP, the seed it came from."""
+    """The chosen candidate ``T`` (4, 4) (before AVPP), its score after AVPP, the seed it came from
+    (``-1``: the face grasp, whose ``score`` is then the ranked choice's that it replaced)."""
 
     T: np.ndarray
     score: float
@@ -111,7 +120,12 @@ class RankedPolicy:
         after = self._final_scores(depth, shifted)
         after = np.where(free, after, -np.inf)
         best = int(top[int(np.argmax(after))]) if np.isfinite(after).any() else int(top[0])
-        return RankedChoice(cands[best], float(np.max(after)), best // len(self._params), len(cands))
+        score = float(np.max(after))
+        if self.config.face_below is not None and not score >= self.config.face_below:
+            face = best_face_grasp(depth, self.camera, self.config.faces)
+            if face is not None:
+                return RankedChoice(face, score, -1, len(cands))
+        return RankedChoice(cands[best], score, best // len(self._params), len(cands))
 
     def _final_scores(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
         """Scores (k,) of poses (k, 4, 4): the scorer's, or the mean probability over displaced copies."""

@@ -1,0 +1,165 @@
+"""Face grasps: jaws closing along the normal of a flat visible face, for objects too wide to grasp from above
+
+A parallel gripper approaching along the viewing ray can only close across the object's silhouette; a box
+seen face-on, wider than the opening in both image directions, has no such grasp (the silhouette score of
+:mod:`shared.policies.antipodal` rules every candidate out). Its faces still are: a box's visible face and
+the hidden face opposite it are parallel, so jaws closing along the visible face's normal hold it when the
+box is thinner than the opening along that normal.
+
+:func:`face_grasps` finds the dominant flat faces of the object in a depth image (consensus of per-pixel
+normals), and for each builds one GCP pose ``T`` (4, 4) in the camera's optical frame (metres):
+
+* closing axis (GCP y) = the face's outward normal (towards the camera);
+* approach (GCP z) = the viewing direction (camera +z) made perpendicular to the normal: as close to a top
+  grasp as closing along the normal allows (for a face looking straight at the camera, an image-plane
+  direction);
+* position: the object's centroid moved along the normal onto the face's plane, then ``inward_m`` into the
+  object, so that the front jaw opens in front of the face and the back jaw reaches as deep behind it as
+  the opening allows; along the approach, at most ``reach_m`` beyond the object's nearest visible point,
+  so that the palm stays outside a large object (the fingers are only so long)).
+
+Each face also gets the object's visible extent along its normal (m), a lower bound of the object's
+thickness there; :func:`best_face_grasp` takes the face with the smallest one, if it fits the opening.
+Nothing is random: the consensus samples normals at fixed, evenly spaced indices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.geometry.pose import make_pose
+
+
+@dataclass(frozen=True)
+class FaceConfig:
+    """``normal_step_px`` pixels between the points of the central differences, ``max_jump_m`` depth step
+    that marks an edge (no normal there), ``face_tol_deg`` between a face's normals, ``min_face_share`` of
+    the normals a face needs, at most ``max_faces`` faces, ``consensus_samples`` normals tried as face
+    centres, ``inward_m`` from the face to the GCP (the panda: half its 80 mm opening less 10 mm for the
+    finger), ``reach_m`` the most the GCP goes past the object's first visible point along the approach (the
+    panda's palm is 37 mm behind the pad centre; the margin is for hidden parts of the object nearer to the
+    hand than the visible ones, as a tilted box's far edge), ``max_extent_m`` the opening (a face
+    whose visible extent exceeds it is never used)."""
+
+    normal_step_px: int = 3
+    max_jump_m: float = 0.02
+    face_tol_deg: float = 12.0
+    min_face_share: float = 0.1
+    max_faces: int = 3
+    consensus_samples: int = 200
+    inward_m: float = 0.03
+    reach_m: float = 0.02
+    max_extent_m: float = 0.08
+
+
+@dataclass(frozen=True)
+class FaceGrasps:
+    """Per face (k of them, largest first): ``poses`` (k, 4, 4), unit ``normals`` (k, 3) towards the camera,
+    ``shares`` (k,) of the object's normals and visible ``extents`` (k,) m along the normal."""
+
+    poses: np.ndarray
+    normals: np.ndarray
+    shares: np.ndarray
+    extents: np.ndarray
+
+
+def depth_normals(depth: np.ndarray, camera, step: int = 3, max_jump_m: float = 0.02
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points (H, W, 3) m, unit normals (H, W, 3) facing the camera (n_z <= 0) and where they are defined
+    (H, W) bool, of ``depth`` (H, W) m (0 = invalid) seen by ``camera``; central differences over ``step``
+    pixels, undefined at the image border, next to invalid pixels and across depth jumps over
+    ``max_jump_m``."""
+    depth = np.asarray(depth, dtype=float)
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w]
+    X = np.stack([(u - camera.cx) * depth / camera.fx, (v - camera.cy) * depth / camera.fy, depth], axis=-1)
+    du = np.zeros_like(X)
+    dv = np.zeros_like(X)
+    du[:, step:-step] = X[:, 2 * step:] - X[:, :-2 * step]
+    dv[step:-step] = X[2 * step:] - X[:-2 * step]
+    valid = depth > 0
+    ok = np.zeros_like(valid)
+    ok[step:-step, step:-step] = (valid[step:-step, 2 * step:] & valid[step:-step, :-2 * step]
+                                  & valid[2 * step:, step:-step] & valid[:-2 * step, step:-step])
+    ok &= valid & (np.abs(du[..., 2]) <= max_jump_m) & (np.abs(dv[..., 2]) <= max_jump_m)
+    n = np.cross(dv, du)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    ok &= norm[..., 0] > 1e-12
+    n = np.where(norm > 1e-12, n / np.maximum(norm, 1e-12), 0.0)
+    n = np.where(n[..., 2:3] > 0, -n, n)
+    return X, n, ok
+
+
+def dominant_faces(normals: np.ndarray, config: FaceConfig = FaceConfig()
+                   ) -> list[tuple[np.ndarray, float, np.ndarray]]:
+    """Faces of unit normals (n, 3), largest first: ``(mean normal (3,), share, members (n,) bool)``.
+
+    Greedy consensus: among ``consensus_samples`` evenly spaced normals not yet assigned, the one with most
+    normals within ``face_tol_deg`` is a face centre; its neighbours are the face; repeat on the rest.
+    """
+    normals = np.asarray(normals, dtype=float)
+    total = len(normals)
+    cos_tol = np.cos(np.deg2rad(config.face_tol_deg))
+    left = np.ones(total, dtype=bool)
+    faces = []
+    for _ in range(config.max_faces):
+        if left.sum() < max(config.min_face_share * total, 1):
+            break
+        idx = np.flatnonzero(left)
+        sample = idx[np.linspace(0, len(idx) - 1, min(config.consensus_samples, len(idx))).astype(int)]
+        counts = ((normals[sample] @ normals[idx].T) > cos_tol).sum(axis=1)
+        centre = normals[sample[int(np.argmax(counts))]]
+        members = left & ((normals @ centre) > cos_tol)
+        if members.sum() < config.min_face_share * total:
+            break
+        mean = normals[members].mean(axis=0)
+        faces.append((mean / np.linalg.norm(mean), float(members.sum() / total), members))
+        left &= ~members
+    return faces
+
+
+def face_pose(normal: np.ndarray, face_points: np.ndarray, points: np.ndarray, inward_m: float,
+              reach_m: float) -> np.ndarray:
+    """GCP pose (4, 4) closing along ``normal`` (3,) (unit, towards the camera) of a face whose points are
+    ``face_points`` (m, 3), for an object whose points are ``points`` (n, 3); see the module doc."""
+    y = np.asarray(normal, dtype=float)
+    view = np.array([0.0, 0.0, 1.0])
+    a = view - (view @ y) * y
+    if np.linalg.norm(a) < 0.2:  # the face looks at the camera: approach in the image plane
+        a = np.cross(y, [1.0, 0.0, 0.0]) if abs(y[0]) < 0.9 else np.cross(y, [0.0, 1.0, 0.0])
+    a = a / np.linalg.norm(a)
+    if a[2] < 0:
+        a = -a
+    x = np.cross(y, a)
+    centroid = points.mean(axis=0)
+    on_face = centroid + ((face_points.mean(axis=0) - centroid) @ y) * y
+    along = min(0.0, (points @ a).min() + reach_m - centroid @ a)
+    return make_pose(np.stack([x, y, a], axis=1), on_face - inward_m * y + along * a)
+
+
+def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> FaceGrasps:
+    """The face grasps of the object in ``depth`` (H, W) m (only the object's pixels valid), see the module
+    doc; empty arrays when no face has enough normals."""
+    X, n, ok = depth_normals(depth, camera, config.normal_step_px, config.max_jump_m)
+    points = X[np.asarray(depth) > 0]
+    faces = dominant_faces(n[ok], config) if ok.any() else []
+    if not faces or len(points) < 3:
+        return FaceGrasps(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+    face_points = X[ok]
+    poses = [face_pose(m, face_points[members], points, config.inward_m, config.reach_m)
+             for m, _, members in faces]
+    normals = np.stack([m for m, _, _ in faces])
+    extents = np.ptp(points @ normals.T, axis=0)
+    return FaceGrasps(np.stack(poses), normals, np.array([s for _, s, _ in faces]), extents)
+
+
+def best_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
+    """The face grasp (4, 4) with the smallest visible extent along its normal, or None when there is no
+    face or every face's extent exceeds ``config.max_extent_m``."""
+    grasps = face_grasps(depth, camera, config)
+    if not len(grasps.extents):
+        return None
+    i = int(np.argmin(grasps.extents))
+    return grasps.poses[i] if grasps.extents[i] <= config.max_extent_m else None

@@ -1,0 +1,115 @@
+"""Face grasps: normals of the depth image, dominant faces, and the grasp that closes across a thin box."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from shared.geometry.camera import CameraIntrinsics
+from shared.geometry.pose import make_pose
+from shared.hands import load_hand
+from shared.policies.faces import FaceConfig, best_face_grasp, depth_normals, dominant_faces, face_grasps
+from shared.policies.ranking import RankedPolicy, RankingConfig
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_hand("panda")
+
+
+def _plane_depth(camera: CameraIntrinsics, normal: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Depth (H, W) m of the plane through ``point`` with unit ``normal``, seen by ``camera``."""
+    v, u = np.mgrid[0:camera.height, 0:camera.width]
+    rays = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones(u.shape)], axis=-1)
+    t = (point @ normal) / (rays @ normal)
+    return (t * rays[..., 2]).astype(np.float32)
+
+
+@given(st.floats(0.0, 40.0), st.floats(0.0, 2 * np.pi))
+@settings(max_examples=20, deadline=None)
+def test_normals_of_a_tilted_plane(tilt_deg, azimuth):
+    camera = CameraIntrinsics()
+    t = np.deg2rad(tilt_deg)
+    normal = -np.array([np.sin(t) * np.cos(azimuth), np.sin(t) * np.sin(azimuth), np.cos(t)])  # to camera
+    depth = _plane_depth(camera, normal, np.array([0.0, 0.0, 0.5]))
+    X, n, ok = depth_normals(depth, camera)
+    assert ok[30:170, 30:170].all()
+    assert np.degrees(np.arccos(np.clip(n[ok] @ normal, -1, 1))).max() < 0.5
+    z = depth[100, 100]
+    expected = [(100 - camera.cx) * z / camera.fx, (100 - camera.cy) * z / camera.fy, z]
+    np.testing.assert_allclose(X[100, 100], expected)
+
+
+def test_dominant_faces_split_two_planes_largest_first():
+    a, b = np.array([0.0, 0.6, -0.8]), np.array([0.0, -0.8, -0.6])
+    rng = np.random.default_rng(0)
+    normals = np.concatenate([np.tile(a, (700, 1)), np.tile(b, (300, 1))]) + rng.normal(0, 0.01, (1000, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    faces = dominant_faces(normals, FaceConfig())
+    assert len(faces) == 2
+    assert faces[0][0] @ a > 0.999 and faces[1][0] @ b > 0.999
+    assert abs(faces[0][1] - 0.7) < 0.01 and faces[0][2][:700].all()
+
+
+def test_no_face_in_an_empty_image_and_none_when_too_thick():
+    camera = CameraIntrinsics()
+    assert best_face_grasp(np.zeros((200, 200), np.float32), camera) is None
+    assert len(face_grasps(np.zeros((200, 200), np.float32), camera).poses) == 0
+    # a steep roof: each face is 0.3 m deep along its own normal, far beyond the 80 mm opening
+    v, u = np.mgrid[0:200, 0:200]
+    depth = (0.5 + 0.004 * np.abs(u - 100)).astype(np.float32)
+    assert best_face_grasp(depth, camera) is None
+    assert best_face_grasp(depth, camera, FaceConfig(max_extent_m=1.0)) is not None
+
+
+def _box_view(tmp_path, panda_thin_axis_tilt_deg: float):
+    """A 14 x 12 x 4 cm box 0.5 m away, its thin axis tilted from the optical axis; depth and T_cam_obj."""
+    from shared.objects.mesh_import import import_mesh
+    from shared.rendering.base import get_renderer
+
+    path = tmp_path / "plate.stl"
+    trimesh.creation.box((0.14, 0.12, 0.04)).export(path)
+    obj = import_mesh(path, name="face-plate")
+    t = np.deg2rad(panda_thin_axis_tilt_deg)
+    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    T_cam_obj = make_pose(R, [0.01, -0.01, 0.5])
+    camera = CameraIntrinsics()
+    depth = get_renderer("pybullet", camera).render(obj, T_cam_obj)
+    return obj, depth, T_cam_obj, camera
+
+
+def test_face_grasp_closes_across_a_wide_thin_box_and_holds(tmp_path, panda):
+    from shared.inference.pipeline import prepare_network_input
+    from shared.policies.labels import label_candidates
+
+    obj, depth, T_cam_obj, camera = _box_view(tmp_path, 25.0)
+    prepared = prepare_network_input(depth, camera, None, True, 200)
+    T = best_face_grasp(prepared.network_input, prepared.camera)
+    assert T is not None
+    thin_axis = T_cam_obj[:3, 2]  # the box's 4 cm axis in the camera frame
+    assert abs(T[:3, 1] @ thin_axis) > 0.98  # jaws close along it
+    assert T[2, 2] > 0.3  # the approach leans towards the viewing direction
+    labels = label_candidates(obj, panda, T_cam_obj, prepared, T[None])
+    assert labels["valid"][0] and labels["force_closure"][0]
+
+
+class _RulesOutAll:
+    def score(self, depth, poses):
+        return np.full(len(poses), -np.inf)
+
+
+def test_ranked_policy_falls_back_to_the_face_grasp(tmp_path, panda):
+    from shared.inference.pipeline import prepare_network_input
+
+    _, depth, _, camera = _box_view(tmp_path, 25.0)
+    x = prepare_network_input(depth, camera, None, True, 200).network_input
+    cam = CameraIntrinsics()
+    never = RankedPolicy(_RulesOutAll(), panda, cam, config=RankingConfig(top_k=2)).choose(x)
+    assert never.seed == 0
+    config = RankingConfig(top_k=2, face_below=0.0)
+    fallback = RankedPolicy(_RulesOutAll(), panda, cam, config=config).choose(x)
+    assert fallback.seed == -1 and not np.isfinite(fallback.score)
+    np.testing.assert_array_equal(fallback.T, best_face_grasp(x, cam))
