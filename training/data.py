@@ -16,7 +16,10 @@
   all stores is held out, so validation measures unknown objects.
 
 Only shards with a completion marker are used (a store still being written is
-read as far as it is complete).
+read as far as it is complete). Every complete shard is checked first (its marker count,
+that it decodes, its digest: :func:`check_stores`); a damaged store is refused with a
+:class:`StoreError` naming the shards, never trained on (a deleted chunk file would read
+as all-zero images).
 """
 
 from __future__ import annotations
@@ -60,6 +63,37 @@ def _open(url: str):
     return SampleStore(url)
 
 
+_CHECKED: set[tuple[str, tuple[int, ...]]] = set()  # (url, complete shards) already checked in this process
+
+
+def check_stores(urls: Sequence[str]) -> None:
+    """Refuse damaged stores: :class:`StoreError` naming every damaged shard of every store in ``urls``.
+
+    Reads each complete shard once (about one epoch of reading); a store checked before in this process
+    with the same complete shards is not read again.
+    """
+    from shared.store.verify import damaged_shards
+
+    problems = []
+    for url in urls:
+        store = _open(url)
+        key = (store.url, tuple(store.completed_shards()))
+        if key in _CHECKED:
+            continue
+        damaged = damaged_shards(store.url)
+        if damaged:
+            listed = "; ".join(f"shard {i}: {p.rstrip('.')}" for i, p in sorted(damaged.items())[:10])
+            more = f" (and {len(damaged) - 10} more)" if len(damaged) > 10 else ""
+            problems.append(f"{store.url} has {len(damaged)} damaged shard(s) {sorted(damaged)[:20]}: "
+                            f"{listed}{more}")
+        else:
+            _CHECKED.add(key)
+    if problems:
+        raise StoreError("refusing to train on a damaged store: " + " | ".join(problems)
+                         + ". Rerun the generate command to regenerate them (`depthgrasp store verify URL` "
+                         "lists them)")
+
+
 def _object_keys(store) -> list[str]:
     """One identity string per object index of ``store``: the catalogue id (same object = same id)."""
     objs = store.objects
@@ -90,7 +124,8 @@ class StoreDataset(IterableDataset):
     ``val_fraction`` and ``split_seed`` choose the held-out objects (identical for
     "train" and "val" with the same arguments). ``seed`` + the epoch (see
     :meth:`set_epoch`) fix the shuffle and the noise. ``noise`` (never on "val") adds
-    sensor noise (``shared.rendering.noise``).
+    sensor noise (``shared.rendering.noise``). ``check`` (default) refuses damaged stores first
+    (:func:`check_stores`).
     Yields ``(depth (1, H, W) float32, grasp (6,) float32)``; samples
     without a valid pixel are skipped.
     """
@@ -106,6 +141,7 @@ class StoreDataset(IterableDataset):
         shuffle_shards: int = 8,
         noise: AugmentConfig | None = None,
         z_target: float = Z_TARGET_M,
+        check: bool = True,
     ):
         if isinstance(urls, str):
             urls = [u for u in urls.split(",") if u.strip()]
@@ -124,6 +160,8 @@ class StoreDataset(IterableDataset):
         self._stores: list | None = None
         # the store settings of this process, re-applied in workers (a forkserver started earlier lacks them)
         self._env = {k: v for k, v in os.environ.items() if k.startswith(("DEPTHGRASP_", "AWS_"))}
+        if check:
+            check_stores(self.urls)
         stores = [_open(u) for u in self.urls]
         self.datasets = []
         keys_per_store, index_per_store = [], []
@@ -209,9 +247,7 @@ class StoreDataset(IterableDataset):
         """Raw uint16 depth (n, H, W) and labels (n, 6) of the kept samples of ``plans``."""
         depths, grasps = [], []
         for p in plans:
-            data = self._store(p.store).read_shard(
-                p.shard, names=(schema.DEPTH, schema.GRASP), raw_depth=True
-            )
+            data = _read_shard(self._store(p.store), p.shard)
             depths.append(data[schema.DEPTH][p.keep])
             grasps.append(np.asarray(data[schema.GRASP], dtype=np.float32)[p.keep])
         return np.concatenate(depths), np.concatenate(grasps)
@@ -228,6 +264,17 @@ class StoreDataset(IterableDataset):
         return torch.from_numpy(shifted[None]), torch.from_numpy(label)
 
 
+def _read_shard(store, shard: int) -> dict:
+    """Raw depth and labels of one shard; a shard damaged since the check is a StoreError naming it."""
+    try:
+        return store.read_shard(shard, names=(schema.DEPTH, schema.GRASP), raw_depth=True)
+    except StoreError:
+        raise
+    except Exception as exc:  # a chunk that no longer decodes (truncated, flipped)
+        raise StoreError(f"{store.url}: shard {shard} cannot be read ({type(exc).__name__}: {exc}); "
+                         "rerun the generate command to regenerate it") from None
+
+
 def label_statistics(dataset: StoreDataset, max_samples: int = 2048, seed: int = 0) -> np.ndarray:
     """Mean Z-compensated label (6,) over at most ``max_samples`` samples of ``dataset`` (seeded subsample).
 
@@ -241,9 +288,7 @@ def label_statistics(dataset: StoreDataset, max_samples: int = 2048, seed: int =
     budget = max_samples
     for p in rng.permutation(len(dataset.plans)):
         plan = dataset.plans[p]
-        data = dataset._store(plan.store).read_shard(
-            plan.shard, names=(schema.DEPTH, schema.GRASP), raw_depth=True
-        )
+        data = _read_shard(dataset._store(plan.store), plan.shard)
         take = plan.keep if plan.keep.size <= budget else rng.choice(plan.keep, budget, replace=False)
         for i in take:
             depth = schema.decode_depth(data[schema.DEPTH][i])
