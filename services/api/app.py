@@ -87,6 +87,7 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
     app.add_middleware(UploadLimitMiddleware, max_bytes=settings.max_upload_bytes,
                        timeout_s=settings.body_timeout_s)
     app.add_middleware(InFlightLimitMiddleware, max_in_flight=settings.resolved_max_in_flight(),
-                       retry_after_s=settings.retry_after_s, metrics=metrics)
+                       retry_after_s=settings.retry_after_s, metrics=metrics,
+                       max_drain_bytes=settings.max_upload_bytes, drain_timeout_s=settings.body_timeout_s)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     return app

@@ -27,14 +27,30 @@ async def _send_json(send, status: int, body: dict, headers: tuple = ()) -> None
 
 class InFlightLimitMiddleware:
     """At most ``max_in_flight`` requests at once (all but ``UNLIMITED_PATHS``); beyond it 503 with
-    ``Retry-After`` at once, before the body is read. One event loop: a plain counter is exact."""
+    ``Retry-After``, before any work. One event loop: a plain counter is exact.
 
-    def __init__(self, app, max_in_flight: int, retry_after_s: int, metrics: ApiMetrics):
+    A shed request's body is read and discarded first (at most ``max_drain_bytes`` within
+    ``drain_timeout_s``, one chunk in memory at a time): closing the connection on an unread body makes
+    the kernel reset it, and the client would see a broken connection instead of the 503.
+    """
+
+    def __init__(self, app, max_in_flight: int, retry_after_s: int, metrics: ApiMetrics,
+                 max_drain_bytes: int = 16 * 1024 * 1024, drain_timeout_s: float = 10.0):
         self.app = app
         self.max_in_flight = int(max_in_flight)
         self.retry_after = str(int(retry_after_s)).encode()
         self.metrics = metrics
+        self.max_drain_bytes = int(max_drain_bytes)
+        self.drain_timeout_s = float(drain_timeout_s)
         self.in_flight = 0
+
+    async def _drain(self, receive) -> None:
+        total = 0
+        while total <= self.max_drain_bytes:
+            message = await receive()
+            if message["type"] == "http.disconnect" or not message.get("more_body", False):
+                return
+            total += len(message.get("body", b""))
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http" or scope.get("path") in UNLIMITED_PATHS:
@@ -42,6 +58,10 @@ class InFlightLimitMiddleware:
             return
         if self.in_flight >= self.max_in_flight:
             self.metrics.shed.inc()
+            try:
+                await asyncio.wait_for(self._drain(receive), self.drain_timeout_s)
+            except TimeoutError:
+                pass
             await _send_json(send, 503, {"error": {
                 "code": "overloaded",
                 "message": f"the server is at its limit of {self.max_in_flight} requests in flight; "

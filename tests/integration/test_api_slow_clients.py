@@ -56,6 +56,7 @@ class ServeProcess:
 def server(tmp_path_factory):
     env = {"DEPTHGRASP_API_HEADER_TIMEOUT_S": str(HEADER_TIMEOUT_S),
            "DEPTHGRASP_API_MAX_CONNECTIONS": str(MAX_CONNECTIONS),
+           "DEPTHGRASP_API_MAX_IN_FLIGHT": "1",
            "DEPTHGRASP_API_LOAD_MODEL_ON_STARTUP": "false"}
     srv = ServeProcess(tmp_path_factory.mktemp("slow_home"), env)
     yield srv
@@ -146,3 +147,19 @@ def test_keep_alive_and_pipelined_requests_still_work(server):
     answer = _read_all(s)
     s.close()
     assert answer.count(b"HTTP/1.1 200") == 2, answer
+
+
+def test_a_shed_upload_sees_the_503_not_a_reset_connection(server):
+    slow = _connect(server.port)  # holds the only in-flight slot: headers sent, body half sent
+    slow.sendall(b"POST /grasp HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=b\r\n"
+                 b"Content-Length: 100000\r\n\r\n" + b"\0" * 50_000)
+    time.sleep(0.3)
+    try:
+        body = b"\0" * (2 * 1024 * 1024)  # larger than the socket buffers: unread, it would be reset
+        for _ in range(3):
+            r = httpx.post(server.url + "/grasp", files={"depth": ("d.png", body, "image/png")}, timeout=10)
+            assert r.status_code == 503, r.text
+            assert r.headers["retry-after"] == "1" and r.json()["error"]["code"] == "overloaded"
+        assert httpx.get(server.url + "/healthz", timeout=5).status_code == 200
+    finally:
+        slow.close()
