@@ -20,11 +20,21 @@ def verify(
     url: str = typer.Argument(..., help="Store URL: a local directory or s3://bucket/prefix."),
     expect: int | None = typer.Option(None, "--expect", help="Fail unless exactly this many samples verify."),
     as_json: bool = typer.Option(False, "--json", help="Machine-readable report."),
+    repair: bool = typer.Option(False, "--repair", help="Regenerate damaged and missing shards (a store "
+                                "made by depthgrasp generate), then verify again."),
+    workers: int = typer.Option(1, "--workers", min=1, max=256, help="Processes for --repair."),
 ) -> None:
     """Check every shard is complete, shapes, digests and labels; exit 1 on any problem."""
     from shared.store.verify import verify_store
 
     report = verify_store(url, expect_samples=expect)
+    if repair and not report.ok:
+        from shared.generation.local import repair_local
+
+        done = repair_local(url, workers=workers, progress=not as_json)
+        console.print(f"repaired: {len(done['repaired_shards'])} damaged shard(s) "
+                      f"{done['repaired_shards']}, {done['generated']} samples regenerated", highlight=False)
+        report = verify_store(url, expect_samples=expect)
     if as_json:
         emit_json(report.to_dict())
     else:

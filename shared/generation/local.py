@@ -170,6 +170,23 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool
         return _generate(spec, location, workers, progress, overwrite)
 
 
+def repair_local(url: str, workers: int = 1, progress: bool = False) -> dict:
+    """Regenerate the damaged and missing shards of the generated store at ``url`` from its own spec.
+
+    The store's ``generator`` attribute is its :class:`DatasetSpec`; :func:`generate_local` then invalidates
+    every shard that fails its digest check and writes every shard without a marker (same bytes as the
+    first run: generation is deterministic). Returns :func:`generate_local`'s summary.
+    """
+    from shared.errors import StoreError
+    from shared.store.reader import SampleStore
+
+    attrs = SampleStore(url).attrs
+    if not attrs.get("created") or not isinstance(attrs.get("generator"), dict):
+        raise StoreError(f"{url} was not made by depthgrasp generate: it cannot be regenerated")
+    return generate_local(DatasetSpec.from_json_dict(attrs["generator"]), url, workers=workers,
+                          progress=progress)
+
+
 def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress: bool,
               overwrite: bool) -> dict:
     attrs = create_store(spec, location.url, overwrite=overwrite)

@@ -111,3 +111,17 @@ def test_a_stopped_or_killed_generate_leaves_no_process_behind(tmp_path, sig):
     finally:
         for pid in _session(proc.pid):
             os.kill(pid, signal.SIGKILL)
+
+
+def test_store_verify_repair_regenerates_damaged_and_missing_shards(tmp_path):
+    url = str(tmp_path / "repair.zarr")
+    generate_local(_spec(), url, progress=False)
+    before = _all_arrays(url)
+    os.remove(tmp_path / "repair.zarr" / "penalty" / "c" / "0")  # shard 0 now reads zeros: digest fails
+    os.remove(tmp_path / "repair.zarr" / schema.marker_key(1))  # shard 1 incomplete
+    assert _run("store", "verify", url).returncode == 1
+    res = _run("store", "verify", url, "--repair", "--expect", "16")
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "repaired: 1 damaged shard(s) [0], 16 samples regenerated" in " ".join(res.stderr.split())
+    after = _all_arrays(url)
+    assert all(after[k].tobytes() == before[k].tobytes() for k in before)
