@@ -136,11 +136,15 @@ class Catalogue:
         """
         from shared.objects import cache
         from shared.objects.mesh_import import import_mesh
+        from shared.objects.mesh_limits import check_file_size
         from shared.objects.model import ObjectModel
 
         entry = obj if isinstance(obj, ObjectEntry) else self.get(obj)
         if not entry.path.is_file():
             raise NotFound(f"object {entry.id}: its mesh file {entry.path} is missing")
+        check_file_size(entry.path)  # the cache key reads the files whole: cap them first
+        for file in cache.source_files(entry.path)[1:]:  # a URDF's meshes
+            check_file_size(file)
         key = cache.cache_key(entry.path, entry.scale)
         cached = cache.read_cached(entry.id, key, self.home)
         if cached is not None:

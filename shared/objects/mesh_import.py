@@ -4,6 +4,8 @@ Pipeline (each step recorded in ``ObjectModel.report``):
 
 1. read the triangles (URDF: collision geometry preferred, see :mod:`shared.objects.urdf`),
    apply the URDF origin and scale, then the user ``scale``; textures and normals are dropped;
+   before any parsing, the file size and face count are checked against the caps of
+   :mod:`shared.objects.mesh_limits` (``DEPTHGRASP_MESH_MAX_BYTES`` / ``_MAX_FACES``);
 2. units check: the largest extent must lie in [5 mm, 2 m], otherwise MeshError suggesting ``--scale``;
 3. merge duplicate vertices, drop degenerate and duplicate faces and unreferenced vertices
    (a body that is already closed by its own vertex indices is kept as it is: welding or
@@ -31,6 +33,7 @@ import trimesh
 
 from shared.errors import MeshError
 from shared.objects.entry import MESH_SUFFIXES, SUPPORTED_SUFFIXES
+from shared.objects.mesh_limits import check_file_size, check_mesh_file
 from shared.objects.model import MassProperties, ObjectModel, mass_properties
 from shared.objects.urdf import UrdfGeometry, read_urdf_geometry
 
@@ -106,6 +109,7 @@ def read_triangles(path: Path, scale: float = 1.0) -> tuple[np.ndarray, np.ndarr
             + ", ".join(s.lstrip(".").upper() for s in SUPPORTED_SUFFIXES)
         )
     info: dict[str, Any] = {"format": suffix.lstrip("."), "scale": float(scale)}
+    check_file_size(path)  # caps before any parsing (shared.objects.mesh_limits)
     if suffix == ".urdf":
         geometry = read_urdf_geometry(path)
         parts = [_urdf_part(g) for g in geometry]
@@ -129,7 +133,8 @@ def read_triangles(path: Path, scale: float = 1.0) -> tuple[np.ndarray, np.ndarr
 
 
 def _load_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Triangles of one OBJ/STL/PLY file in its own units (no processing)."""
+    """Triangles of one OBJ/STL/PLY file in its own units (no processing); size caps checked first."""
+    check_mesh_file(path)
     suffix = path.suffix.lower().lstrip(".")
     try:
         loaded = trimesh.load(str(path), file_type=suffix, force="mesh", process=False, skip_materials=True)
