@@ -58,13 +58,13 @@ def check_mesh_file(path: Path, limits: MeshLimits | None = None) -> int | None:
     if suffix == ".ply":
         faces = _ply_faces(path)
     elif suffix == ".stl":
-        faces = _stl_faces(path, size)
+        faces = _stl_faces(path, size, limits.max_faces)
     elif suffix == ".obj":
-        faces = _obj_faces(path)
+        faces = _obj_faces(path, limits.max_faces)
     else:
         return None
     if faces is not None and faces > limits.max_faces:
-        raise MeshError(f"{path.name} has {faces:,} faces, more than the mesh import limit of "
+        raise MeshError(f"{path.name} has at least {faces:,} faces, more than the mesh import limit of "
                         f"{limits.max_faces:,} (DEPTHGRASP_MESH_MAX_FACES); simplify the mesh first")
     if faces == 0 and suffix == ".ply":
         raise MeshError(f"{path.name} is not a valid PLY mesh: its header declares no face")
@@ -90,7 +90,7 @@ def _ply_faces(path: Path) -> int | None:
     return faces
 
 
-def _stl_faces(path: Path, size: int) -> int:
+def _stl_faces(path: Path, size: int, stop: int) -> int:
     """Triangles of an STL: the binary header's count when the size matches it, else ``endfacet`` count."""
     with open(path, "rb") as fh:
         head = fh.read(84)
@@ -98,18 +98,19 @@ def _stl_faces(path: Path, size: int) -> int:
         (count,) = struct.unpack("<I", head[80:84])
         if size == 84 + 50 * count:
             return count
-    return _count(path, (b"endfacet",))
+    return _count(path, (b"endfacet",), stop)
 
 
-def _obj_faces(path: Path) -> int:
-    """Face lines (``f ...``) of an OBJ file (a polygon line counts once)."""
+def _obj_faces(path: Path, stop: int) -> int:
+    """Face lines (``f ...``) of an OBJ file (a polygon line counts once); stops counting above ``stop``."""
     with open(path, "rb") as fh:
         first = fh.read(2)
-    return _count(path, (b"\nf ", b"\nf\t")) + (first in (b"f ", b"f\t"))
+    return _count(path, (b"\nf ", b"\nf\t"), stop) + (first in (b"f ", b"f\t"))
 
 
-def _count(path: Path, needles: tuple[bytes, ...]) -> int:
-    """Occurrences of ``needles`` in the file, streamed in chunks (no match is split between two)."""
+def _count(path: Path, needles: tuple[bytes, ...], stop: int) -> int:
+    """Occurrences of ``needles`` in the file, streamed in chunks (no match is split between two); returns
+    early, with a partial count above ``stop``, once the count exceeds ``stop``."""
     keep = max(len(n) for n in needles) - 1
     count, tail = 0, b""
     with open(path, "rb") as fh:
@@ -118,4 +119,6 @@ def _count(path: Path, needles: tuple[bytes, ...]) -> int:
             count += sum(buf.count(n) for n in needles)
             tail = buf[-keep:]
             count -= sum(tail.count(n) for n in needles)  # counted again with the next chunk
+            if count > stop:
+                return count
     return count + sum(tail.count(n) for n in needles)
