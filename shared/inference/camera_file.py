@@ -111,6 +111,8 @@ def parse_camera_file(data: bytes | str) -> tuple[CameraIntrinsics, list[str]]:
         doc = yaml.safe_load(data.replace("\t", "  "))
     except yaml.YAMLError as exc:
         raise InvalidInput(f"camera file is neither YAML nor JSON: {str(exc).splitlines()[0]}") from None
+    except RecursionError:  # PyYAML's composer recurses once per nesting level
+        raise InvalidInput(f"camera file nests too deeply: expected {_EXPECTED}") from None
     if not isinstance(doc, dict):
         raise InvalidInput(f"camera file must hold a mapping: expected {_EXPECTED}")
     try:

@@ -15,6 +15,21 @@ MIN_FOCAL_PX = 1e-2
 MAX_FOCAL_PX = 1e6
 
 
+MAX_LIST_NESTING = 2  # [[row], [row], ...] at most
+
+
+def _nesting(text: str) -> int:
+    """Deepest ``[`` nesting in ``text`` (no parsing, so no recursion on hostile input)."""
+    depth = deepest = 0
+    for ch in text:
+        if ch == "[":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch == "]":
+            depth -= 1
+    return deepest
+
+
 def parse_numbers(text: str | Sequence[float] | None, count: int, name: str) -> np.ndarray | None:
     """Parse ``count`` finite numbers from a JSON list or a comma / space separated string."""
     if text is None:
@@ -23,10 +38,13 @@ def parse_numbers(text: str | Sequence[float] | None, count: int, name: str) -> 
         stripped = text.strip()
         if not stripped:
             return None
+        if _nesting(stripped) > MAX_LIST_NESTING:
+            raise InvalidInput(f"{name} must be {count} numbers: a flat list or rows of numbers, "
+                               f"not lists nested {_nesting(stripped)} deep")
         try:
             values = json.loads(stripped) if stripped.startswith("[") else stripped.replace(",", " ").split()
             arr = np.asarray(values, dtype=float).ravel()
-        except (ValueError, TypeError):
+        except (ValueError, TypeError, RecursionError):
             raise InvalidInput(
                 f"{name} must be {count} numbers (JSON list or comma separated), got {text!r}"
             ) from None

@@ -274,3 +274,23 @@ def test_metric_labels_are_bounded_and_a_disconnect_is_not_a_500(registry_root):
     assert 'method="other"' in text
     assert 'status="500"' not in text
     assert 'status="499"' in text
+
+
+# ------------------------------------------------------------------------- hostile request text
+@pytest.mark.parametrize("field", ["table_transform", "K", "roi", "seed_pixel"])
+def test_deeply_nested_lists_in_text_fields_are_422_not_500(registry_root, field):
+    nested = "[" * 400 + "1" + "]" * 400
+    data = {"K": nested} if field == "K" else {**FORM, field: nested}
+    with TestClient(create_app(_settings(registry_root))) as client:
+        r = client.post("/grasp", files={"depth": ("d.png", GOOD, "image/png")}, data=data)
+    assert r.status_code == 422, r.text
+    assert field in r.json()["error"]["message"], r.text
+
+
+@pytest.mark.parametrize("text", ["[" * 5000, "{" * 5000, "a: " * 2000 + "1", "- " * 3000 + "1"],
+                         ids=["json-list", "json-object", "yaml-maps", "yaml-seq"])
+def test_deeply_nested_camera_files_are_422_not_500(registry_root, text):
+    with TestClient(create_app(_settings(registry_root))) as client:
+        r = client.post("/grasp", files={"depth": ("d.png", GOOD, "image/png"),
+                                         "camera": ("camera.yaml", text.encode(), "text/yaml")})
+    assert r.status_code == 422, r.text
