@@ -38,6 +38,9 @@ class AvppPublic(_Public):
     limited_by: str | None = Field(None, description="the obstacle that set the shift (null: no shift)")
     table_clearance_m: float | None = Field(None, description=(
         "lowest point of the open hand above the support plane after the shift, metres"))
+    approach_tilt_deg: float | None = Field(None, description=(
+        "degrees the approach axis was turned towards straight down so that the hand clears the support "
+        "plane near the object (null: no plane; 0: not turned)"))
     reason: str | None = Field(None, description="why no collision-free shift exists (never on a 200)")
 
 

@@ -77,6 +77,7 @@ class AvppResult:
                 "obstacles": self.extra.get("obstacles", ["object depth points"]),
                 "limited_by": self.extra.get("limited_by"),
                 "table_clearance_m": self.extra.get("table_clearance_m"),
+                "approach_tilt_deg": self.extra.get("approach_tilt_deg"),
                 "reason": self.extra.get("reason")}
 
 
@@ -270,7 +271,8 @@ def avpp(
 def _explain(cfg: AvppConfig, table, free: bool, shift: float, points_need: float) -> dict:
     """What AVPP resolved: its obstacles, which one set the shift (``points_need``: the shift the
     depth points alone need), the table clearance at the result, and a failure reason."""
-    extra: dict = {"obstacles": ["object depth points"] + (["support plane"] if table is not None else [])}
+    extra: dict = {"obstacles": ["object depth points"] + (["support plane"] if table is not None else []),
+                   "points_shift_m": float(points_need)}
     table_need = 0.0
     if table is not None:
         lo, hi, h0, rate = table
@@ -286,12 +288,13 @@ def _explain(cfg: AvppConfig, table, free: bool, shift: float, points_need: floa
         else:
             extra["reason"] = (f"no collision-free shift within max_shift {cfg.max_shift} m "
                                f"(the first free one is {shift:.3f} m)")
+    tol = (_CLEARANCE if cfg.method == "exact" else cfg.step) + 1e-6
     if shift <= 0 and free:
         extra["limited_by"] = None
-    elif not np.isfinite(shift) or (table is not None and table_need >= shift - _CLEARANCE - 1e-6):
+    elif not np.isfinite(shift):
         extra["limited_by"] = "support plane"
-    elif points_need >= shift - _CLEARANCE - 1e-6:
-        extra["limited_by"] = "object depth points"
-    else:  # each alone would need less: their intervals overlap
+    elif max(table_need, points_need) < shift - tol:  # each alone would need less: their intervals overlap
         extra["limited_by"] = "object depth points and support plane"
+    else:
+        extra["limited_by"] = "support plane" if table_need >= points_need else "object depth points"
     return extra

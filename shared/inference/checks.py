@@ -9,7 +9,8 @@ execute, and returns warnings for borderline ones:
   AVPP's back-off takes it there);
 * the network's grasp centre lies far from the observed object: farther than ``max(FAR_MIN_M,
   FAR_FACTOR x the object's size)`` from the box around its points (a warning beyond ``NEAR_WARN_M``);
-* the grasp centre lies below the support plane.
+* the grasp centre lies below the support plane;
+* AVPP frees the hand only that far from the object (the same limit).
 """
 
 from __future__ import annotations
@@ -57,6 +58,13 @@ def check_grasp(T_cam_net: np.ndarray, avpp_result, points: np.ndarray, plane=No
     if not avpp_result.collision_free:
         reason = avpp_result.extra.get("reason") or "no collision-free shift found"
         raise InvalidInput(f"no collision-free grasp: {reason}", code="no_collision_free_grasp")
+    if pts.shape[0]:
+        after = distance_to_box(T[:3, 3], lo, hi)
+        if after > limit:
+            raise InvalidInput(f"no collision-free grasp at the object: the open hand is free only "
+                               f"{after:.3f} m from it (limit {limit:.3f} m, AVPP shift "
+                               f"{avpp_result.shift_m:.3f} m)",
+                               code="no_collision_free_grasp")
     if plane is not None:
         height = float(plane.height(T[:3, 3])[0])
         if height < 0:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shared.avpp import AvppResult, avpp, depth_primitives
+from shared.avpp import AvppResult, avpp, avpp_on_table, depth_primitives
 from shared.errors import InvalidInput, NotFound
 from shared.geometry.camera import CameraIntrinsics
 from shared.geometry.pose import pos_rpy_to_pose, pose_to_pos_quat, pose_to_pos_rpy
@@ -251,8 +251,10 @@ def grasp_from_depth(
         T_cam_net = res.to_camera(pos_rpy_to_pose(g))
     with timer.stage("avpp"):
         points, half = depth_primitives(obj, camera)
-        plane_arg = None if plane is None else (plane.normal, plane.offset)
-        result = avpp(hand, T_cam_net, points, half_sizes=half, config=avpp_cfg, plane=plane_arg)
+        if plane is None:
+            result = avpp(hand, T_cam_net, points, half_sizes=half, config=avpp_cfg)
+        else:
+            result = avpp_on_table(hand, T_cam_net, points, half, avpp_cfg, (plane.normal, plane.offset))
     with timer.stage("checks"):
         warnings = list(seg.warnings) if seg is not None else []
         warnings += check_grasp(T_cam_net, result, points, plane)
