@@ -152,6 +152,9 @@ def _serve_and_query(out: Path, obj) -> None:
                 pass
             time.sleep(0.1)
         form = {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy}
+        console.print(f"{png.name}: {camera.width} x {camera.height} px, intrinsics fx {camera.fx:.4f} "
+                      f"fy {camera.fy:.4f} cx {camera.cx} cy {camera.cy} (the training camera; the same "
+                      f"numbers work with depthgrasp predict {png.name} --fx ... --cy ...)", highlight=False)
         r = httpx.post(f"{base}/grasp", files={"depth": (png.name, png.read_bytes(), "image/png")},
                        data={k: str(v) for k, v in form.items()}, timeout=30)
         body = r.json()
