@@ -7,7 +7,10 @@ names. Pure pydantic; no Celery import.
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+import json
+from typing import Annotated
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 
 # Queue names
 QUEUE_PLAN = "plan"
@@ -34,6 +37,27 @@ TASK_QUEUES = {
 
 
 RUN_ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
+#: bounds of task payloads (a payload is validated on both sides; nothing unbounded reaches a worker)
+MAX_PLANNED_GRASPS = 10_000
+MAX_SEED = 2**63 - 1
+MAX_SHARD_INDEX = 10_000_000
+MAX_URL_LENGTH = 2048
+MAX_TRAIN_CONFIG_BYTES = 64 * 1024
+
+
+def _installed_hand(name: str) -> str:
+    from shared.errors import DepthgraspError
+    from shared.hands.registry import check_hand_name
+
+    try:
+        return check_hand_name(name)
+    except DepthgraspError as exc:  # pydantic reports ValueErrors as validation errors
+        raise ValueError(exc.message) from None
+
+
+#: the name of an installed hand, never a path (``shared.hands.registry.check_hand_name``); use it for every
+#: ``hand`` field of a payload or a request
+HandName = Annotated[str, Field(max_length=64), AfterValidator(_installed_hand)]
 
 
 class _Payload(BaseModel):
@@ -43,18 +67,18 @@ class _Payload(BaseModel):
 class PlanObjectPayload(_Payload):
     """Plan (and cache) the grasps of one object for one hand."""
 
-    object_id: str
-    hand: str = "panda"
-    planner: str = "approach"
-    count: int = Field(250, gt=0)
-    seed: int = 0
+    object_id: str = Field(min_length=1, max_length=256)
+    hand: HandName = "panda"
+    planner: str = Field("approach", min_length=1, max_length=64)
+    count: int = Field(250, gt=0, le=MAX_PLANNED_GRASPS)
+    seed: int = Field(0, ge=0, le=MAX_SEED)
 
 
 class GenerateShardPayload(_Payload):
     """Write one whole shard of an already created sample store."""
 
-    store_url: str
-    shard_index: int = Field(ge=0)
+    store_url: str = Field(min_length=1, max_length=MAX_URL_LENGTH)
+    shard_index: int = Field(ge=0, le=MAX_SHARD_INDEX)
     run_id: str | None = Field(None, pattern=RUN_ID_PATTERN, description="the generation run it belongs to")
 
 
@@ -62,6 +86,17 @@ class TrainPayload(_Payload):
     """One training run; the fields mirror ``training.config.TrainConfig`` as a JSON dict."""
 
     config: dict
+
+    @field_validator("config")
+    @classmethod
+    def _bounded(cls, v: dict) -> dict:
+        try:
+            size = len(json.dumps(v, default=str))
+        except (RecursionError, ValueError):
+            raise ValueError("config is nested too deeply or is not JSON") from None
+        if size > MAX_TRAIN_CONFIG_BYTES:
+            raise ValueError(f"config is {size} bytes of JSON, more than {MAX_TRAIN_CONFIG_BYTES}")
+        return v
 
 
 class RunPayload(_Payload):
