@@ -154,19 +154,23 @@ def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send,
     record = runs.require(run_id)
     if (skip := _skip(runs, run_id)) is not None:
         return skip
-    if object_index in runs.members(run_id, PLANNED):
-        return {"run_id": run_id, "object_index": object_index, "skipped": True}
-    if (starts := runs.incr(run_id, f"starts:plan:{object_index}")) > max_deliveries:
+    already = object_index in runs.members(run_id, PLANNED)  # a redelivery, or planned by a shard task
+    if not already and (starts := runs.incr(run_id, f"starts:plan:{object_index}")) > max_deliveries:
         fail_run(runs, run_id, PLAN, f"planning object {object_index} was started {starts} times without "
                  f"completing (limit {max_deliveries}): its worker keeps dying", object_index)
         return {"skipped": True, "reason": "redelivery limit"}
+    if not already:
+        runs.set_time(run_id, f"start:plan:{object_index}", time.time())
+        runs.set_time(run_id, "active", time.time())
     attrs = _attrs(record)
     grasps = store_object_grasps(attrs, object_index)
     planned = runs.add(run_id, PLANNED, object_index)
+    runs.set_time(run_id, "active", time.time())
     loc = StoreLocation.parse(record.store)
+    times = runs.times(run_id) if already else {}
     sent = []
     for s in shards_by_last_object(attrs)[object_index]:
-        if read_marker(loc, s) is None:
+        if f"sent:shard:{s}" not in times and read_marker(loc, s) is None:
             _send(runs, send, run_id, RENDER, {"store_url": record.store, "shard_index": s, "run_id": run_id},
                   f"shard:{s}")
             sent.append(s)
@@ -186,6 +190,8 @@ def render_run_shard(runs: RunStore, run_id: str, shard_index: int, send: Send,
     record = runs.require(run_id)
     if (skip := _skip(runs, run_id)) is not None:
         return skip
+    if shard_index in runs.members(run_id, SHARDS) or _shard_written(record, shard_index):
+        return {"run_id": run_id, "shard_index": shard_index, "skipped": True, "reason": "complete"}
     starts = runs.incr(run_id, f"starts:{shard_index}")
     if starts > max_deliveries:
         fail_run(runs, run_id, RENDER, f"shard {shard_index} was started {starts} times without completing "
@@ -194,8 +200,10 @@ def render_run_shard(runs: RunStore, run_id: str, shard_index: int, send: Send,
     now = time.time()
     runs.set_time(run_id, f"start:shard:{shard_index}", now)
     runs.set_time(run_id, "rendering", now, only_if_missing=True)
+    runs.set_time(run_id, "active", now)
     result = generate_shard(record.store, shard_index).to_dict()
     done = runs.add(run_id, SHARDS, shard_index)
+    runs.set_time(run_id, "active", time.time())
     for oi in _shard_objects(record, shard_index):
         runs.add(run_id, PLANNED, oi)
     runs.set_time(run_id, "last_shard", time.time())
@@ -274,9 +282,13 @@ def cancel_run(runs: RunStore, run_id: str) -> RunStatus:
 
 def reconcile_run(runs: RunStore, run_id: str, send: Send, stale_after_s: float = 600.0,
                   now: float | None = None) -> dict:
-    """Send again what a run still needs and nobody has sent or started for ``stale_after_s`` seconds.
+    """Send again the tasks a run has lost; returns what was sent.
 
-    Pending shards come from the store's markers (the truth), not from task results. Returns what was sent.
+    Pending shards come from the store's markers (the truth), not from task results. A task is taken for lost
+    when it started more than ``stale_after_s`` ago and never ended (its worker died), or when it was sent
+    and never started while no task of the run started or ended for ``stale_after_s`` (the queue lost it,
+    for example in a Redis restart without persistence). A long queue that is being worked on is left
+    alone, so a slow run is not flooded with duplicates.
     """
     now = time.time() if now is None else now
     status = runs.status(run_id)
@@ -302,13 +314,22 @@ def reconcile_run(runs: RunStore, run_id: str, send: Send, stale_after_s: float 
             sent.append("finalize")
         return {"run_id": run_id, "sent": sent}
     planned = runs.members(run_id, PLANNED)
+    idle = stale("active", "started")  # no task of the run started or ended for stale_after_s
+
+    def lost(what: str) -> bool:
+        """Started and never ended (its worker died), or sent and never started while the run is idle."""
+        started = times.get(f"start:{what}")
+        if started is not None and started >= times.get(f"sent:{what}", 0.0):
+            return now - started > stale_after_s
+        return idle and stale(f"sent:{what}")
+
     for i in range(record.num_objects):
-        if i not in planned and stale(f"sent:plan:{i}"):
+        if i not in planned and lost(f"plan:{i}"):
             _send(runs, send, run_id, PLAN, {"run_id": run_id, "object_index": i}, f"plan:{i}")
             sent.append(f"plan:{i}")
     for s in pending:
         needs = _shard_objects(record, s)
-        if all(o in planned for o in needs) and stale(f"sent:shard:{s}", f"start:shard:{s}"):
+        if all(o in planned for o in needs) and lost(f"shard:{s}"):
             _send(runs, send, run_id, RENDER, {"store_url": record.store, "shard_index": s, "run_id": run_id},
                   f"shard:{s}")
             sent.append(f"shard:{s}")

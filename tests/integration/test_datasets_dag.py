@@ -168,3 +168,29 @@ def test_a_fresh_plan_equals_the_cached_plan_exactly(home, tmp_path):
     cold = planned_grasps(obj, hand, "antipodal", 8, seed=9, cache_url=str(tmp_path / "c"))
     warm = planned_grasps(obj, hand, "antipodal", 8, seed=9, cache_url=str(tmp_path / "c"))
     assert np.stack([g.pose for g in cold]).tobytes() == np.stack([g.pose for g in warm]).tobytes()
+
+
+def test_a_busy_queue_is_not_flooded_but_a_dead_workers_shard_is_resent(home, tmp_path):
+    import time
+
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    rec = R.submit_run(runs, spec(seed=11), str(tmp_path / "stores"))
+    held = Inline(runs)
+    R.start_run(runs, rec.id, held.send)
+    while held.queue and held.queue[0][0] == R.PLAN:
+        task, p = held.queue.popleft()
+        R.plan_run_object(runs, p["run_id"], p["object_index"], held.send)
+    renders = [p for t, p in held.queue if t == R.RENDER]
+    assert len(renders) == 3
+    now = time.time()
+    # the run is active (a task just ended): queued shards are not resent however long they wait
+    runs.set_time(rec.id, "active", now)
+    assert R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 50)["sent"] == []
+    # shard 1 started (after it was sent) and never finished while others kept the run active: its worker
+    # died, it alone is sent again
+    runs.set_time(rec.id, "start:shard:1", now + 1)
+    runs.set_time(rec.id, "active", now + 140)
+    assert R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 150)["sent"] == ["shard:1"]
+    # nothing at all happens for longer than stale_after_s: the queue lost its tasks, all are sent again
+    sent = R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 500)["sent"]
+    assert set(sent) == {"shard:0", "shard:1", "shard:2"}

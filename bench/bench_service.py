@@ -1,0 +1,213 @@
+"""Benchmark and must-show runs of the generation service (issue 9).
+
+    .venv/bin/python -m bench.bench_service kill      [--objects rnd-900,rnd-901] [--samples-per-object 512]
+    .venv/bin/python -m bench.bench_service embedded  [--objects ...] [--samples-per-object 512]
+    .venv/bin/python -m bench.bench_service scale     [--objects rnd-900,...] [--samples-per-object 1000]
+    .venv/bin/python -m bench.bench_service latency   [--requests 2000]
+
+* ``kill``: a live ``depthgrasp serve`` and two ``depthgrasp worker`` processes on the real Redis
+  (127.0.0.1:6379, database 10), ``POST /datasets``; one worker is SIGKILLed while it is inside a render task;
+  reports the run's end state, its sample count and ``store verify``.
+* ``embedded``: the same run on ``depthgrasp serve`` with no broker configured (embedded worker, no Redis).
+* ``scale``: with the grasps planned first (shared plan cache), one run through the service with 1 worker
+  process and one with 2 (wall time from ``POST`` to ``done``, which includes finalize + ``store verify``),
+  and local ``generate_local`` with 1 and 2 processes on the same spec: the 2-vs-1 ratio and the service
+  overhead (service / local - 1, one worker each).
+* ``latency``: p50/p99 of ``GET /datasets/{id}`` (one keep-alive client) while a run is in progress.
+
+Every mode uses a temporary DEPTHGRASP_HOME and store root; the 1-minute load average is reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+REDIS = "redis://127.0.0.1:6379/10"
+
+
+def _load() -> float:
+    return round(os.getloadavg()[0], 2)
+
+
+def _body(args, **kw) -> dict:
+    body = {"objects": args.objects, "samples_per_object": args.samples_per_object,
+            "shard_size": args.shard_size, "grasps_per_object": args.grasps, "seed": args.seed}
+    body.update(kw)
+    return body
+
+
+def _wait(server, run_id: str, timeout_s: float = 3600, step_s: float = 0.1) -> dict:
+    from tests.integration.service_support import wait_for
+
+    return wait_for(lambda: server.client.get(f"/datasets/{run_id}").json(),
+                    lambda r: r["status"] in ("done", "failed", "cancelled"), timeout_s, "the run", step_s)
+
+
+def _post(server, body) -> str:
+    r = server.client.post("/datasets", json=body)
+    r.raise_for_status()
+    return r.json()["id"]
+
+
+def _verify(url: str, n: int) -> dict:
+    from shared.store.verify import verify_store
+
+    report = verify_store(url, expect_samples=n)
+    return {"ok": report.ok, "verified_samples": report.verified_samples, "problems": report.problems[:5]}
+
+
+def _redis_env(tmp: Path) -> dict:
+    import redis
+
+    from tests.integration.service_support import service_env
+
+    redis.Redis.from_url(REDIS).flushdb()
+    return service_env(tmp / "home", REDIS, DEPTHGRASP_STORE_ROOT=str(tmp / "stores"))
+
+
+def kill(args, tmp: Path) -> dict:
+    from tests.integration.service_support import Server, Worker, wait_for
+
+    env = _redis_env(tmp)
+    workers = [Worker(env, tmp / f"worker{i}.log") for i in range(2)]
+    server = Server(env, tmp / "serve.log", workers=0)
+    try:
+        t0 = time.perf_counter()
+        run_id = _post(server, _body(args))
+        victim = wait_for(lambda: next((w for w in workers if w.running_shard_task()), None),
+                          lambda w: w is not None, 1800, "a worker inside a render task", step_s=0.05)
+        shards_before = server.client.get(f"/datasets/{run_id}").json()["progress"]["shards_done"]
+        victim.kill()
+        killed_at = time.perf_counter() - t0
+        run = _wait(server, run_id)
+        seconds = time.perf_counter() - t0
+        return {"mode": "kill", "run": run_id, "status": run["status"], "errors": run["errors"],
+                "samples_written": run["progress"]["samples_written"],
+                "shards": run["progress"]["shards_total"],
+                "killed_worker_pid": victim.proc.pid, "killed_after_s": round(killed_at, 2),
+                "shards_done_when_killed": shards_before, "seconds": round(seconds, 2),
+                "store_verify": _verify(run["store"], run["progress"]["samples_total"]), "load1": _load()}
+    finally:
+        server.stop()
+        for w in workers:
+            w.stop()
+
+
+def embedded(args, tmp: Path) -> dict:
+    from tests.integration.service_support import Server, service_env
+
+    env = service_env(tmp / "home", None)
+    server = Server(env, tmp / "serve.log", workers=1)
+    try:
+        t0 = time.perf_counter()
+        run_id = _post(server, _body(args))
+        run = _wait(server, run_id)
+        return {"mode": "embedded", "run": run_id, "status": run["status"], "errors": run["errors"],
+                "samples_written": run["progress"]["samples_written"],
+                "seconds": round(time.perf_counter() - t0, 2), "broker": "filesystem (embedded)",
+                "store_verify": _verify(run["store"], run["progress"]["samples_total"]), "load1": _load()}
+    finally:
+        server.stop()
+
+
+def _service_run(env, tmp: Path, args, n_workers: int, tag: str) -> dict:
+    from tests.integration.service_support import Server, Worker, wait_for
+
+    workers = [Worker(env, tmp / f"{tag}-worker{i}.log") for i in range(n_workers)]
+    server = Server(env, tmp / f"{tag}-serve.log", workers=0)
+    try:
+        # workers up (each answers a ping) before the clock starts
+        wait_for(lambda: all("ready." in w.text() for w in workers), bool, 120, "workers ready")
+        t0 = time.perf_counter()
+        run_id = _post(server, _body(args))
+        run = _wait(server, run_id)
+        seconds = time.perf_counter() - t0
+        assert run["status"] == "done", run
+        return {"workers": n_workers, "seconds": round(seconds, 3),
+                "samples_per_s": round(run["progress"]["samples_total"] / seconds, 1), "store": run["store"]}
+    finally:
+        server.stop()
+        for w in workers:
+            w.stop()
+
+
+def scale(args, tmp: Path) -> dict:
+    from shared.generation.local import generate_local
+    from shared.generation.spec import spec_from_options
+
+    env = _redis_env(tmp)
+    os.environ.update({k: v for k, v in env.items() if k.startswith("DEPTHGRASP_")})
+    os.environ["DEPTHGRASP_PLAN_CACHE"] = str(tmp / "stores" / "plan-cache")
+    spec = spec_from_options(objects=args.objects, samples_per_object=args.samples_per_object,
+                             shard_size=args.shard_size, grasps_per_object=args.grasps, seed=args.seed)
+    t = time.perf_counter()
+    generate_local(spec.model_copy(update={"samples_per_object": 1}), str(tmp / "plan.zarr"), workers=1,
+                   progress=False)  # plans every object into the shared plan cache
+    planning_s = time.perf_counter() - t
+    out = {"mode": "scale", "num_samples": spec.samples_per_object * len(args.objects.split(",")),
+           "planning_s": round(planning_s, 1), "load1_start": _load()}
+    for k in (1, 2):
+        t = time.perf_counter()
+        generate_local(spec, str(tmp / f"local{k}.zarr"), workers=k, progress=False)
+        out[f"local_{k}_s"] = round(time.perf_counter() - t, 3)
+        out[f"service_{k}"] = _service_run(env, tmp, args, k, f"svc{k}")
+    out["service_ratio_2_vs_1"] = round(out["service_1"]["seconds"] / out["service_2"]["seconds"], 3)
+    out["local_ratio_2_vs_1"] = round(out["local_1_s"] / out["local_2_s"], 3)
+    out["service_overhead_1"] = round(out["service_1"]["seconds"] / out["local_1_s"] - 1, 3)
+    out["service_overhead_2"] = round(out["service_2"]["seconds"] / out["local_2_s"] - 1, 3)
+    out["load1_end"] = _load()
+    return out
+
+
+def latency(args, tmp: Path) -> dict:
+    import numpy as np
+
+    from tests.integration.service_support import Server, Worker
+
+    env = _redis_env(tmp)
+    worker = Worker(env, tmp / "worker.log")
+    server = Server(env, tmp / "serve.log", workers=0)
+    try:
+        run_id = _post(server, _body(args))
+        times, statuses = [], set()
+        for _ in range(args.requests):
+            t = time.perf_counter()
+            r = server.client.get(f"/datasets/{run_id}")
+            times.append(time.perf_counter() - t)
+            statuses.add(r.json()["status"])
+        ms = np.asarray(times) * 1000
+        return {"mode": "latency", "requests": len(ms), "p50_ms": round(float(np.percentile(ms, 50)), 2),
+                "p99_ms": round(float(np.percentile(ms, 99)), 2), "max_ms": round(float(ms.max()), 2),
+                "statuses_seen": sorted(statuses), "load1": _load()}
+    finally:
+        server.stop()
+        worker.stop()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("mode", choices=["kill", "embedded", "scale", "latency"])
+    ap.add_argument("--objects", default="rnd-900,rnd-901")
+    ap.add_argument("--samples-per-object", type=int, default=512)
+    ap.add_argument("--shard-size", type=int, default=128)
+    ap.add_argument("--grasps", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--requests", type=int, default=2000)
+    ap.add_argument("--json", type=Path, default=None, help="also write the result here")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory(prefix="dg-bench-service-") as tmp:
+        result = {"kill": kill, "embedded": embedded, "scale": scale, "latency": latency}[args.mode](
+            args, Path(tmp))
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.json:
+        args.json.write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
