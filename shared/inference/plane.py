@@ -81,12 +81,26 @@ class Plane:
         return p @ self.normal + self.offset
 
     def height_image(self, depth: np.ndarray, camera: CameraIntrinsics) -> np.ndarray:
-        """Height (H, W) metres above the plane of every pixel of ``depth`` (H, W) m (invalid: +inf)."""
-        sx, sy = camera.pixel_rays()
-        z = np.asarray(depth, dtype=np.float64)
+        """Height (H, W) float32 metres above the plane of every pixel of ``depth`` (H, W) m (invalid: +inf).
+
+        Separable: the ray's height rate ``n . (x/z, y/z, 1)`` is a row term plus a column term."""
         n = self.normal
-        h = (n[0] * sx + n[1] * sy + n[2]) * z + self.offset
-        return np.where(z > 0, h, np.inf)
+        cols = (n[0] * (np.arange(camera.width) - camera.cx) / camera.fx).astype(np.float32)
+        rows = (n[1] * (np.arange(camera.height) - camera.cy) / camera.fy + n[2]).astype(np.float32)
+        z = np.asarray(depth, dtype=np.float32)
+        h = (rows[:, None] + cols[None, :]) * z + np.float32(self.offset)
+        h[z <= 0] = np.inf
+        return h
+
+    def height_pixels(self, u: np.ndarray, v: np.ndarray, z: np.ndarray,
+                      camera: CameraIntrinsics) -> np.ndarray:
+        """Height (n,) metres above the plane of pixels ``(u, v)`` (n,) at depths ``z`` (n,) metres."""
+        n = self.normal
+        z = np.asarray(z, dtype=np.float64)
+        sx = (np.asarray(u) - camera.cx) / camera.fx
+        sy = (np.asarray(v) - camera.cy) / camera.fy
+        rate = n[0] * sx + n[1] * sy + n[2]
+        return rate * z + self.offset
 
     def tilt_deg(self) -> float:
         """Angle (degrees) between the optical axis and the plane's downward normal (0 = straight down)."""
@@ -202,12 +216,12 @@ def find_support_plane(
     if area < config.min_area_m2:
         return None
     plane = Plane(normal, offset, "fitted", count * stride * stride, area)
-    border = _border(depth.shape) & (depth > 0)
-    if not border.any():
+    bv, bu = np.nonzero(_border(depth.shape) & (depth > 0))
+    if bv.size == 0:
         return None
-    h_border = plane.height_image(np.where(border, depth, 0), camera)[border]
-    zb = depth[border].astype(np.float64)
-    if (np.abs(h_border) < _thresholds(zb, config)).sum() < config.min_border_fraction * border.sum():
+    zb = depth[bv, bu].astype(np.float64)
+    h_border = plane.height_pixels(bu, bv, zb, camera)
+    if (np.abs(h_border) < _thresholds(zb, config)).sum() < config.min_border_fraction * bv.size:
         return None
     if not (points @ normal + offset > _thresholds(points[:, 2], config)).any():
         return None
@@ -219,6 +233,6 @@ def remove_plane(depth: np.ndarray, camera: CameraIntrinsics, plane: Plane, marg
     """Copy of ``depth`` (H, W) metres without the pixels at most ``max(margin_m, margin_rel * z)``
     above ``plane`` (the plane itself and everything beyond it)."""
     depth = np.asarray(depth, dtype=np.float32)
-    margin = np.maximum(margin_m, margin_rel * depth.astype(np.float64))
-    keep = plane.height_image(depth, camera) > margin
-    return np.where(keep & (depth > 0), depth, np.float32(0)).astype(np.float32)
+    margin = np.maximum(np.float32(margin_m), np.float32(margin_rel) * depth)
+    keep = plane.height_image(depth, camera) > margin  # invalid pixels are +inf but stay 0
+    return np.where(keep, depth, np.float32(0))

@@ -139,11 +139,10 @@ def _choose(labels, ids, depth, camera, plane: Plane | None, pick: ObjectPick, c
     if plane is None:
         medians = [np.median(depth[labels == k]) for k in ids]
         return int(ids[int(np.argmin(medians))])
-    heights = plane.height_image(depth, camera)
     best, best_d = None, np.inf
     for k in ids:
         vv, uu = np.nonzero(labels == k)
-        standing = heights[vv, uu].min() <= checks.stand_m
+        standing = plane.height_pixels(uu, vv, depth[vv, uu], camera).min() <= checks.stand_m
         d = np.hypot(uu.mean() - camera.cx, vv.mean() - camera.cy) + (0.0 if standing else 1e9)
         if d < best_d:
             best, best_d = int(k), d
@@ -177,7 +176,7 @@ def segment_scene(
         n = int((depth > 0).sum())
         return Segmentation(depth, plane, n, n / depth.size, 0.0, removed)
     depth, plane, removed = _remove_planes(depth, camera, table, plane_config, rng)
-    labels, ids = significant_clusters(depth, camera, config)
+    labels, ids = _clusters(depth, camera, config)
     keep = labels == _choose(labels, ids, depth, camera, plane, pick, checks)
     obj = np.where(keep, depth, np.float32(0)).astype(np.float32)
     border = _border_mask(depth.shape)
@@ -185,6 +184,21 @@ def segment_scene(
     seg = Segmentation(obj, plane, n, n / depth.size, float(keep[border].sum() / border.sum()), removed)
     _check(seg, plane is None and table is None, checks)
     return seg
+
+
+def _clusters(depth: np.ndarray, camera: CameraIntrinsics, config: SegmentationConfig):
+    """:func:`significant_clusters` of ``depth`` computed on the bounding box of its valid pixels (after the
+    plane is gone that is the object's neighbourhood), labels pasted back into the full (H, W) image."""
+    valid = depth > 0
+    rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
+    if rows.size == 0:
+        raise InvalidInput("depth image has no valid (non-zero) pixels: no object to grasp")
+    v0, v1, u0, u1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    crop_cam = camera.cropped(u0, v0, u1 - u0, v1 - v0)
+    crop_labels, ids = significant_clusters(depth[v0:v1, u0:u1], crop_cam, config)
+    labels = np.full(depth.shape, -1, dtype=crop_labels.dtype)
+    labels[v0:v1, u0:u1] = crop_labels
+    return labels, ids
 
 
 def _check(seg: Segmentation, no_plane: bool, checks: SceneChecks) -> None:
