@@ -10,6 +10,11 @@ fsspec URL (``s3://bucket/models``). Layout, one folder per model id::
 
 Every file is written atomically: a temporary name then a rename on local
 disks, a single PUT on object stores. Readers never see half a file.
+
+Never touching what is not ours: a model folder that has no ``record.json`` yet is written only when it
+is absent or holds nothing but the files named above (a folder with anyone else's file is refused);
+:meth:`ModelRegistry.remove` deletes only those files of a folder whose record parses, and the folder
+itself only when nothing else is left in it.
 """
 
 from __future__ import annotations
@@ -34,6 +39,13 @@ RECORD = "record.json"
 MODEL = "model.pt"
 CHECKPOINT = "checkpoint.pt"
 LOG = "log.csv"
+OWNED_FILES = (RECORD, MODEL, CHECKPOINT, LOG)  # the only files the registry writes in ROOT/ID
+
+
+def _is_owned_name(name: str) -> bool:
+    """A file the registry writes in a model folder: a named file or its temporary (``.NAME.xxxx.tmp``)."""
+    return name in OWNED_FILES or (name.startswith(".") and name.endswith(".tmp")
+                                   and any(name.startswith(f".{f}.") for f in OWNED_FILES))
 
 
 class ModelRecord(BaseModel):
@@ -126,9 +138,31 @@ class ModelRegistry:
         _check_id(model_id)
         return "/".join(p for p in (self._base.rstrip("/"), model_id, name) if p)
 
+    def _folder_entries(self, model_id: str) -> list[str]:
+        """Names in ``ROOT/ID`` ([] when it does not exist)."""
+        try:
+            names = self.fs.ls(self.path(model_id), detail=False)
+        except (FileNotFoundError, NotADirectoryError):
+            return []
+        base = self.path(model_id).rstrip("/") + "/"
+        out = [str(n)[len(base):] if str(n).startswith(base) else str(n).rsplit("/", 1)[-1] for n in names]
+        return sorted(n.strip("/") for n in out if n.strip("/"))
+
+    def _claim(self, model_id: str) -> None:
+        """Refuse to write into ``ROOT/ID`` when it holds files the registry did not write (no record yet)."""
+        if self.fs.exists(self.path(model_id)) and not self.fs.isdir(self.path(model_id)):
+            raise StoreError(f"{self.path(model_id)} is a file, not a model folder; choose another model id")
+        foreign = [n for n in self._folder_entries(model_id) if not _is_owned_name(n)]
+        if foreign:
+            raise StoreError(f"the folder of model {model_id!r} in {self.root} holds files that are not a "
+                             f"depthgrasp model ({', '.join(foreign[:5])}); it is never written into: choose "
+                             "another --model-id or --out")
+
     def write_bytes(self, model_id: str, name: str, data: bytes) -> None:
-        """Write ``data`` to ``ROOT/ID/name`` atomically."""
+        """Write ``data`` to ``ROOT/ID/name`` atomically (never into a folder holding anyone else's file)."""
         target = self.path(model_id, name)
+        if not self.exists(model_id, RECORD):
+            self._claim(model_id)
         if self.local:
             folder = Path(target).parent
             folder.mkdir(parents=True, exist_ok=True)
@@ -207,6 +241,29 @@ class ModelRegistry:
     def newest(self, status: str | None = "complete") -> ModelRecord | None:
         records = self.list(status)
         return records[-1] if records else None
+
+    def remove(self, model_id: str) -> dict:
+        """Delete model ``model_id``: only the registry's files of a folder whose record parses.
+
+        ``NotFound`` when there is no such model, :class:`StoreError` (nothing deleted) when its record is
+        unreadable. Returns ``{"model_id", "removed": files deleted, "kept": other names left in place}``;
+        the folder goes too when nothing else is in it.
+        """
+        self.get(model_id)  # NotFound / StoreError: nothing deleted
+        removed = 0
+        for name in self._folder_entries(model_id):
+            if _is_owned_name(name) and name != RECORD:
+                self.fs.rm_file(self.path(model_id, name))
+                removed += 1
+        self.fs.rm_file(self.path(model_id, RECORD))  # last: a half-done removal is still a model
+        removed += 1
+        kept = self._folder_entries(model_id)
+        if self.local and not kept:
+            try:
+                os.rmdir(self.path(model_id))
+            except OSError:
+                pass
+        return {"model_id": model_id, "removed": removed, "kept": kept}
 
     # ---- models --------------------------------------------------------------------------
     def save_model(self, record: ModelRecord, state_dict: dict) -> None:
