@@ -31,6 +31,11 @@ DEFAULT_ID = "default"
 RANKED_ID = "ranked"
 
 
+#: the hand of records that name none: ``depthgrasp generate``'s default, the hand of every store this project
+#: made before ``training.data`` recorded each store's hand in the model record (the bundled model's)
+LEGACY_HAND = "panda"
+
+
 def recorded_camera(record: ModelRecord, image_size: int) -> CameraIntrinsics:
     """The camera of a model's training images: the ``camera`` attribute of its training stores, as
     recorded in ``record.datasets`` (all stores must agree). Records made before stores' cameras were
@@ -53,8 +58,9 @@ class NetworkPredictor:
     """A regression network in eval mode with its :class:`ModelRecord`; thread-safe, CPU by default.
 
     A :class:`shared.inference.predictor.Predictor`: ``model_id`` (the record's id), ``camera``
-    (:func:`recorded_camera`), ``hand`` (the record's hand, see
-    :func:`shared.inference.pipeline.model_hand`; None when not recorded) and ``predict``.
+    (:func:`recorded_camera`), ``hand`` (the record's hand, see :func:`shared.inference.pipeline.model_hand`;
+    :data:`LEGACY_HAND` for records made before stores' hands were recorded, such as the bundled one) and
+    ``predict``.
     """
 
     def __init__(self, net: torch.nn.Module, record: ModelRecord, device: str | torch.device = "cpu"):
@@ -64,7 +70,7 @@ class NetworkPredictor:
         self.rotation = net.rotation if hasattr(net, "rotation") else record.rotation
         self.image_size = net_image_size(net)
         self.camera = recorded_camera(record, self.image_size)
-        self.hand = model_hand(record)
+        self.hand = model_hand(record) or LEGACY_HAND
         self._lock = threading.Lock()
 
     @property

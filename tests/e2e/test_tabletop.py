@@ -80,6 +80,10 @@ def test_camera_file_part_and_foreign_hand(client):
     r = client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data={**_form(VGA),
                                                                                   "hand": "three_finger"})
     assert r.status_code == 422 and "panda" in r.json()["error"]["message"]
+    r = client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data={**_form(VGA),
+                                                                                  "hand": "three_finger",
+                                                                                  "model": "pretrained"})
+    assert r.status_code == 422 and "panda" in r.json()["error"]["message"]  # the regression network too
     small = b"width: 320\nheight: 240\nK: [1,0,1,0,1,1,0,0,1]\n"
     r = client.post("/grasp", files={"depth": ("d.png", png, "image/png"), "camera": ("c.yaml", small)})
     assert r.status_code == 422 and "320 x 240" in r.json()["error"]["message"]
