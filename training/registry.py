@@ -12,7 +12,8 @@ Every file is written atomically: a temporary name then a rename on local
 disks, a single PUT on object stores. Readers never see half a file.
 
 Never touching what is not ours: a model folder that has no ``record.json`` yet is written only when it
-is absent or holds nothing but the files named above (a folder with anyone else's file is refused);
+is absent or empty (the record is always written first; a folder with anyone else's file, even one named
+``model.pt``, is refused);
 :meth:`ModelRegistry.remove` deletes only those files of a folder whose record parses, and the folder
 itself only when nothing else is left in it.
 """
@@ -152,7 +153,9 @@ class ModelRegistry:
         """Refuse to write into ``ROOT/ID`` when it holds files the registry did not write (no record yet)."""
         if self.fs.exists(self.path(model_id)) and not self.fs.isdir(self.path(model_id)):
             raise StoreError(f"{self.path(model_id)} is a file, not a model folder; choose another model id")
-        foreign = [n for n in self._folder_entries(model_id) if not _is_owned_name(n)]
+        # the record is always written first, so a folder without one may hold only our temporary files:
+        # a user's own model.pt or log.csv there is not ours either
+        foreign = [n for n in self._folder_entries(model_id) if not (_is_owned_name(n) and n.startswith("."))]
         if foreign:
             raise StoreError(f"the folder of model {model_id!r} in {self.root} holds files that are not a "
                              f"depthgrasp model ({', '.join(foreign[:5])}); it is never written into: choose "

@@ -29,6 +29,10 @@ def test_a_folder_with_a_users_file_is_never_written_into(store_url_factory):
     with pytest.raises(StoreError):
         reg.write_bytes("docs", LOG, b"epoch\n")
     assert not _has(reg, f"docs/{RECORD}") and not _has(reg, f"docs/{LOG}") and _has(reg, "docs/cv.txt")
+    _put(reg, f"mine/{LOG}", b"my own data")  # a user's file that happens to have the registry's name
+    with pytest.raises(StoreError, match=r"\(log.csv\)"):
+        reg.save_record(ModelRecord(id="mine", arch="lite"))
+    assert reg.fs.cat_file(f"{reg._base.rstrip('/')}/mine/{LOG}") == b"my own data"
     reg.save_record(ModelRecord(id="fresh", arch="lite"))  # a new folder is fine
     reg.write_bytes("fresh", LOG, b"epoch\n")
     assert reg.get("fresh").arch == "lite"
