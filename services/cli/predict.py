@@ -18,7 +18,8 @@ from shared.inference.options import GraspOptions
 
 def _help(name: str) -> str:
     text = GraspOptions.model_fields[name].description or ""
-    return text[:1].upper() + text[1:] + "."
+    first = text.split(" ", 1)[0].rstrip(",")
+    return (text[:1].upper() + text[1:] if len(first) > 2 else text) + "."
 
 
 def predict(

@@ -2,7 +2,7 @@
 
 The depth is colour-mapped (near = yellow, far = dark blue, invalid = black) into an 8-bit RGB image
 that any viewer shows (a 16-bit depth PNG looks black in most); pixels outside the segmented object are
-drawn dimmed, and a support plane's pixels in grey-blue.
+drawn in grey.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def depth_to_colour(depth: np.ndarray, object_depth: np.ndarray | None = None) -
     """Depth (H, W) metres -> (H, W, 3) uint8 colour map (near yellow, far dark blue, invalid black).
 
     With ``object_depth`` (H, W) metres (the segmented object, 0 elsewhere) the colour range is the
-    object's and every other valid pixel is drawn at 35 % brightness.
+    object's and every other valid pixel is drawn in grey (near lighter).
     """
     depth = np.asarray(depth, dtype=np.float32)
     valid = depth > 0
@@ -48,9 +48,12 @@ def depth_to_colour(depth: np.ndarray, object_depth: np.ndarray | None = None) -
     i = np.minimum(t.astype(int), len(_ANCHORS) - 2)
     f = (t - i)[:, None]
     rgb = _ANCHORS[i] * (1 - f) + _ANCHORS[i + 1] * f
-    if object_depth is not None:
+    if has_object:  # everything but the object in grey (near lighter), so the object stands out
         dim = ~(np.asarray(object_depth)[valid] > 0)
-        rgb[dim] *= 0.35
+        zd = depth[valid][dim]
+        g_lo, g_hi = np.percentile(zd, [1, 99]) if zd.size else (0.0, 1.0)
+        grey = 130 - 90 * np.clip((zd - g_lo) / max(float(g_hi - g_lo), 1e-6), 0, 1)
+        rgb[dim] = grey[:, None]
     out[valid] = rgb.astype(np.uint8)
     return out
 
