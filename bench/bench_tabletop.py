@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -112,8 +113,8 @@ def main() -> None:
     hand = load_hand("panda")
     rows = []
     args.out.mkdir(parents=True, exist_ok=True)
-    empty = args.out / "empty-registry"
-    with TestClient(create_app(ApiSettings(registry_root=str(empty)))) as client:
+    empty = tempfile.mkdtemp(prefix="tabletop-registry-")  # no registry model: the bundled default serves
+    with TestClient(create_app(ApiSettings(registry_root=empty))) as client:
         model = client.get("/readyz").json().get("model")
         for oid, obj, sc in _scenes(args.objects, tilts, args.seed):
             png = encode_png16(sc.depth)
@@ -161,7 +162,8 @@ def score_saved(folder: Path, out: Path) -> None:
 
     cat, hand, rows = Catalogue(), load_hand("panda"), []
     out.mkdir(parents=True, exist_ok=True)
-    with TestClient(create_app(ApiSettings(registry_root=str(out / "empty-registry")))) as client:
+    empty = tempfile.mkdtemp(prefix="tabletop-registry-")
+    with TestClient(create_app(ApiSettings(registry_root=empty))) as client:
         for npz in sorted(folder.glob("*.npz")):
             gt = np.load(npz)
             w, h, fx, fy, cx, cy = gt["camera"]
