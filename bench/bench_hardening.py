@@ -136,10 +136,13 @@ def big_png(side: int = 4096) -> tuple[bytes, dict]:
 
 
 def full_png(width: int, height: int) -> tuple[bytes, dict]:
-    """Every pixel valid and in one cluster: a tilted plane with noise (does not compress)."""
+    """Every pixel valid, nothing compresses: a noisy table 0.6 m away seen from above with a
+    0.08 m box (300 x 180 px) in the middle. The pipeline's worst case at this size."""
     rng = np.random.default_rng(0)
     y = np.arange(height, dtype=np.float32)[:, None]
-    depth = 0.45 + 0.0001 * y + rng.uniform(0, 0.002, (height, width)).astype(np.float32)
+    depth = 0.6 + 0.00005 * y + rng.uniform(0, 0.001, (height, width)).astype(np.float32)
+    cy, cx = height // 2, width // 2
+    depth[cy - 150:cy + 150, cx - 90:cx + 90] = 0.52 + rng.uniform(0, 0.001, (300, 180))
     f = 525.0 * width / 640
     return _png(depth), {"fx": str(f), "fy": str(f), "cx": str(width / 2 - 0.5), "cy": str(height / 2 - 0.5)}
 
@@ -200,9 +203,40 @@ def probe_big(env) -> dict:
         wall = time.perf_counter() - t0
         eight = {"statuses": sorted(str(r[0]) for r in results), "wall_ms": round(wall * 1e3),
                  "max_ms": round(max(r[1] for r in results) * 1e3), **sampler.stop()}
-        return {"one": one, "message": text[:160], "eight": eight}
+        seq = _sequential(srv.url, png, form, 20)
+        return {"one": one, "message": text[:160], "eight": eight, "keepalive_x20": seq}
     finally:
         srv.stop()
+
+
+def _server_seconds(url: str, route: str = "/grasp") -> tuple[float, int]:
+    """(sum of seconds, count) of the server's own request-duration histogram for ``route``."""
+    import httpx
+
+    total, count = 0.0, 0
+    for line in httpx.get(url + "/metrics", timeout=10).text.splitlines():
+        if f'route="{route}"' in line and line.startswith("depthgrasp_http_request_duration_seconds_sum"):
+            total = float(line.split()[-1])
+        if f'route="{route}"' in line and line.startswith("depthgrasp_http_request_duration_seconds_count"):
+            count = int(float(line.split()[-1]))
+    return total, count
+
+
+def _sequential(url: str, png: bytes, form: dict, n: int) -> dict:
+    """``n`` requests one after another on one keep-alive connection: client and server-side times."""
+    import httpx
+
+    s0, c0 = _server_seconds(url)
+    times, codes = [], {}
+    with httpx.Client(base_url=url, timeout=120) as client:
+        for _ in range(n):
+            t0 = time.perf_counter()
+            r = client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
+            times.append(time.perf_counter() - t0)
+            codes[str(r.status_code)] = codes.get(str(r.status_code), 0) + 1
+    s1, c1 = _server_seconds(url)
+    return {"codes": codes, "client_p50_ms": _pct(times, 50), "client_max_ms": _pct(times, 100),
+            "server_mean_ms": round((s1 - s0) / max(1, c1 - c0) * 1e3, 2)}
 
 
 def probe_max(env, width: int, height: int) -> dict:
@@ -223,8 +257,6 @@ async def _load(url: str, png: bytes, form: dict, clients: int, seconds: float) 
 
     grasp_ms: list[float] = []
     codes: dict[str, int] = {}
-    health: list[float] = []
-    health_fail = 0
     stop_at = time.perf_counter() + seconds
     limits = httpx.Limits(max_connections=clients + 8, max_keepalive_connections=clients + 8)
     async with httpx.AsyncClient(base_url=url, timeout=30.0, limits=limits) as client:
@@ -243,24 +275,14 @@ async def _load(url: str, png: bytes, form: dict, clients: int, seconds: float) 
                     key = type(exc).__name__
                 codes[key] = codes.get(key, 0) + 1
 
-        async def prober():
-            nonlocal health_fail
-            async with httpx.AsyncClient(base_url=url, timeout=30.0) as hc:
-                while time.perf_counter() < stop_at:
-                    t0 = time.perf_counter()
-                    try:
-                        r = await hc.get("/healthz")
-                        if r.status_code == 200:
-                            health.append(time.perf_counter() - t0)
-                        else:
-                            health_fail += 1
-                    except httpx.HTTPError:
-                        health_fail += 1
-                    await asyncio.sleep(0.05)
-
+        # /healthz is timed from its own process: the 96 clients' event loop would delay its replies
+        prober = subprocess.Popen([sys.executable, "-m", "bench.bench_hardening", "--healthz-prober", url,
+                                   str(seconds)], cwd=REPO, stdout=subprocess.PIPE, text=True)
         t0 = time.perf_counter()
-        await asyncio.gather(prober(), *[worker() for _ in range(clients)])
+        await asyncio.gather(*[worker() for _ in range(clients)])
         wall = time.perf_counter() - t0
+        probed = json.loads(prober.communicate(timeout=120)[0])
+        health, health_fail = probed["ok_s"], probed["fail"]
     return {"clients": clients, "seconds": round(wall, 1), "codes": codes,
             "grasp_ok_per_s": round(len(grasp_ms) / wall, 1),
             "grasp_p50_ms": _pct(grasp_ms, 50), "grasp_p99_ms": _pct(grasp_ms, 99),
@@ -268,14 +290,38 @@ async def _load(url: str, png: bytes, form: dict, clients: int, seconds: float) 
             "healthz_p99_ms": _pct(health, 99), "healthz_max_ms": _pct(health, 100)}
 
 
+def healthz_prober(url: str, seconds: float) -> None:
+    """Time GET /healthz every 50 ms on one keep-alive connection; print {"ok_s": [...], "fail": n}."""
+    import httpx
+
+    ok, fail = [], 0
+    stop_at = time.perf_counter() + seconds
+    with httpx.Client(base_url=url, timeout=30.0) as client:
+        while time.perf_counter() < stop_at:
+            t0 = time.perf_counter()
+            try:
+                if client.get("/healthz").status_code == 200:
+                    ok.append(time.perf_counter() - t0)
+                else:
+                    fail += 1
+            except httpx.HTTPError:
+                fail += 1
+            time.sleep(0.05)
+    print(json.dumps({"ok_s": ok, "fail": fail}))
+
+
 def probe_load(env, clients: int, seconds: float) -> dict:
     png, form = scene_png()
     srv = Server(env)
     try:
         _post(srv.url, png, form)
+        single = _sequential(srv.url, png, form, 10)
+        health_idle = [_healthz_ms(srv.url) for _ in range(10)]
         sampler = PeakSampler(srv)
         out = asyncio.run(_load(srv.url, png, form, clients, seconds))
         out.update(sampler.stop())
+        out["one_client"] = single
+        out["healthz_idle_p50_ms"] = float(np.median([h for h in health_idle if isinstance(h, float)]))
         return out
     finally:
         srv.stop()
@@ -302,9 +348,11 @@ def _watch_close(srv: Server, socks: list[socket.socket], limit_s: float) -> dic
         sel.register(s, selectors.EVENT_READ)
     open_n, t0 = len(socks), time.perf_counter()
     first_close = None
-    status_mid = srv.status()
     health_mid = _healthz_ms(srv.url)
     answers: dict[str, int] = {}
+    while time.perf_counter() - t0 < 2.0:  # let the server settle (accept, refuse beyond its cap)
+        time.sleep(0.1)
+    status_mid = srv.status()
     while open_n and time.perf_counter() - t0 < limit_s:
         for key, _ in sel.select(timeout=0.5):
             try:
@@ -324,8 +372,8 @@ def _watch_close(srv: Server, socks: list[socket.socket], limit_s: float) -> dic
     closed = round(closed_after, 1) if closed_after else f"> {limit_s:g} (still open)"
     return {"server_closed_all_after_s": closed,
             "first_close_s": round(first_close, 1) if first_close else None, "still_open": open_n,
-            "answers": answers, "server_fds_while_open": status_mid["fds"],
-            "server_rss_while_open_mib": round(status_mid["VmRSS"]), "healthz_ms_while_open": health_mid}
+            "answers": answers, "server_fds_at_2s": status_mid["fds"],
+            "server_rss_at_2s_mib": round(status_mid["VmRSS"]), "healthz_ms_while_open": health_mid}
 
 
 def probe_slowloris(env, n: int, limit_s: float) -> dict:
@@ -460,10 +508,14 @@ def main(argv=None) -> None:
                     choices=["big", "max", "load", "slowloris", "bodies", "errors"])
     ap.add_argument("--clients", type=int, default=96)
     ap.add_argument("--seconds", type=float, default=20.0)
-    ap.add_argument("--max-size", default="1920x1200", help="WxH of the 'max' probe's image")
+    ap.add_argument("--max-size", default="1944x1200", help="WxH of the 'max' probe's image")
     ap.add_argument("--close-limit", type=float, default=60.0, help="seconds to wait for the server to close")
     ap.add_argument("--json", help="append the results as one JSON line to this file")
+    ap.add_argument("--healthz-prober", nargs=2, metavar=("URL", "SECONDS"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.healthz_prober:
+        healthz_prober(args.healthz_prober[0], float(args.healthz_prober[1]))
+        return
     env = {"OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
     probes = args.probe or ["big", "max", "load", "slowloris", "bodies", "errors"]
     results = {"label": args.label, "load_avg": os.getloadavg()[0], "cpus": os.cpu_count()}

@@ -34,8 +34,8 @@ class ApiSettings(BaseSettings):
     # request bounds (issue 12): the executor, requests in flight, slow clients
     inference_workers: int = Field(0, ge=0, description="threads of the inference executor (0: one per core)")
     max_in_flight: int = Field(0, ge=0, description=(
-        "requests being read or computed at once, besides /healthz, /readyz, /metrics (0: 4 per inference "
-        "worker); beyond it 503 with Retry-After, before the body is read"))
+        "requests being read or computed at once, besides /healthz, /readyz, /metrics (0: 2 per inference "
+        "worker: one computing, one read and waiting); beyond it 503 with Retry-After"))
     retry_after_s: int = Field(1, ge=0, description="Retry-After of a 503 for load shedding")
     header_timeout_s: float = Field(10.0, gt=0, description="request headers must arrive within this (408)")
     body_timeout_s: float = Field(10.0, gt=0, description="the request body must arrive within this (408)")
@@ -51,8 +51,9 @@ class ApiSettings(BaseSettings):
         return self.inference_workers or _cores()
 
     def resolved_max_in_flight(self) -> int:
-        """``max_in_flight``, or 4 per inference worker when 0."""
-        return self.max_in_flight or 4 * self.resolved_inference_workers()
+        """``max_in_flight``, or 2 per inference worker when 0 (a request waits at most about one
+        service time for a thread, so the p99 of admitted requests stays near 2 service times)."""
+        return self.max_in_flight or 2 * self.resolved_inference_workers()
 
 
 def _cores() -> int:

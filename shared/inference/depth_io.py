@@ -40,8 +40,8 @@ _EXPECTED = (
 
 
 # The largest frame of common depth cameras: Zivid 2 1944 x 1200 (2.33 Mpx); RealSense D4xx 1280 x 720,
-# Azure Kinect 1024 x 1024 and Kinect v2 512 x 424 are smaller. Decoding and the pipeline need about
-# 60 bytes per pixel, so the cap bounds a request's memory (the network sees 200 x 200 anyway).
+# Azure Kinect 1024 x 1024 and Kinect v2 512 x 424 are smaller. A request at the cap adds about 40 MiB
+# to the server (bench/results/hardening.md), so the cap bounds its memory (the network sees 200 x 200).
 DEFAULT_MAX_PIXELS = 2_400_000
 DEFAULT_MAX_SIDE = 4096
 

@@ -152,7 +152,7 @@ def test_defaults_come_from_the_core_count():
     s = ApiSettings()
     cores = len(os.sched_getaffinity(0))
     assert s.resolved_inference_workers() == cores
-    assert s.resolved_max_in_flight() == 4 * cores
+    assert s.resolved_max_in_flight() == 2 * cores
     assert ApiSettings(inference_workers=3, max_in_flight=5).resolved_max_in_flight() == 5
 
 
