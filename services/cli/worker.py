@@ -42,13 +42,13 @@ def worker(
 ) -> None:
     """Start a worker on the configured broker (Redis, or the embedded default under DEPTHGRASP_HOME)."""
     qs = parse_queues(queues)
-    from workers.celery_app import app
-
     pool = ["--pool", "solo"] if qs == ["train"] or concurrency == 1 else ["--pool", "prefork"]
-    argv = ["worker", "-Q", ",".join(qs), "--concurrency", str(concurrency), "--prefetch-multiplier", "1",
-            "--loglevel", log_level, "-n", name or f"dg-{os.getpid()}@%h", "--without-gossip",
-            "--without-mingle", *pool]
-    app.worker_main(argv)
+    # the Celery app is named, not imported: services never import workers (they share shared.contract)
+    argv = [sys.executable, "-m", "celery", "-A", "workers.celery_app", "worker", "-Q", ",".join(qs),
+            "--concurrency", str(concurrency), "--prefetch-multiplier", "1", "--loglevel", log_level,
+            "-n", name or f"dg-{os.getpid()}@%h", "--without-gossip", "--without-mingle", *pool]
+    sys.stdout.flush()
+    os.execv(sys.executable, argv)
 
 
 def is_loopback(host: str) -> bool:

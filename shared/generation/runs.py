@@ -167,7 +167,7 @@ def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send,
     planned = runs.add(run_id, PLANNED, object_index)
     runs.set_time(run_id, "active", time.time())
     loc = StoreLocation.parse(record.store)
-    times = runs.times(run_id) if already else {}
+    times = runs.times(run_id, tasks=True) if already else {}
     sent = []
     for s in shards_by_last_object(attrs)[object_index]:
         if f"sent:shard:{s}" not in times and read_marker(loc, s) is None:
@@ -295,7 +295,7 @@ def reconcile_run(runs: RunStore, run_id: str, send: Send, stale_after_s: float 
     if status is None or status in TERMINAL:
         return {"run_id": run_id, "sent": []}
     record = runs.require(run_id)
-    times = runs.times(run_id)
+    times = runs.times(run_id, tasks=True)
 
     def stale(*names: str) -> bool:
         return now - max([times.get(n, 0.0) for n in names] + [record.created_at]) > stale_after_s
@@ -347,13 +347,14 @@ def reconcile_all(runs: RunStore, send: Send, stale_after_s: float = 600.0) -> l
     return out
 
 
-def run_progress(runs: RunStore, record: RunRecord, now: float | None = None) -> RunProgress:
+def run_progress(runs: RunStore, record: RunRecord, now: float | None = None,
+                 times: dict | None = None) -> RunProgress:
     """Objects planned, shards and samples done, samples/s since the first shard started, ETA."""
     now = time.time() if now is None else now
     shards = runs.members(record.id, SHARDS)
     size, n = record.spec.shard_size, record.num_samples
     written = sum(b - a for a, b in (schema.shard_bounds(s, size, n) for s in shards)) if n else 0
-    times = runs.times(record.id)
+    times = runs.times(record.id) if times is None else times
     end = times.get("finished", now)
     t0 = times.get("rendering")
     rate = written / (end - t0) if t0 is not None and written and end > t0 else None
@@ -370,10 +371,11 @@ def run_progress(runs: RunStore, record: RunRecord, now: float | None = None) ->
 def run_view(runs: RunStore, run_id: str) -> RunView:
     """The run as the API shows it (``NotFound`` for an unknown id)."""
     record = runs.require(run_id)
+    times = runs.times(run_id)
     return RunView(id=record.id, status=runs.status(run_id), store=record.store,
                    store_owned=record.store_owned, created_at=record.created_at,
-                   updated_at=runs.times(run_id).get("updated"),
-                   spec=record.spec.to_json_dict(), progress=run_progress(runs, record),
+                   updated_at=times.get("updated"),
+                   spec=record.spec.to_json_dict(), progress=run_progress(runs, record, times=times),
                    errors=runs.errors(run_id))
 
 
@@ -387,7 +389,8 @@ def delete_run_store(runs: RunStore, run_id: str, store_root: str, confirm: str)
 
     Refused (``StoreError``) unless ``confirm`` is the run id, the run ended (done, failed, cancelled), the
     store was created by the run (``store_owned``), lies directly under ``store_root`` as ``ID.zarr``, and its
-    attributes name this run. The run record is kept (status unchanged, ``store_deleted`` time set).
+    attributes name this run; then :func:`shared.store.remove_store` deletes only what the store format names.
+    The run record is kept (status unchanged, ``store_deleted`` time set).
     """
     record = runs.require(run_id)
     if confirm != run_id:
@@ -402,16 +405,18 @@ def delete_run_store(runs: RunStore, run_id: str, store_root: str, confirm: str)
     loc = StoreLocation.parse(record.store)
     if loc.kind != root.kind or loc.root.rstrip("/") != root.join(f"{run_id}.zarr"):
         raise StoreError(f"the store {record.store} is not {run_id}.zarr under the store root: not deleted")
-    fs = loc.filesystem()
+    removed = 0
     if loc.exists():
+        from shared.store import remove_store
+
         try:
             owner = _attrs(record).get("run_id")
         except Exception as exc:
             raise StoreError(f"cannot read {record.store}'s attributes ({exc}): not deleted") from exc
         if owner != run_id:
             raise StoreError(f"{record.store} does not name run {run_id} as its maker: not deleted")
-        fs.rm(loc.root, recursive=True)
-    elif fs.exists(loc.root):
+        removed = remove_store(loc.url)["removed"]  # only a provable store, only the keys its format names
+    elif loc.filesystem().exists(loc.root):
         raise StoreError(f"{record.store} holds something that is not a store: not deleted")
     runs.set_time(run_id, "store_deleted", time.time())
-    return {"run_id": run_id, "store": record.store, "deleted": True}
+    return {"run_id": run_id, "store": record.store, "deleted": True, "removed": removed}

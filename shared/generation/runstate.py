@@ -40,6 +40,7 @@ class RunStatus(StrEnum):
 TERMINAL = frozenset({RunStatus.DONE, RunStatus.FAILED, RunStatus.CANCELLED})
 PLANNED = "planned"  # member set: object indices planned
 SHARDS = "shards"  # member set: shard indices complete
+TASK_TIMES = ("sent:", "start:")  # per-task times, stored apart from the run's own
 
 
 class RunRecord(BaseModel):
@@ -128,7 +129,9 @@ class RunStore:
     def set_time(self, run_id: str, name: str, t: float, only_if_missing: bool = False) -> bool:
         raise NotImplementedError
 
-    def times(self, run_id: str) -> dict[str, float]:
+    def times(self, run_id: str, tasks: bool = False) -> dict[str, float]:
+        """Named times (epoch s) of the run; with ``tasks`` also the per-task ``sent:*`` / ``start:*`` ones
+        (kept apart: a run of thousands of shards must not slow down ``GET /datasets/{id}``)."""
         raise NotImplementedError
 
     def add_error(self, run_id: str, error: RunError) -> None:
@@ -223,14 +226,20 @@ class RedisRunStore(RunStore):
     def incr(self, run_id: str, key: str) -> int:
         return int(self.r.hincrby(self._k(run_id, "count"), key, 1))
 
+    def _tk(self, run_id: str, name: str) -> str:
+        return self._k(run_id, "tasks") if name.startswith(TASK_TIMES) else self._k(run_id)
+
     def set_time(self, run_id: str, name: str, t: float, only_if_missing: bool = False) -> bool:
+        key = self._tk(run_id, name)
         if only_if_missing:
-            return bool(self.r.hsetnx(self._k(run_id), f"t:{name}", t))
-        self.r.hset(self._k(run_id), f"t:{name}", t)
+            return bool(self.r.hsetnx(key, f"t:{name}", t))
+        self.r.hset(key, f"t:{name}", t)
         return True
 
-    def times(self, run_id: str) -> dict[str, float]:
-        raw = self.r.hgetall(self._k(run_id))
+    def times(self, run_id: str, tasks: bool = False) -> dict[str, float]:
+        raw = dict(self.r.hgetall(self._k(run_id)))
+        if tasks:
+            raw.update(self.r.hgetall(self._k(run_id, "tasks")))
         return {_text(k)[2:]: float(_text(v)) for k, v in raw.items() if _text(k).startswith("t:")}
 
     def add_error(self, run_id: str, error: RunError) -> None:
@@ -333,8 +342,9 @@ class SqliteRunStore(RunStore):
         finally:
             db.close()
 
-    def times(self, run_id: str) -> dict[str, float]:
-        return dict(self._run("SELECT name, t FROM times WHERE id = ?", (run_id,)))
+    def times(self, run_id: str, tasks: bool = False) -> dict[str, float]:
+        rows = self._run("SELECT name, t FROM times WHERE id = ?", (run_id,))
+        return {k: v for k, v in rows if tasks or not k.startswith(TASK_TIMES)}
 
     def add_error(self, run_id: str, error: RunError) -> None:
         self._run("INSERT INTO errors (id, body) VALUES (?, ?)", (run_id, error.model_dump_json()))

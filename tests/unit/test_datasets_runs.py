@@ -90,8 +90,9 @@ def test_progress_counters_are_idempotent(runs):
 def test_delete_only_an_owned_ended_store(runs, tmp_path):
     root = tmp_path / "stores"
     (root / "ds-1.zarr").mkdir(parents=True)
+    attrs = '{"run_id": "ds-1", "format": "depthgrasp-sample-store", "schema_version": 1}'
     (root / "ds-1.zarr" / "zarr.json").write_text('{"zarr_format": 3, "node_type": "group", '
-                                                  '"attributes": {"run_id": "ds-1"}}')
+                                                  f'"attributes": {attrs}}}')
     runs.create(_record(store=str(root / "ds-1.zarr"), store_owned=True))
     with pytest.raises(StoreError, match="cancel it"):
         delete_run_store(runs, "ds-1", str(root), confirm="ds-1")
