@@ -8,6 +8,8 @@ retry, fails the run with the error and the task's name (:class:`RunTask.on_fail
 
 from __future__ import annotations
 
+import logging
+
 from celery import Task
 
 from shared.contract import (
@@ -24,11 +26,19 @@ from workers.payloads import parse_payload
 from workers.settings import get_settings, run_store
 
 _S = get_settings()
+log = logging.getLogger("depthgrasp.workers")
 
 
 def send(task: str, payload: dict) -> None:
-    """Enqueue ``task`` with ``payload`` on its queue (the coordinator's ``send``)."""
-    app.send_task(task, args=[payload], queue=TASK_QUEUES[task])
+    """Enqueue ``task`` with ``payload`` on its queue (the coordinator's ``send``).
+
+    A broker that is down does not fail the task: the coordinator sends whatever the run still lacks again
+    (``reconcile_run``, from the store's markers) once the broker is back.
+    """
+    try:
+        app.send_task(task, args=[payload], queue=TASK_QUEUES[task])
+    except Exception as exc:
+        log.warning("could not send %s %s (the coordinator will send it again): %s", task, payload, exc)
 
 
 class RunTask(Task):
@@ -53,7 +63,7 @@ class RunTask(Task):
             task_failed(run_store(), run_id, self.name, exc, item)
 
 
-@app.task(name=TASK_START_RUN, base=RunTask, queue=TASK_QUEUES[TASK_START_RUN])
+@app.task(name=TASK_START_RUN, base=RunTask, queue=TASK_QUEUES[TASK_START_RUN], ignore_result=True)
 def start_run_task(payload: dict) -> dict:
     """Prepare the run's store and send one plan task per object."""
     from shared.generation.runs import start_run
@@ -61,7 +71,8 @@ def start_run_task(payload: dict) -> dict:
     return start_run(run_store(), parse_payload(RunPayload, payload).run_id, send)
 
 
-@app.task(name=TASK_PLAN_RUN_OBJECT, base=RunTask, queue=TASK_QUEUES[TASK_PLAN_RUN_OBJECT])
+@app.task(name=TASK_PLAN_RUN_OBJECT, base=RunTask, queue=TASK_QUEUES[TASK_PLAN_RUN_OBJECT],
+          ignore_result=True)
 def plan_run_object_task(payload: dict) -> dict:
     """Plan one object of a run (shared plan cache) and send the shards it completes."""
     from shared.generation.runs import plan_run_object
@@ -70,7 +81,7 @@ def plan_run_object_task(payload: dict) -> dict:
     return plan_run_object(run_store(), p.run_id, p.object_index, send, _S.max_deliveries)
 
 
-@app.task(name=TASK_FINALIZE_RUN, base=RunTask, queue=TASK_QUEUES[TASK_FINALIZE_RUN])
+@app.task(name=TASK_FINALIZE_RUN, base=RunTask, queue=TASK_QUEUES[TASK_FINALIZE_RUN], ignore_result=True)
 def finalize_run_task(payload: dict) -> dict:
     """Write the planning group, finalize and verify the store, mark the run done."""
     from shared.generation.runs import finalize_run

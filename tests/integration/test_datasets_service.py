@@ -119,3 +119,48 @@ def test_embedded_default_completes_a_run_without_redis(home, tmp_path):
         assert run["store"].startswith(str(home))
     finally:
         server.stop()
+
+
+@pytest.mark.slow
+def test_redis_restart_without_persistence_mid_run_and_the_run_completes(home, tmp_path):
+    """A private Redis (no persistence) killed and restarted mid-run drops its queued tasks; the runs live
+    in SQLite here, so the coordinator sends the lost tasks again from the store's markers."""
+    import shutil
+    import subprocess
+    import time
+
+    from tests.integration.service_support import free_port
+
+    if shutil.which("redis-server") is None:
+        pytest.skip("redis-server is not installed")
+    port = free_port()
+    cmd = ["redis-server", "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"]
+
+    def start_redis():
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        wait_for(lambda: subprocess.run(["redis-cli", "-p", str(port), "ping"], capture_output=True,
+                                        text=True).stdout.strip(), lambda out: out == "PONG", 20, "redis")
+        return proc
+
+    redis_proc = start_redis()
+    env = service_env(home, f"redis://127.0.0.1:{port}/0", DEPTHGRASP_STORE_ROOT=str(tmp_path / "stores"),
+                      DEPTHGRASP_RUNS_URL=f"sqlite:///{tmp_path / 'runs.sqlite'}")
+    workers = [Worker(env, tmp_path / f"worker{i}.log") for i in range(2)]
+    server = Server(env, tmp_path / "serve.log", workers=0)
+    try:
+        run_id = _post(server, tiny_body("svcbox,svccyl", 48, 8, seed=4))
+        wait_for(lambda: _run(server, run_id)["progress"]["shards_done"], lambda n: n >= 1, 180,
+                 "a first shard")
+        redis_proc.kill()
+        redis_proc.wait()
+        time.sleep(2)
+        redis_proc = start_redis()
+        run = wait_for(lambda: _run(server, run_id), lambda r: r["status"] in TERMINAL, 300, "the run")
+        assert run["status"] == "done", run
+        assert verify_store(run["store"], expect_samples=96).ok
+    finally:
+        server.stop()
+        for w in workers:
+            w.stop()
+        redis_proc.kill()
+        redis_proc.wait()
