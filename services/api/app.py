@@ -17,7 +17,7 @@ from services.api import runs_backend
 from services.api.errors import install_error_handlers
 from services.api.metrics import ApiMetrics
 from services.api.middleware import InFlightLimitMiddleware, MetricsMiddleware, UploadLimitMiddleware
-from services.api.routes import datasets, grasp, health
+from services.api.routes import datasets, grasp, health, objects, training_runs
 from services.api.settings import ApiSettings
 from services.api.state import ApiState, ModelUnavailable, model_unavailable_response
 from shared.errors import DepthgraspError
@@ -83,11 +83,14 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
     app.include_router(health.router)
     app.include_router(grasp.router)
     app.include_router(datasets.router)
+    app.include_router(objects.router)
+    app.include_router(training_runs.router)
     # outermost last: metrics see every response, including the limits' 503, 413 and 408
     app.add_middleware(UploadLimitMiddleware, max_bytes=settings.max_upload_bytes,
                        timeout_s=settings.body_timeout_s)
     app.add_middleware(InFlightLimitMiddleware, max_in_flight=settings.resolved_max_in_flight(),
                        retry_after_s=settings.retry_after_s, metrics=metrics,
-                       max_drain_bytes=settings.max_upload_bytes, drain_timeout_s=settings.body_timeout_s)
+                       max_drain_bytes=settings.max_upload_bytes, drain_timeout_s=settings.body_timeout_s,
+                       max_retry_after_s=settings.max_retry_after_s)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     return app
