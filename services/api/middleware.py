@@ -8,7 +8,9 @@ and refused before its body is read.
 from __future__ import annotations
 
 import asyncio
+import collections
 import json
+import math
 import time
 
 from services.api.metrics import ApiMetrics
@@ -25,9 +27,44 @@ async def _send_json(send, status: int, body: dict, headers: tuple = ()) -> None
     await send({"type": "http.response.body", "body": data})
 
 
+class RetryAfter:
+    """The ``Retry-After`` of a shed request: long enough that the clients now waiting come back at
+    about the rate the server completes requests.
+
+    The clients waiting are about the requests shed within the last advice (each comes back once per
+    advice); the server completes ``max_in_flight / mean duration`` requests a second (mean: an
+    exponential average of the admitted requests' durations). The advice is their ratio, rounded up,
+    between ``min_s`` and ``max_s``: one client retrying gets ``min_s``, a crowd is spread out instead
+    of retrying in lockstep (a 1 s advice to 96 clients cost the 2-core server 40 % of its throughput).
+    """
+
+    def __init__(self, min_s: int, max_s: int, max_in_flight: int):
+        self.min_s, self.max_s, self.max_in_flight = int(min_s), max(int(min_s), int(max_s)), max_in_flight
+        self.mean_duration_s: float | None = None
+        self.current_s = self.min_s
+        self._shed: collections.deque[float] = collections.deque(maxlen=100_000)
+
+    def observe(self, duration_s: float) -> None:
+        """An admitted request took ``duration_s``."""
+        m = self.mean_duration_s
+        self.mean_duration_s = duration_s if m is None else 0.8 * m + 0.2 * duration_s
+
+    def advise(self, now: float) -> int:
+        """Record one shed request at ``now`` (monotonic s); the seconds to advise."""
+        self._shed.append(now)
+        window = max(1, self.current_s)
+        while self._shed and self._shed[0] < now - window:
+            self._shed.popleft()
+        if self.mean_duration_s is not None:
+            waiting = len(self._shed)
+            spread = waiting * self.mean_duration_s / self.max_in_flight
+            self.current_s = min(self.max_s, max(self.min_s, math.ceil(spread)))
+        return self.current_s
+
+
 class InFlightLimitMiddleware:
     """At most ``max_in_flight`` requests at once (all but ``UNLIMITED_PATHS``); beyond it 503 with
-    ``Retry-After``, before any work. One event loop: a plain counter is exact.
+    ``Retry-After`` (:class:`RetryAfter`), before any work. One event loop: a plain counter is exact.
 
     A shed request's body is read and discarded first (at most ``max_drain_bytes`` within
     ``drain_timeout_s``, one chunk in memory at a time): closing the connection on an unread body makes
@@ -35,10 +72,11 @@ class InFlightLimitMiddleware:
     """
 
     def __init__(self, app, max_in_flight: int, retry_after_s: int, metrics: ApiMetrics,
-                 max_drain_bytes: int = 16 * 1024 * 1024, drain_timeout_s: float = 10.0):
+                 max_drain_bytes: int = 16 * 1024 * 1024, drain_timeout_s: float = 10.0,
+                 max_retry_after_s: int = 30):
         self.app = app
         self.max_in_flight = int(max_in_flight)
-        self.retry_after = str(int(retry_after_s)).encode()
+        self.retry_after = RetryAfter(retry_after_s, max_retry_after_s, self.max_in_flight)
         self.metrics = metrics
         self.max_drain_bytes = int(max_drain_bytes)
         self.drain_timeout_s = float(drain_timeout_s)
@@ -58,6 +96,7 @@ class InFlightLimitMiddleware:
             return
         if self.in_flight >= self.max_in_flight:
             self.metrics.shed.inc()
+            advice = self.retry_after.advise(time.monotonic())
             try:
                 await asyncio.wait_for(self._drain(receive), self.drain_timeout_s)
             except TimeoutError:
@@ -65,14 +104,16 @@ class InFlightLimitMiddleware:
             await _send_json(send, 503, {"error": {
                 "code": "overloaded",
                 "message": f"the server is at its limit of {self.max_in_flight} requests in flight; "
-                           f"retry after {self.retry_after.decode()} s"}},
-                headers=((b"retry-after", self.retry_after),))
+                           f"retry after {advice} s"}},
+                headers=((b"retry-after", str(advice).encode()),))
             return
         self.in_flight += 1
         self.metrics.in_flight.set(self.in_flight)
+        t0 = time.monotonic()
         try:
             await self.app(scope, receive, send)
         finally:
+            self.retry_after.observe(time.monotonic() - t0)
             self.in_flight -= 1
             self.metrics.in_flight.set(self.in_flight)
 

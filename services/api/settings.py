@@ -36,7 +36,10 @@ class ApiSettings(BaseSettings):
     max_in_flight: int = Field(0, ge=0, description=(
         "requests being read or computed at once, besides /healthz, /readyz, /metrics (0: 2 per inference "
         "worker: one computing, one read and waiting); beyond it 503 with Retry-After"))
-    retry_after_s: int = Field(1, ge=0, description="Retry-After of a 503 for load shedding")
+    retry_after_s: int = Field(1, ge=0, description="shortest Retry-After of a 503 for load shedding")
+    max_retry_after_s: int = Field(30, ge=0, description=(
+        "longest Retry-After: the advice grows with the crowd of clients shed, so that they come back at "
+        "about the rate the server completes requests"))
     header_timeout_s: float = Field(10.0, gt=0, description="request headers must arrive within this (408)")
     body_timeout_s: float = Field(10.0, gt=0, description="the request body must arrive within this (408)")
     keep_alive_s: float = Field(5.0, gt=0, description="an idle keep-alive connection is closed after this")

@@ -294,3 +294,20 @@ def test_deeply_nested_camera_files_are_422_not_500(registry_root, text):
         r = client.post("/grasp", files={"depth": ("d.png", GOOD, "image/png"),
                                          "camera": ("camera.yaml", text.encode(), "text/yaml")})
     assert r.status_code == 422, r.text
+
+
+def test_retry_after_spreads_a_crowd_and_stays_short_for_one_client():
+    from services.api.middleware import RetryAfter
+
+    advice = RetryAfter(min_s=1, max_s=30, max_in_flight=4)
+    assert advice.advise(0.0) == 1  # nothing admitted has finished yet: the shortest advice
+    advice.observe(0.5)
+    assert advice.advise(0.1) == 1  # two clients shed: they come back within the capacity
+    crowd = [advice.advise(0.2 + i * 1e-3) for i in range(94)]
+    assert crowd[-1] == 12  # 96 waiting x 0.5 s / 4 in flight
+    assert RetryAfter(1, 5, 4).advise(0.0) == 1
+    capped = RetryAfter(1, 5, 4)
+    capped.observe(10.0)
+    assert max(capped.advise(i * 1e-3) for i in range(100)) == 5
+    later = advice.advise(100.0)  # the crowd is gone: back to the shortest advice
+    assert later == 1
