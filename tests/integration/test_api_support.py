@@ -39,6 +39,7 @@ def register_lite(root: Path, seed: int = 0, label_mean=None) -> str:
     registry = ModelRegistry(root)
     record = ModelRecord(id=new_model_id("lite"), arch="lite", status="complete", created=now_iso(),
                          config={"hand": "panda", "note": "untrained test model"})
+    registry.save_record(record)  # the record first: the registry writes only into folders it owns
     registry.save_model(record, net.state_dict())
     registry.save_record(record)
     return record.id
