@@ -42,3 +42,19 @@ def test_the_image_exposes_only_the_api():
     steps = instructions(DOCKERFILE.read_text())
     exposed = {p.split("/")[0] for word, args in steps if word == "EXPOSE" for p in args.split()}
     assert exposed == {"8000"} and not exposed & INTERNAL_PORTS
+
+
+def test_compose_never_publishes_redis_or_s3_on_every_interface():
+    import yaml
+
+    compose = yaml.safe_load((DOCKERFILE.parents[1] / "docker-compose.yml").read_text())
+    for name, service in compose["services"].items():
+        for port in service.get("ports", []):
+            spec = str(port.get("published", "")) + ":" + str(port.get("target", "")) \
+                if isinstance(port, dict) else str(port)
+            host_ip = port.get("host_ip", "") if isinstance(port, dict) else \
+                (spec.rsplit(":", 2)[0] if spec.count(":") == 2 else "")
+            internal = any(spec.split("/")[0].endswith(p) for p in INTERNAL_PORTS) or \
+                any(k in name for k in ("redis", "s3", "seaweed"))
+            if internal:
+                assert host_ip == "127.0.0.1", f"{name} publishes {port} on every interface"
