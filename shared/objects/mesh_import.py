@@ -41,6 +41,7 @@ MIN_EXTENT = 0.005  # metres; smaller largest-extent -> probably not metres
 MAX_EXTENT = 2.0  # metres; larger -> probably millimetres or centimetres
 FRAGMENT_AREA_FRACTION = 0.002  # an open body with less of the total surface area is debris
 FRAGMENT_EXTENT_FRACTION = 0.01  # a body smaller than this fraction of the object's size is debris
+_UNIT_TOL = 1e-6  # float32 coordinates of a file: a 2 m box may read as 2.0000000298 m
 MIN_VOLUME = 1e-9  # m^3 (1 mm^3): less is "no volume"
 PIPELINE_VERSION = 3  # bump when the cleaning changes: invalidates caches
 
@@ -180,7 +181,7 @@ def _urdf_part(geom: UrdfGeometry) -> tuple[np.ndarray, np.ndarray]:
 def check_units(vertices: np.ndarray, label: str, scale: float = 1.0) -> None:
     """MeshError unless the largest extent of ``vertices`` (n, 3) metres is within [5 mm, 2 m]."""
     extent = float(np.ptp(vertices, axis=0).max()) if len(vertices) else 0.0
-    if MIN_EXTENT <= extent <= MAX_EXTENT:
+    if MIN_EXTENT * (1 - _UNIT_TOL) <= extent <= MAX_EXTENT * (1 + _UNIT_TOL):
         return
     if extent <= 0:
         raise MeshError(f"{label}: all vertices coincide, the mesh has no size")
