@@ -118,12 +118,13 @@ def resolve_hand(name: str | None, model_hand: str | None = None):
 
 
 def model_hand(record) -> str | None:
-    """The hand a model was trained for, from its record (config or datasets), when recorded."""
-    config = getattr(record, "config", None) or {}
-    for key in ("hand",):
-        if isinstance(config.get(key), str):
-            return config[key]
-    for ds in getattr(record, "datasets", None) or []:
+    """The hand a model was trained for, from its record's ``config["hand"]`` or its training stores'
+    ``datasets[i]["hand"]`` (a ``training.registry.ModelRecord`` or a policy record), when recorded."""
+    if record is None:
+        return None
+    if isinstance((record.config or {}).get("hand"), str):
+        return record.config["hand"]
+    for ds in record.datasets or []:
         if isinstance(ds, dict) and isinstance(ds.get("hand"), str):
             return ds["hand"]
     return None
