@@ -109,3 +109,17 @@ def test_borderline_cluster_warns():
     depth[0:30, 10:60] = 0.5  # touches the top border, 31 % of the image
     seg = segment_scene(depth, cam)
     assert any("border" in m for m in seg.warnings) and any("covers" in m for m in seg.warnings)
+
+
+def test_plane_removal_survives_depth_noise():
+    """Kinect-like axial noise, 1 mm quantisation and dropout: the table still goes, the object stays."""
+    from shared.rendering.noise import NoiseConfig, apply_noise
+
+    rng = np.random.default_rng(4)
+    scene = render_tabletop(_box(), PyBulletRenderer(CAM), 50.0, rng)
+    noisy = apply_noise(scene.depth, NoiseConfig(axial=True, quantization=0.001, dropout=0.02,
+                                                 edge_dropout=0.3), rng)
+    seg = segment_scene(noisy, CAM)
+    assert seg.plane is not None and seg.plane.tilt_deg() == pytest.approx(50.0, abs=1.0)
+    alone, kept = scene.object_depth > 0, seg.depth > 0
+    assert (kept & alone).sum() / (kept | alone).sum() > 0.8
