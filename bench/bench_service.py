@@ -13,7 +13,7 @@
   process and one with 2 (wall time from ``POST`` to ``done``, which includes finalize + ``store verify``),
   and local ``generate_local`` with 1 and 2 processes on the same spec: the 2-vs-1 ratio and the service
   overhead (service / local - 1, one worker each).
-* ``latency``: p50/p99 of ``GET /datasets/{id}`` (one keep-alive client) while a run is in progress.
+* ``latency``: p50/p99 of ``GET /datasets/{id}`` (one keep-alive client) while a run renders.
 
 Every mode uses a temporary DEPTHGRASP_HOME and store root; the 1-minute load average is reported.
 """
@@ -55,10 +55,19 @@ def _post(server, body) -> str:
 
 
 def _verify(url: str, n: int) -> dict:
-    from shared.store.verify import verify_store
+    """``depthgrasp store verify URL --expect N --json`` in a subprocess: its exit code and report."""
+    import subprocess
+    import sys
 
-    report = verify_store(url, expect_samples=n)
-    return {"ok": report.ok, "verified_samples": report.verified_samples, "problems": report.problems[:5]}
+    out = subprocess.run([sys.executable, "-m", "services.cli.main", "store", "verify", url, "--expect",
+                          str(n), "--json"], capture_output=True, text=True)
+    try:
+        report = json.loads(out.stdout)
+    except ValueError:
+        report = {"stdout": out.stdout[-500:], "stderr": out.stderr[-500:]}
+    return {"command": f"depthgrasp store verify STORE --expect {n} --json", "rc": out.returncode,
+            "ok": report.get("ok"), "verified_samples": report.get("verified_samples"),
+            "problems": report.get("problems", [])[:5]}
 
 
 def _redis_env(tmp: Path) -> dict:
@@ -171,9 +180,15 @@ def latency(args, tmp: Path) -> dict:
 
     env = _redis_env(tmp)
     worker = Worker(env, tmp / "worker.log")
+    if args.nice_worker:  # the API and the worker as on separate cores: the worker yields the CPU first
+        os.setpriority(os.PRIO_PROCESS, worker.proc.pid, args.nice_worker)
     server = Server(env, tmp / "serve.log", workers=0)
     try:
         run_id = _post(server, _body(args))
+        from tests.integration.service_support import wait_for
+
+        wait_for(lambda: server.client.get(f"/datasets/{run_id}").json()["status"],
+                 lambda st: st in ("rendering", "finalizing", "done"), 1800, "rendering")
         times, statuses = [], set()
         for _ in range(args.requests):
             t = time.perf_counter()
@@ -181,7 +196,8 @@ def latency(args, tmp: Path) -> dict:
             times.append(time.perf_counter() - t)
             statuses.add(r.json()["status"])
         ms = np.asarray(times) * 1000
-        return {"mode": "latency", "requests": len(ms), "p50_ms": round(float(np.percentile(ms, 50)), 2),
+        return {"mode": "latency", "requests": len(ms), "worker_nice": args.nice_worker,
+                "p50_ms": round(float(np.percentile(ms, 50)), 2),
                 "p99_ms": round(float(np.percentile(ms, 99)), 2), "max_ms": round(float(ms.max()), 2),
                 "statuses_seen": sorted(statuses), "load1": _load()}
     finally:
@@ -198,6 +214,7 @@ def main() -> None:
     ap.add_argument("--grasps", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--requests", type=int, default=2000)
+    ap.add_argument("--nice-worker", type=int, default=0, help="latency: nice value of the worker")
     ap.add_argument("--json", type=Path, default=None, help="also write the result here")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="dg-bench-service-") as tmp:

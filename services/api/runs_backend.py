@@ -64,7 +64,9 @@ def build_backend(settings: GenerationSettings | None = None) -> RunsBackend:
     app = Celery("depthgrasp-api", broker=s.broker(), backend=s.backend())
     app.conf.update(broker_transport_options=s.transport_options(), broker_connection_retry_on_startup=True,
                     task_routes={name: {"queue": q} for name, q in TASK_QUEUES.items()})
-    runs = open_run_store(s.runs(), redis_client=redis.Redis.from_url)
+    # short timeouts: GET /datasets/{id} reads the run store on the event loop (see routes/datasets.py)
+    runs = open_run_store(s.runs(), redis_client=lambda url: redis.Redis.from_url(
+        url, socket_timeout=2, socket_connect_timeout=1))
     return RunsBackend(settings=s, runs=runs, celery=app)
 
 

@@ -56,7 +56,9 @@ def create_dataset(body: DatasetCreate, state: State, response: Response) -> dic
 
 @router.get("/{run_id}", response_model=RunView, responses=ERRORS, dependencies=[Depends(require_read_key)],
             summary="Status, progress and errors of a run")
-def get_dataset(run_id: RunId, state: State) -> RunView:
+async def get_dataset(run_id: RunId, state: State) -> RunView:
+    # on the event loop: a handful of sub-millisecond run-store reads cost less than a thread-pool hop,
+    # which dominated the tail latency under load (bench/results/service/latency*.json)
     from shared.generation.runs import run_view
 
     return run_view(get_backend(state).runs, run_id)
