@@ -246,8 +246,24 @@ def probe_max(env, width: int, height: int) -> dict:
         _post(srv.url, *scene_png())  # warm up
         sampler = PeakSampler(srv)
         code, dt, text = _post(srv.url, png, form)
-        return {"size": f"{width}x{height}", "png_kib": round(len(png) / 1024), "status": code,
-                "ms": round(dt * 1e3, 1), **sampler.stop(), "message": text[:160]}
+        one = {"size": f"{width}x{height}", "png_kib": round(len(png) / 1024), "status": code,
+               "ms": round(dt * 1e3, 1), **sampler.stop(), "message": text[:160]}
+        time.sleep(0.5)
+        sampler = PeakSampler(srv)
+        results: list = [None] * 8
+
+        def run(i):
+            results[i] = _post(srv.url, png, form)
+
+        t0 = time.perf_counter()
+        threads = [threading.Thread(target=run, args=(i,)) for i in range(8)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        one["eight"] = {"statuses": sorted(str(r[0]) for r in results),
+                        "wall_ms": round((time.perf_counter() - t0) * 1e3), **sampler.stop()}
+        return one
     finally:
         srv.stop()
 
@@ -269,8 +285,9 @@ async def _load(url: str, png: bytes, form: dict, clients: int, seconds: float) 
                     key = str(r.status_code)
                     if r.status_code == 200:
                         grasp_ms.append(time.perf_counter() - t0)
-                    elif r.status_code == 503:
-                        await asyncio.sleep(float(r.headers.get("retry-after", "1")))
+                    elif r.status_code == 503:  # as told, but not past the end of the run
+                        wait = float(r.headers.get("retry-after", "1"))
+                        await asyncio.sleep(max(0.0, min(wait, stop_at - time.perf_counter())))
                 except httpx.HTTPError as exc:
                     key = type(exc).__name__
                 codes[key] = codes.get(key, 0) + 1
@@ -501,11 +518,39 @@ def probe_errors(env) -> dict:
     return out
 
 
+def probe_metrics(env, methods: int = 3000, disconnects: int = 30) -> dict:
+    """``methods`` requests with made-up methods and ``disconnects`` uploads abandoned mid-body:
+    the size of /metrics and its count of 500s afterwards."""
+    import httpx
+
+    srv = Server(env)
+    try:
+        before = len(httpx.get(srv.url + "/metrics", timeout=10).content)
+        with httpx.Client(base_url=srv.url, timeout=10) as client:
+            for i in range(methods):
+                client.request(f"X{i:05d}", "/grasp")
+        for _ in range(disconnects):
+            s = socket.create_connection(("127.0.0.1", srv.port))
+            s.sendall(b"POST /grasp HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=b\r\n"
+                      b"Content-Length: 100000\r\n\r\n--b\r\n")
+            time.sleep(0.02)
+            s.close()
+        time.sleep(1.0)
+        text = httpx.get(srv.url + "/metrics", timeout=10).text
+        counted_500 = sum(float(line.split()[-1]) for line in text.splitlines()
+                          if line.startswith("depthgrasp_http_requests_total") and 'status="500"' in line)
+        return {"metrics_kib_before": round(before / 1024, 1),
+                "metrics_kib_after": round(len(text) / 1024, 1), "status_500_counted": counted_500,
+                "methods": methods, "disconnects": disconnects}
+    finally:
+        srv.stop()
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--label", default="run")
     ap.add_argument("--probe", action="append",
-                    choices=["big", "max", "load", "slowloris", "bodies", "errors"])
+                    choices=["big", "max", "load", "slowloris", "bodies", "errors", "metrics"])
     ap.add_argument("--clients", type=int, default=96)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--max-size", default="1944x1200", help="WxH of the 'max' probe's image")
@@ -517,7 +562,7 @@ def main(argv=None) -> None:
         healthz_prober(args.healthz_prober[0], float(args.healthz_prober[1]))
         return
     env = {"OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
-    probes = args.probe or ["big", "max", "load", "slowloris", "bodies", "errors"]
+    probes = args.probe or ["big", "max", "load", "slowloris", "bodies", "errors", "metrics"]
     results = {"label": args.label, "load_avg": os.getloadavg()[0], "cpus": os.cpu_count()}
     for name in probes:
         t0 = time.perf_counter()
@@ -532,6 +577,8 @@ def main(argv=None) -> None:
             results[name] = probe_slowloris(env, 1000, args.close_limit)
         elif name == "bodies":
             results[name] = probe_bodies(env, 30, args.close_limit)
+        elif name == "metrics":
+            results[name] = probe_metrics(env)
         else:
             results[name] = probe_errors(env)
         print(json.dumps({name: results[name], "probe_s": round(time.perf_counter() - t0, 1),
