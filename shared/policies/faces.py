@@ -19,7 +19,10 @@ normals), and for each builds one GCP pose ``T`` (4, 4) in the camera's optical 
   so that the palm stays outside a large object (the fingers are only so long)).
 
 Each face also gets the object's visible extent along its normal (m), a lower bound of the object's
-thickness there; :func:`best_face_grasp` takes the face with the smallest one, if it fits the opening.
+thickness there, and the spread of its normals (mean angle from the face's normal, degrees): a flat face has
+almost none, a curved patch (a ball's, a can's side) several degrees. :func:`best_face_grasp` takes the face
+with the smallest visible extent if the object is thin enough there for the opening: its extent for a flat
+face, twice its extent for a curved one (the visible half of a round object is about half of it).
 Nothing is random: the consensus samples normals at fixed, evenly spaced indices.
 """
 
@@ -41,7 +44,8 @@ class FaceConfig:
     finger), ``reach_m`` the most the GCP goes past the object's first visible point along the approach (the
     panda's palm is 37 mm behind the pad centre; the margin is for hidden parts of the object nearer to the
     hand than the visible ones, as a tilted box's far edge), ``max_extent_m`` the opening (a face
-    whose visible extent exceeds it is never used)."""
+    whose estimated thickness exceeds it is never used), ``curved_spread_deg`` the spread of normals above
+    which a face counts as curved."""
 
     normal_step_px: int = 3
     max_jump_m: float = 0.02
@@ -52,17 +56,20 @@ class FaceConfig:
     inward_m: float = 0.03
     reach_m: float = 0.02
     max_extent_m: float = 0.08
+    curved_spread_deg: float = 4.0
 
 
 @dataclass(frozen=True)
 class FaceGrasps:
     """Per face (k of them, largest first): ``poses`` (k, 4, 4), unit ``normals`` (k, 3) towards the camera,
-    ``shares`` (k,) of the object's normals and visible ``extents`` (k,) m along the normal."""
+    ``shares`` (k,) of the object's normals, visible ``extents`` (k,) m along the normal and ``spreads``
+    (k,) degrees, the mean angle of the face's normals from its normal."""
 
     poses: np.ndarray
     normals: np.ndarray
     shares: np.ndarray
     extents: np.ndarray
+    spreads: np.ndarray
 
 
 def depth_normals(depth: np.ndarray, camera, step: int = 3, max_jump_m: float = 0.02
@@ -146,20 +153,24 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
     points = X[np.asarray(depth) > 0]
     faces = dominant_faces(n[ok], config) if ok.any() else []
     if not faces or len(points) < 3:
-        return FaceGrasps(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
-    face_points = X[ok]
+        return FaceGrasps(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0))
+    face_points, face_normals = X[ok], n[ok]
     poses = [face_pose(m, face_points[members], points, config.inward_m, config.reach_m)
              for m, _, members in faces]
     normals = np.stack([m for m, _, _ in faces])
     extents = np.ptp(points @ normals.T, axis=0)
-    return FaceGrasps(np.stack(poses), normals, np.array([s for _, s, _ in faces]), extents)
+    spreads = np.array([np.degrees(np.arccos(np.clip(face_normals[members] @ m, -1.0, 1.0))).mean()
+                        for m, _, members in faces])
+    return FaceGrasps(np.stack(poses), normals, np.array([s for _, s, _ in faces]), extents, spreads)
 
 
 def best_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
     """The face grasp (4, 4) with the smallest visible extent along its normal, or None when there is no
-    face or every face's extent exceeds ``config.max_extent_m``."""
+    face or the object is estimated thicker than ``config.max_extent_m`` there (see the module doc)."""
     grasps = face_grasps(depth, camera, config)
     if not len(grasps.extents):
         return None
     i = int(np.argmin(grasps.extents))
-    return grasps.poses[i] if grasps.extents[i] <= config.max_extent_m else None
+    curved = grasps.spreads[i] > config.curved_spread_deg
+    thickness = grasps.extents[i] * (2.0 if curved else 1.0)
+    return grasps.poses[i] if thickness <= config.max_extent_m else None

@@ -96,6 +96,23 @@ def test_face_grasp_closes_across_a_wide_thin_box_and_holds(tmp_path, panda):
     assert labels["valid"][0] and labels["force_closure"][0]
 
 
+def test_no_face_grasp_on_a_lumpy_ball_too_big_for_the_jaws(tmp_path):
+    from shared.objects.mesh_import import import_mesh
+    from shared.rendering.base import get_renderer
+
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    d = mesh.vertices
+    mesh.vertices = d * (0.045 * (1 + 0.07 * np.sin(6 * d[:, 0]) * np.sin(6 * d[:, 1] + 1.0)))[:, None]
+    path = tmp_path / "lumpy.stl"
+    mesh.export(path)
+    obj = import_mesh(path, name="lumpy-ball")
+    camera = CameraIntrinsics()
+    depth = get_renderer("pybullet", camera).render(obj, make_pose(np.eye(3), [0.0, 0.0, 0.45]))
+    grasps = face_grasps(depth, camera)
+    assert len(grasps.poses) and (grasps.spreads > FaceConfig().curved_spread_deg).all()  # curved patches
+    assert best_face_grasp(depth, camera) is None  # twice the visible half is wider than the opening
+
+
 class _RulesOutAll:
     def score(self, depth, poses):
         return np.full(len(poses), -np.inf)
