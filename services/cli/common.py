@@ -1,4 +1,4 @@
-"""Helpers shared by CLI commands: JSON output, error reporting."""
+"""Helpers shared by CLI commands: JSON output, error reporting, defaults in help texts."""
 
 from __future__ import annotations
 
@@ -27,6 +27,14 @@ def _default(obj: Any) -> Any:
     if hasattr(obj, "model_dump"):
         return obj.model_dump(mode="json")
     return str(obj)
+
+
+def default_note(value: Any) -> str:
+    """`` [default: VALUE]`` for a help text, escaped so that rich markup does not take it for a tag.
+
+    For options whose real default is None (given or taken from a config file), so typer cannot show it.
+    """
+    return rf" \[default: {value}]"
 
 
 def fail(message: str, code: int = 2) -> None:

@@ -26,7 +26,7 @@ def generate(
     distance_range: float = typer.Option(0.05, "--distance-range", min=0.0, help="Distance +- range (m)."),
     k_best: int = typer.Option(1, "--k-best", min=1, max=64, help="Also store the k best grasps."),
     noise: bool = typer.Option(False, "--noise/--no-noise", help="Kinect-like axial noise, 1 mm steps, "
-                               "1%% dropout, 30%% edge dropout."),
+                               "1% dropout, 30% edge dropout."),
     table: bool = typer.Option(False, "--table/--no-table", help="Render a table plane under the object."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a sample store made from another spec "
                                    "(only a depthgrasp store: any other folder is refused)."),

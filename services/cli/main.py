@@ -10,6 +10,8 @@ from __future__ import annotations
 import importlib
 
 import typer
+from rich.table import Table
+from rich.text import Text
 
 from services.cli.common import console
 from shared.errors import DepthgraspError
@@ -32,7 +34,43 @@ COMMAND_MODULES = (
 )
 
 
+class _HelpTable(Table):
+    """typer's options table whose option-name columns never wrap, so only the type and help columns shrink.
+
+    typer (rich) lets every column shrink evenly once the help text is narrowed to the width of the type
+    column, which cut long option names at 80 columns ("--samples-per-o…"). Columns typer adds itself:
+    [required], long names, short names, negative long, negative short, type, help.
+    """
+
+    def add_row(self, *renderables, **kwargs) -> None:
+        for cell in renderables:  # the help cell is a Columns of Texts: fold their long words too
+            for item in getattr(cell, "renderables", None) or []:
+                if isinstance(item, Text):
+                    item.overflow = "fold"
+        super().add_row(*renderables, **kwargs)
+        if len(self.columns) >= 6:  # the options table (the commands table has 2 columns, name no_wrap)
+            for column in self.columns[:-2]:
+                column.no_wrap = True
+            for column in self.columns:
+                column.overflow = "fold"  # a long word (a URL, a variable) is folded, not cut
+
+
+def _keep_option_names_whole() -> None:
+    import typer.rich_utils
+
+    typer.rich_utils.Table = _HelpTable
+
+
+def _version(value: bool) -> None:
+    if value:
+        import shared
+
+        typer.echo(shared.__version__)
+        raise typer.Exit()
+
+
 def build_app() -> typer.Typer:
+    _keep_option_names_whole()
     app = typer.Typer(
         name="depthgrasp",
         help="Grasping unknown objects from a single depth image.",
@@ -40,6 +78,14 @@ def build_app() -> typer.Typer:
         pretty_exceptions_enable=False,
         add_completion=False,
     )
+
+    @app.callback()
+    def _root(
+        version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                     help="Print the depthgrasp version and exit."),
+    ) -> None:
+        """Grasping unknown objects from a single depth image."""
+
     @app.command()
     def version() -> None:
         """Print the depthgrasp version."""

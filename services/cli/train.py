@@ -7,7 +7,8 @@ from pathlib import Path
 
 import typer
 
-from services.cli.common import console, emit_json
+from services.cli.common import console, default_note, emit_json
+from training.config import TrainConfig
 
 
 def _load_config_file(path: Path) -> dict:
@@ -30,27 +31,42 @@ def _load_config_file(path: Path) -> dict:
     return data
 
 
+def _default(name: str) -> str:
+    """The help text's default of TrainConfig field ``name`` (the one place the defaults live)."""
+    return default_note(TrainConfig.model_fields[name].default)
+
+
+_WRAP_DEFAULT = TrainConfig.model_fields["wrap_angles"].default
+
+
 def train(
-    data: str = typer.Option(None, "--data", help="Sample store URL(s), comma separated (local or s3://)."),
-    arch: str = typer.Option(None, "--arch", help="Network: paper or lite [default: lite]."),
-    epochs: int = typer.Option(None, "--epochs", help="Number of epochs [default: 10]."),
-    batch_size: int = typer.Option(None, "--batch-size", help="Batch size [default: 128]."),
-    out: str = typer.Option(
-        None, "--out", help="Model registry root (folder or s3:// URL) [default: DEPTHGRASP_HOME/models]."
-    ),
+    data: str = typer.Option(None, "--data", help="Sample store URL(s), comma separated (local or s3://); "
+                             "required here or in --config."),
+    arch: str = typer.Option(None, "--arch", help="Network: paper or lite." + _default("arch")),
+    epochs: int = typer.Option(None, "--epochs", help="Number of epochs." + _default("epochs")),
+    batch_size: int = typer.Option(None, "--batch-size", help="Batch size." + _default("batch_size")),
+    out: str = typer.Option(None, "--out", help="Model registry root (folder or s3:// URL)."
+                            + default_note("DEPTHGRASP_HOME/models")),
     resume: bool = typer.Option(
         False, "--resume", help="Continue --model-id (or the newest unfinished run)."
     ),
-    model_id: str = typer.Option(None, "--model-id", help="Id of the new run, or of the run to resume."),
-    device: str = typer.Option(None, "--device", help="auto, cpu or cuda [default: auto]."),
-    seed: int = typer.Option(None, "--seed", help="Seed of initialisation, shuffle and noise [default: 0]."),
-    workers: int = typer.Option(None, "--workers", help="DataLoader worker processes [default: 0]."),
-    threads: int = typer.Option(None, "--threads", help="torch CPU threads [default: torch's choice]."),
-    lr: float = typer.Option(None, "--lr", help="Adam learning rate [default: 0.001]."),
-    rotation: str = typer.Option(None, "--rotation", help="rpy (paper) or 6d (Zhou et al. 2019, geodesic)."),
-    wrap_angles: bool = typer.Option(None, "--wrap-angles/--no-wrap-angles", help="Wrap rpy differences."),
-    val_fraction: float = typer.Option(None, "--val-fraction", help="Share of objects held out [0.2]."),
-    noise: bool = typer.Option(None, "--noise/--no-noise", help="Sensor-noise augmentation of training."),
+    model_id: str = typer.Option(None, "--model-id", help="Id of the new run, or of the run to resume."
+                                 + default_note("a generated id")),
+    device: str = typer.Option(None, "--device", help="auto, cpu or cuda." + _default("device")),
+    seed: int = typer.Option(None, "--seed", help="Seed of initialisation, shuffle and noise."
+                             + _default("seed")),
+    workers: int = typer.Option(None, "--workers", help="DataLoader worker processes." + _default("workers")),
+    threads: int = typer.Option(None, "--threads",
+                                help="torch CPU threads." + default_note("torch's choice")),
+    lr: float = typer.Option(None, "--lr", help="Adam learning rate." + _default("lr")),
+    rotation: str = typer.Option(None, "--rotation", help="rpy (paper) or 6d (Zhou et al. 2019, geodesic)."
+                                 + _default("rotation")),
+    wrap_angles: bool = typer.Option(None, "--wrap-angles/--no-wrap-angles", help="Wrap rpy differences."
+                                     + default_note("wrap-angles" if _WRAP_DEFAULT else "no-wrap-angles")),
+    val_fraction: float = typer.Option(None, "--val-fraction", help="Share of objects held out."
+                                       + _default("val_fraction")),
+    noise: bool = typer.Option(None, "--noise/--no-noise", help="Sensor-noise augmentation of training."
+                               + default_note("no-noise")),
     config: Path = typer.Option(
         None, "--config", help="JSON or YAML file of TrainConfig fields (options given here override it)."
     ),
@@ -59,7 +75,7 @@ def train(
 ) -> None:
     """Train a network, validate every epoch, checkpoint every epoch, register the model."""
     from shared.errors import InvalidInput
-    from training.config import AugmentConfig, TrainConfig
+    from training.config import AugmentConfig
     from training.train import train as run_train
 
     fields = _load_config_file(config) if config is not None else {}
