@@ -10,9 +10,9 @@
   reports the run's end state, its sample count and ``store verify``.
 * ``embedded``: the same run on ``depthgrasp serve`` with no broker configured (embedded worker, no Redis).
 * ``scale``: with the grasps planned first (shared plan cache), one run through the service with 1 worker
-  process and one with 2 (wall time from ``POST`` to ``done``, which includes finalize + ``store verify``),
-  and local ``generate_local`` with 1 and 2 processes on the same spec: the 2-vs-1 ratio and the service
-  overhead (service / local - 1, one worker each).
+  process and one with 2 (wall time from ``POST`` to ``done``, which includes finalize + ``store verify``;
+  broken down from the run store's times), and ``depthgrasp generate --workers 1|2`` in a fresh process on
+  the same spec and plan cache: the 2-vs-1 ratio and the service overhead (service / local - 1).
 * ``latency``: p50/p99 of ``GET /datasets/{id}`` (one keep-alive client) while a run renders.
 
 Every mode uses a temporary DEPTHGRASP_HOME and store root; the 1-minute load average is reported.
@@ -137,8 +137,18 @@ def _service_run(env, tmp: Path, args, n_workers: int, tag: str) -> dict:
         run = _wait(server, run_id)
         seconds = time.perf_counter() - t0
         assert run["status"] == "done", run
+        import redis
+
+        from shared.generation.runstate import RedisRunStore
+
+        runs = RedisRunStore(redis.Redis.from_url(REDIS))
+        t = runs.times(run_id)
+        created = runs.record(run_id).created_at
         return {"workers": n_workers, "seconds": round(seconds, 3),
-                "samples_per_s": round(run["progress"]["samples_total"] / seconds, 1), "store": run["store"]}
+                "samples_per_s": round(run["progress"]["samples_total"] / seconds, 1),
+                "post_to_first_shard_s": round(t["rendering"] - created, 3),
+                "render_span_s": round(t["last_shard"] - t["rendering"], 3),
+                "finalize_and_verify_s": round(t["finished"] - t["last_shard"], 3)}
     finally:
         server.stop()
         for w in workers:
@@ -150,6 +160,7 @@ def scale(args, tmp: Path) -> dict:
     from shared.generation.spec import spec_from_options
 
     env = _redis_env(tmp)
+    env["DEPTHGRASP_PLAN_CACHE"] = str(tmp / "stores" / "plan-cache")
     os.environ.update({k: v for k, v in env.items() if k.startswith("DEPTHGRASP_")})
     os.environ["DEPTHGRASP_PLAN_CACHE"] = str(tmp / "stores" / "plan-cache")
     spec = spec_from_options(objects=args.objects, samples_per_object=args.samples_per_object,
@@ -160,9 +171,17 @@ def scale(args, tmp: Path) -> dict:
     planning_s = time.perf_counter() - t
     out = {"mode": "scale", "num_samples": spec.samples_per_object * len(args.objects.split(",")),
            "planning_s": round(planning_s, 1), "load1_start": _load()}
+    import subprocess
+    import sys
+
     for k in (1, 2):
+        # local: the `depthgrasp generate` command itself, in a fresh process, same spec and warm plan cache
+        cmd = [sys.executable, "-m", "services.cli.main", "generate", "--objects", args.objects,
+               "--samples-per-object", str(args.samples_per_object), "--shard-size", str(args.shard_size),
+               "--grasps-per-object", str(args.grasps), "--seed", str(args.seed), "--workers", str(k),
+               "--out", str(tmp / f"local{k}.zarr"), "--json"]
         t = time.perf_counter()
-        generate_local(spec, str(tmp / f"local{k}.zarr"), workers=k, progress=False)
+        subprocess.run(cmd, check=True, capture_output=True, env=dict(os.environ))
         out[f"local_{k}_s"] = round(time.perf_counter() - t, 3)
         out[f"service_{k}"] = _service_run(env, tmp, args, k, f"svc{k}")
     out["service_ratio_2_vs_1"] = round(out["service_1"]["seconds"] / out["service_2"]["seconds"], 3)
