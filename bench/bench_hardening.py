@@ -23,6 +23,7 @@ import argparse
 import asyncio
 import json
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -90,6 +91,38 @@ class Server:
             self.proc.kill()
             self.proc.wait(5)
         self.log.close()
+        shutil.rmtree(self.home, ignore_errors=True)
+
+
+class Nginx:
+    """nginx with ``deploy/nginx/depthgrasp.conf`` in front of ``server`` (free port, temp prefix)."""
+
+    def __init__(self, server: Server):
+        exe = shutil.which("nginx") or "/usr/sbin/nginx"
+        self.prefix = Path(tempfile.mkdtemp(prefix="dg-bench-nginx-"))
+        self.prefix.chmod(0o755)  # nginx workers run as an unprivileged user: they write body temp files here
+        self.port = _free_port()
+        conf = (REPO / "deploy" / "nginx" / "depthgrasp.conf").read_text()
+        conf = conf.replace("listen 80;", f"listen 127.0.0.1:{self.port};")
+        conf = conf.replace("server 127.0.0.1:8000", f"server 127.0.0.1:{server.port}")
+        (self.prefix / "site.conf").write_text(conf)
+        (self.prefix / "logs").mkdir()
+        p = self.prefix
+        (p / "nginx.conf").write_text(
+            f"worker_processes 1; pid {p}/nginx.pid; error_log {p}/logs/error.log warn;\n"
+            "events { worker_connections 4096; }\n"
+            f"http {{ access_log off; client_body_temp_path {p}/body; proxy_temp_path {p}/proxy;\n"
+            f"fastcgi_temp_path {p}/f; uwsgi_temp_path {p}/u; scgi_temp_path {p}/s;\n"
+            f"include {p}/site.conf; }}\n")
+        subprocess.run([exe, "-p", str(p), "-c", str(p / "nginx.conf")], check=True)
+        self.exe = exe
+        time.sleep(0.5)
+
+    def stop(self) -> None:
+        conf = str(self.prefix / "nginx.conf")
+        subprocess.run([self.exe, "-p", str(self.prefix), "-c", conf, "-s", "stop"], check=False)
+        time.sleep(0.5)
+        shutil.rmtree(self.prefix, ignore_errors=True)
 
 
 class PeakSampler:
@@ -393,8 +426,10 @@ def _watch_close(srv: Server, socks: list[socket.socket], limit_s: float) -> dic
             "server_rss_at_2s_mib": round(status_mid["VmRSS"]), "healthz_ms_while_open": health_mid}
 
 
-def probe_slowloris(env, n: int, limit_s: float) -> dict:
+def probe_slowloris(env, n: int, limit_s: float, nginx: bool = False) -> dict:
     srv = Server(env)
+    proxy = Nginx(srv) if nginx else None
+    port = proxy.port if proxy else srv.port
     try:
         base = srv.status()
         sampler = PeakSampler(srv)
@@ -403,7 +438,7 @@ def probe_slowloris(env, n: int, limit_s: float) -> dict:
         for _ in range(n):
             s = socket.socket()
             try:
-                s.connect(("127.0.0.1", srv.port))
+                s.connect(("127.0.0.1", port))
                 s.sendall(b"POST /grasp HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: multipart/form-data")
                 socks.append(s)
             except OSError:
@@ -415,13 +450,18 @@ def probe_slowloris(env, n: int, limit_s: float) -> dict:
         out.update(sampler.stop())
         time.sleep(0.5)
         out["server_fds_after"] = srv.status()["fds"]
+        out["through_nginx"] = nginx
         return out
     finally:
+        if proxy:
+            proxy.stop()
         srv.stop()
 
 
-def probe_bodies(env, n: int, limit_s: float) -> dict:
+def probe_bodies(env, n: int, limit_s: float, nginx: bool = False) -> dict:
     srv = Server(env)
+    proxy = Nginx(srv) if nginx else None
+    port = proxy.port if proxy else srv.port
     try:
         base = srv.status()
         sampler = PeakSampler(srv)
@@ -446,7 +486,7 @@ def probe_bodies(env, n: int, limit_s: float) -> dict:
         threads = []
         for _ in range(n):
             s = socket.socket()
-            s.connect(("127.0.0.1", srv.port))
+            s.connect(("127.0.0.1", port))
             socks.append(s)
             threads.append(threading.Thread(target=fill, args=(s,), daemon=True))
             threads[-1].start()
@@ -458,8 +498,11 @@ def probe_bodies(env, n: int, limit_s: float) -> dict:
         out.update(sampler.stop())
         time.sleep(0.5)
         out["server_rss_after_mib"] = round(srv.status()["VmRSS"])
+        out["through_nginx"] = nginx
         return out
     finally:
+        if proxy:
+            proxy.stop()
         srv.stop()
 
 
@@ -556,6 +599,8 @@ def main(argv=None) -> None:
     ap.add_argument("--max-size", default="1944x1200", help="WxH of the 'max' probe's image")
     ap.add_argument("--close-limit", type=float, default=60.0, help="seconds to wait for the server to close")
     ap.add_argument("--json", help="append the results as one JSON line to this file")
+    ap.add_argument("--nginx", action="store_true",
+                    help="slowloris / bodies through nginx and deploy/nginx/depthgrasp.conf")
     ap.add_argument("--healthz-prober", nargs=2, metavar=("URL", "SECONDS"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.healthz_prober:
@@ -574,9 +619,9 @@ def main(argv=None) -> None:
         elif name == "load":
             results[name] = probe_load(env, args.clients, args.seconds)
         elif name == "slowloris":
-            results[name] = probe_slowloris(env, 1000, args.close_limit)
+            results[name] = probe_slowloris(env, 1000, args.close_limit, args.nginx)
         elif name == "bodies":
-            results[name] = probe_bodies(env, 30, args.close_limit)
+            results[name] = probe_bodies(env, 30, args.close_limit, args.nginx)
         elif name == "metrics":
             results[name] = probe_metrics(env)
         else:
