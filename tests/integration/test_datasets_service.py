@@ -7,6 +7,9 @@ exactly the requested samples and verifies); a task that always fails ends the r
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 import trimesh
 
@@ -117,8 +120,44 @@ def test_embedded_default_completes_a_run_without_redis(home, tmp_path):
         assert run["status"] == "done", (run, (tmp_path / "serve.log").read_text()[-3000:])
         assert verify_store(run["store"], expect_samples=8).ok
         assert run["store"].startswith(str(home))
+        # the CLI client on the same API
+        listed = json.loads(_cli(env, "datasets", "list", "--api", server.url, "--json").stdout)
+        assert listed["items"][0]["id"] == run_id
+        shown = _cli(env, "datasets", "show", run_id, "--follow", "--api", server.url, "--json")
+        assert json.loads(shown.stdout)["progress"]["samples_written"] == 8
+        refused = _cli(env, "datasets", "delete", run_id, "--api", server.url, check=False)
+        assert refused.returncode == 2 and "--yes" in refused.stderr
+        _cli(env, "datasets", "delete", run_id, "--yes", "--api", server.url)
+        assert not Path(run["store"]).exists()
     finally:
         server.stop()
+
+
+def _cli(env, *args, check=True):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "services.cli.main", *args], env=env, capture_output=True,
+                         text=True, timeout=300)
+    if check:
+        assert out.returncode == 0, (args, out.stdout[-2000:], out.stderr[-2000:])
+    return out
+
+
+@pytest.mark.slow
+def test_generate_enqueue_runs_on_workers_through_the_embedded_broker(home, tmp_path):
+    env = service_env(home, None)
+    worker = Worker(env, tmp_path / "worker.log")
+    try:
+        out = _cli(env, "generate", "--enqueue", "--objects", "svcbox", "--samples-per-object", "4",
+                   "--shard-size", "2", "--planner", "antipodal", "--grasps-per-object", "12",
+                   "--out", str(tmp_path / "enq.zarr"), "--json")
+        run = json.loads(out.stdout)
+        assert run["status"] == "done" and not run["store_owned"]
+        assert worker.shards_done() == 2
+        assert verify_store(str(tmp_path / "enq.zarr"), expect_samples=4).ok
+    finally:
+        worker.stop()
 
 
 @pytest.mark.slow
