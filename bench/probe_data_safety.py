@@ -2,8 +2,8 @@
 
     python bench/probe_data_safety.py [--code DIR] [--out FILE.md]
 
-``--code DIR``: a checkout to probe (default: this one), so that an older commit can be probed the same way
-(``git worktree add /some/dir COMMIT``; the virtual environment of this checkout runs it). Every probe works
+``--code DIR``: a tree to probe (default: this checkout), so that an older commit can be probed the same way
+(``git archive COMMIT | tar -x -C DIR``; the virtual environment of this checkout runs it). Every probe works
 in a fresh temporary folder (its own ``DEPTHGRASP_HOME``, two generated meshes); files that must survive are
 checked after each probe. Peak memory is the largest resident set of the probe's process tree
 (``/usr/bin/time -v``, else ``getrusage`` of the children). Linux only (process sessions via ``/proc``).
