@@ -47,6 +47,7 @@ def run_demo(out: Path, samples_per_object: int, epochs: int, eval_samples: int,
              serve: bool) -> None:
     import numpy as np
 
+    from services.cli.progress import GenerationProgress
     from shared.generation.local import generate_local
     from shared.generation.spec import DatasetSpec
     from shared.grasping.cache import planned_grasps
@@ -88,7 +89,8 @@ def run_demo(out: Path, samples_per_object: int, epochs: int, eval_samples: int,
     url = str(out / "store")
     spec = DatasetSpec(objects=DEMO_OBJECTS, samples_per_object=samples_per_object, hand="panda",
                        planner="approach", grasps_per_object=50, shard_size=64, seed=0)
-    summary = generate_local(spec, url, workers=2, progress=True)
+    with GenerationProgress() as bar:
+        summary = generate_local(spec, url, workers=2, progress=bar)
     report = verify_store(url)
     render_preview(SampleStore(url), out / "store_preview.png", count=12)
     console.print(f"{summary['num_samples']} samples in {summary['num_shards']} shards, "

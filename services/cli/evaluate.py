@@ -10,7 +10,7 @@ from pathlib import Path
 
 import typer
 
-from services.cli.common import console, emit_json
+from services.cli.common import emit_json
 
 
 def register(app: typer.Typer) -> None:
@@ -33,10 +33,10 @@ def register(app: typer.Typer) -> None:
         report_views: int = typer.Option(4, "--report-views", min=0, help="Views per object in the report."),
         out: Path | None = typer.Option(None, "--out", help="Folder for tables, comparison, grasps, report."),
         as_json: bool = typer.Option(False, "--json", help="Print the mean rows as JSON."),
+        progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress bar."),
     ) -> None:
         """Render unseen objects once, run every method on the same views, score on the full object model."""
-        from rich.progress import Progress
-
+        from services.cli.progress import CountProgress
         from shared.hands import load_hand
         from shared.objects.catalogue import Catalogue
         from training.evaluate import HarnessConfig, format_table
@@ -48,11 +48,10 @@ def register(app: typer.Typer) -> None:
         models = [catalogue.load(e) for e in catalogue.select(objects)]
         config = HarnessConfig(samples_per_object, robust_n, seed, renderer="pybullet",
                                keep_views=report_views if out is not None else 0)
-        with Progress(console=console, transient=True, disable=as_json) as bar:
-            label = f"evaluating {', '.join(s.label for s in specs)}"
-            task = bar.add_task(label, total=len(models) * samples_per_object)
-            run = run_evaluation(models, load_hand(hand), specs, config, workers,
-                                 progress=lambda done, total: bar.update(task, completed=done))
+        label = f"evaluating {', '.join(s.label for s in specs)} on {len(models)} object(s)"
+        with CountProgress(label, "views", enabled=not as_json and progress, transient=True) as bar:
+            bar(0, len(models) * samples_per_object)  # shown while the methods load
+            run = run_evaluation(models, load_hand(hand), specs, config, workers, progress=bar)
         paths = write_outputs(run, out) if out is not None else {}
         if as_json:
             emit_json({"hand": run.hand, "methods": comparison_records(run),

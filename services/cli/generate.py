@@ -36,6 +36,7 @@ def generate(
                                  "(DEPTHGRASP_BROKER_URL, or the embedded one) instead of the local pool."),
 ) -> None:
     """Generate (or resume) a dataset: plan grasps once per object, render, label, write shards."""
+    from services.cli.progress import GenerationProgress
     from shared.errors import InvalidInput
     from shared.generation.local import GenerationInterrupted, generate_local
     from shared.generation.spec import DatasetSpec
@@ -63,8 +64,8 @@ def generate(
             raise typer.Exit(1)
         return
     try:
-        summary = generate_local(spec, out, workers=workers, progress=progress and not as_json,
-                                 overwrite=overwrite)
+        with GenerationProgress(enabled=progress and not as_json) as bar:
+            summary = generate_local(spec, out, workers=workers, progress=bar, overwrite=overwrite)
     except GenerationInterrupted as exc:  # SIGTERM / SIGHUP: workers are stopped; rerun to resume
         console.print(f"[bold red]stopped:[/] {exc}; rerun the same command to resume", highlight=False)
         raise typer.Exit(128 + exc.signum) from None

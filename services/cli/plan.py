@@ -57,9 +57,12 @@ def register(app: typer.Typer) -> None:
         count: int = typer.Option(250, "--count", help="Number of force-closure grasps wanted."),
         seed: int = typer.Option(0, "--seed", help="Random seed."),
         out: Path | None = typer.Option(None, "--out", help="Write the grasps as JSON here."),
-        png: Path | None = typer.Option(None, "--png", help="Write a picture of the grasps here."),
+        png: Path | None = typer.Option(None, "--png", help="Write a picture of the grasps here (the hand "
+                                        "drawn at the best few, a dot and approach line at every grasp)."),
+        progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress bar."),
     ) -> None:
         """Plan force-closure grasps of OBJECT (cached per object, hand, planner, count, seed)."""
+        from services.cli.progress import CountProgress
         from shared.errors import InvalidInput
         from shared.grasping.cache import planned_grasps
         from shared.hands import load_hand
@@ -69,7 +72,8 @@ def register(app: typer.Typer) -> None:
         t0 = time.perf_counter()
         h = load_hand(hand)
         obj = load_object(object_)
-        grasps = planned_grasps(obj, h, planner=planner, count=count, seed=seed)
+        with CountProgress(f"planning {obj.id}", "grasps", enabled=progress, transient=True) as bar:
+            grasps = planned_grasps(obj, h, planner=planner, count=count, seed=seed, progress=bar)
         seconds = time.perf_counter() - t0
         payload = plan_payload(obj, h, grasps)
         if out is not None:

@@ -29,9 +29,11 @@ def verify(
 
     report = verify_store(url, expect_samples=expect)
     if repair and not report.ok:
+        from services.cli.progress import GenerationProgress
         from shared.generation.local import repair_local
 
-        done = repair_local(url, workers=workers, progress=not as_json)
+        with GenerationProgress(enabled=not as_json) as bar:
+            done = repair_local(url, workers=workers, progress=bar)
         console.print(f"repaired: {len(done['repaired_shards'])} damaged shard(s) "
                       f"{done['repaired_shards']}, {done['generated']} samples regenerated", highlight=False)
         report = verify_store(url, expect_samples=expect)

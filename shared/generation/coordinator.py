@@ -107,19 +107,31 @@ def create_store(spec: DatasetSpec, url: str, overwrite: bool = False, progress=
                  plan_cache: str | None = None) -> dict:
     """Create the store for ``spec`` at ``url``, plan every object here and write its ``planning`` group.
 
-    Resume and overwrite as :func:`prepare_store`; ``progress(done, total, name)`` after each object.
+    Resume and overwrite as :func:`prepare_store`. ``progress(event)`` (may be None) gets
+    ``{"event": "planning", "object": name, "index": i, "objects": n, "found": k, "wanted": m}`` while object
+    ``i`` (0-based) is planned (``found`` of ``wanted`` grasps; none on a plan-cache hit) and
+    ``{"event": "planned", "object": name, "index": i, "objects": n, "grasps": k}`` after each object.
     """
     location = StoreLocation.parse(url)
     attrs = prepare_store(spec, location.url, overwrite=overwrite, plan_cache=plan_cache)
     if attrs.get("planning_complete", True):
         return attrs
-    poses = []
+    poses, n = [], len(attrs["objects"])
     for i, record in enumerate(attrs["objects"]):
         obj, _ = object_of(record)
-        poses.append(plan_poses(obj, spec, attrs["plan_cache"]))
+        poses.append(plan_poses(obj, spec, attrs["plan_cache"], _planning_report(progress, obj.name, i, n)))
         if progress is not None:
-            progress(i + 1, len(attrs["objects"]), obj.name)
+            progress({"event": "planned", "object": obj.name, "index": i, "objects": n,
+                      "grasps": len(poses[-1])})
     return write_planning(location, poses)
+
+
+def _planning_report(progress, name: str, index: int, objects: int):
+    """The planner's ``(found, wanted)`` callback as a ``planning`` event of :func:`create_store`."""
+    if progress is None:
+        return None
+    return lambda found, wanted: progress({"event": "planning", "object": name, "index": index,
+                                           "objects": objects, "found": found, "wanted": wanted})
 
 
 def num_shards_of(attrs: dict) -> int:

@@ -1,4 +1,8 @@
-"""Local generation: the coordinator, then every pending shard in K processes, with a progress bar."""
+"""Local generation: the coordinator, then every pending shard in K processes, reporting progress.
+
+Progress goes to a callback (the command line draws it: ``services/cli/progress.py``); this module prints
+nothing.
+"""
 
 from __future__ import annotations
 
@@ -152,7 +156,7 @@ def _stop_pool(pool: ProcessPoolExecutor, futures) -> None:
                 p.kill()
 
 
-def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool = True,
+def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress=None,
                    overwrite: bool = False) -> dict:
     """Create (or resume) the store at ``url`` and generate every missing shard with ``workers`` processes.
 
@@ -162,6 +166,11 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool
     together). A rerun first checks the digest of every complete shard and regenerates the damaged ones
     (``repaired_shards``). SIGTERM and SIGHUP stop the run like Ctrl-C (:class:`GenerationInterrupted`):
     queued shards are cancelled, pool workers ended; a pool worker also exits when this process dies.
+
+    ``progress(event)`` (None, or a bool as before: no reports): the planning events of
+    :func:`shared.generation.coordinator.create_store`, then ``{"event": "samples", "done": k, "total": n}``
+    once before the first shard (``done``: samples already in the store), after each shard, and with one
+    worker (shards generated in this process) after each sample.
     """
     if workers < 1:
         raise InvalidInput(f"workers must be >= 1, got {workers}")
@@ -170,7 +179,7 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: bool
         return _generate(spec, location, workers, progress, overwrite)
 
 
-def repair_local(url: str, workers: int = 1, progress: bool = False) -> dict:
+def repair_local(url: str, workers: int = 1, progress=None) -> dict:
     """Regenerate the damaged and missing shards of the generated store at ``url`` from its own spec.
 
     The store's ``generator`` attribute is its :class:`DatasetSpec`; :func:`generate_local` then invalidates
@@ -187,9 +196,10 @@ def repair_local(url: str, workers: int = 1, progress: bool = False) -> dict:
                           progress=progress)
 
 
-def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress: bool,
+def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress,
               overwrite: bool) -> dict:
-    attrs = create_store(spec, location.url, overwrite=overwrite)
+    report = progress if callable(progress) else None
+    attrs = create_store(spec, location.url, overwrite=overwrite, progress=report)
     repaired = invalidate_damaged_shards(location.url)  # a rerun checks the digests of what it would skip
     n, size = int(attrs["num_samples"]), int(attrs["shard_size"])
     num_shards = schema.num_shards_for(n, size)
@@ -198,24 +208,23 @@ def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress
     sizes = {i: (lambda b: b[1] - b[0])(schema.shard_bounds(i, size, n)) for i in pending}
     total_pending = sum(sizes.values())
     t0 = time.perf_counter()
-    bar = _ProgressBar(n, n - total_pending, enabled=progress)
+    bar = _SampleReports(report, n, n - total_pending)
     cpu = 0.0
-    with bar:
-        if workers == 1 or len(pending) <= 1:
-            for i in pending:
-                cpu += generate_shard(location.url, i).cpu_seconds
-                bar.advance(sizes[i])
-        else:
-            with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_context(),
-                                     initializer=_init_worker, initargs=(_worker_env(), os.getpid())) as pool:
-                futures = {pool.submit(generate_shard, location.url, i): i for i in pending}
-                try:
-                    for fut in as_completed(futures):
-                        cpu += fut.result().cpu_seconds
-                        bar.advance(sizes[futures[fut]])
-                except BaseException:  # a failed shard, Ctrl-C, SIGTERM, SIGHUP: stop the workers too
-                    _stop_pool(pool, futures)
-                    raise
+    if workers == 1 or len(pending) <= 1:
+        for i in pending:  # in this process: a report after every sample
+            cpu += generate_shard(location.url, i, bar.within(sizes[i]) if report else None).cpu_seconds
+            bar.advance(sizes[i])
+    else:
+        with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_context(),
+                                 initializer=_init_worker, initargs=(_worker_env(), os.getpid())) as pool:
+            futures = {pool.submit(generate_shard, location.url, i): i for i in pending}
+            try:
+                for fut in as_completed(futures):
+                    cpu += fut.result().cpu_seconds
+                    bar.advance(sizes[futures[fut]])
+            except BaseException:  # a failed shard, Ctrl-C, SIGTERM, SIGHUP: stop the workers too
+                _stop_pool(pool, futures)
+                raise
     seconds = time.perf_counter() - t0
     final = finalize_store(location.url)
     return {
@@ -232,55 +241,24 @@ def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress
     }
 
 
-class _ProgressBar:
-    """A rich progress bar over samples (samples done, samples/s, ETA); silent when disabled."""
+class _SampleReports:
+    """``samples`` events to ``report`` (None: nothing): the store's samples done of ``total``."""
 
-    def __init__(self, total: int, done: int, enabled: bool = True):
-        self.total, self.done, self.enabled = total, done, enabled
-        self._progress = None
+    def __init__(self, report, total: int, done: int):
+        self.report, self.total, self.done = report, total, done
+        self._send()
 
-    def __enter__(self):
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TaskProgressColumn,
-                TextColumn,
-                TimeElapsedColumn,
-                TimeRemainingColumn,
-            )
-
-            self._progress = Progress(
-                TextColumn("generating"), BarColumn(), MofNCompleteColumn(), TextColumn("samples"),
-                TaskProgressColumn(), _RateColumn(), TimeElapsedColumn(), TextColumn("ETA"),
-                TimeRemainingColumn(), console=Console(stderr=True), transient=False,
-            )
-            self._progress.__enter__()
-            self._task = self._progress.add_task("samples", total=self.total, completed=self.done)
-        return self
+    def _send(self) -> None:
+        if self.report is not None:
+            self.report({"event": "samples", "done": self.done, "total": self.total})
 
     def advance(self, k: int) -> None:
-        if self._progress is not None:
-            self._progress.advance(self._task, k)
+        self.done += k
+        self._send()
 
-    def __exit__(self, *exc) -> None:
-        if self._progress is not None:
-            self._progress.__exit__(*exc)
-
-
-def _rate_column_cls():
-    from rich.progress import ProgressColumn
-    from rich.text import Text
-
-    class RateColumn(ProgressColumn):
-        def render(self, task):
-            speed = task.finished_speed or task.speed
-            return Text("-- samples/s" if speed is None else f"{speed:,.0f} samples/s")
-
-    return RateColumn
-
-
-def _RateColumn():  # noqa: N802 - a factory that reads like a class
-    return _rate_column_cls()()
+    def within(self, size: int):
+        """A ``progress(done, count)`` for :func:`generate_shard` of a shard of ``size`` samples."""
+        def report(done: int, count: int) -> None:
+            if done < count:  # the last one is :meth:`advance`'s
+                self.report({"event": "samples", "done": self.done + done, "total": self.total})
+        return report

@@ -39,13 +39,14 @@ def object_of(record: dict):
     return hit
 
 
-def plan_poses(obj, spec: DatasetSpec, cache_url: str | None = None) -> np.ndarray:
-    """Planned grasps ``T_obj_gcp`` (n, 4, 4) float64 of ``obj`` for ``spec`` (through the plan cache)."""
+def plan_poses(obj, spec: DatasetSpec, cache_url: str | None = None, progress=None) -> np.ndarray:
+    """Planned grasps ``T_obj_gcp`` (n, 4, 4) float64 of ``obj`` for ``spec`` (through the plan cache);
+    ``progress(found, wanted)`` while planning (not on a cache hit)."""
     from shared.grasping.cache import planned_grasps
     from shared.hands import load_hand
 
     grasps = planned_grasps(obj, load_hand(spec.hand), spec.planner, spec.grasps_per_object, spec.seed,
-                            config=spec.planner_config or None, cache_url=cache_url)
+                            config=spec.planner_config or None, cache_url=cache_url, progress=progress)
     poses = np.asarray([g.pose for g in grasps], dtype=np.float64).reshape(-1, 4, 4)
     if len(poses) == 0:
         raise InvalidInput(f"the planner found no grasp for object {obj.name!r} ({obj.id}); "

@@ -87,8 +87,11 @@ def render_sample(obj, hull: np.ndarray, T_obj_grasps: np.ndarray, spec: Dataset
     return {"depth": depth, "T_cam_obj": T_cam_obj, "T_cam_grasps": G[idx], "penalties": pen}
 
 
-def generate_shard(url: str, shard_index: int) -> ShardResult:
-    """Generate and write shard ``shard_index`` of the store at ``url``; a no-op if it is complete."""
+def generate_shard(url: str, shard_index: int, progress=None) -> ShardResult:
+    """Generate and write shard ``shard_index`` of the store at ``url``; a no-op if it is complete.
+
+    ``progress(done, count)`` (may be None) after each of the shard's ``count`` samples is rendered.
+    """
     import zarr
 
     t0, c0 = time.perf_counter(), time.process_time()
@@ -130,6 +133,8 @@ def generate_shard(url: str, shard_index: int) -> ShardResult:
         grasp_pose[j, :k] = sample["T_cam_grasps"]
         grasp_pose[j, k:] = np.nan
         penalty[j, :k] = sample["penalties"]
+        if progress is not None:
+            progress(j + 1, count)
     arrays = {
         schema.DEPTH: depth,
         schema.GRASP: pose_to_pos_rpy(grasp_pose[:, 0]).astype(np.float32),

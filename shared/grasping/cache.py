@@ -122,11 +122,13 @@ def _grasps_from(data: dict) -> list[Grasp]:
 
 def planned_grasps(
     obj, hand, planner: str = "approach", count: int = 250, seed: int = 0, config=None,
-    cache_url: str | None = None,
+    cache_url: str | None = None, progress=None,
 ) -> list[Grasp]:
     """Force-closure grasps of ``obj`` for ``hand`` (planned once, then read from the cache at ``cache_url``).
 
     A fresh plan returns exactly what a later read of the cache returns (bit-identical poses).
+    ``progress(found, count)`` while planning (see :class:`shared.grasping.planners.base.PlannerBase.run`);
+    not called on a cache hit.
     """
     from shared.grasping.planners.base import check_inputs
 
@@ -139,7 +141,7 @@ def planned_grasps(
             return _grasps_from(data)
         except (ValueError, KeyError, TypeError):
             pass  # a damaged cache file is replanned and overwritten
-    result = get_planner(planner, config).run(obj, hand, count, np.random.default_rng(seed))
+    result = get_planner(planner, config).run(obj, hand, count, np.random.default_rng(seed), progress)
     payload = {
         "version": CACHE_VERSION,
         "object": str(obj.id),

@@ -61,7 +61,7 @@ class AntipodalPlanner(PlannerBase):
     def __init__(self, config: AntipodalConfig | None = None):
         super().__init__(config or AntipodalConfig())
 
-    def _run(self, obj, hand, count: int, rng: np.random.Generator) -> PlanResult:
+    def _run(self, obj, hand, count: int, rng: np.random.Generator, progress=None) -> PlanResult:
         cfg: AntipodalConfig = self.config
         c_g, z_g = _hand_axes(hand)
         B_hand = np.stack([c_g, z_g, np.cross(c_g, z_g)], axis=1)  # hand basis (columns), GCP frame
@@ -76,6 +76,8 @@ class AntipodalPlanner(PlannerBase):
         stats = {"pairs": 0, "collision_free": 0, "force_closure": 0, "duplicates": 0}
         max_attempts = count * cfg.max_attempts_per_grasp
         while len(grasps) < count and attempts < max_attempts:
+            if progress is not None:
+                progress(len(grasps), count)
             p1, n1 = sample_surface(obj.mesh, cfg.batch, rng)
             dist = np.full(len(p1), np.inf)
             face = np.full(len(p1), -1)

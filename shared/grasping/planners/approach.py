@@ -84,7 +84,7 @@ class ApproachPlanner(PlannerBase):
     def __init__(self, config: ApproachConfig | None = None):
         super().__init__(config or ApproachConfig())
 
-    def _run(self, obj, hand, count: int, rng: np.random.Generator) -> PlanResult:
+    def _run(self, obj, hand, count: int, rng: np.random.Generator, progress=None) -> PlanResult:
         cfg: ApproachConfig = self.config
         obj_co = obj.collision_object()
         query = mesh_query(obj.mesh)
@@ -95,6 +95,8 @@ class ApproachPlanner(PlannerBase):
         stats = {"collision_free": 0, "force_closure": 0, "duplicates": 0, "low_quality": 0}
         max_attempts = count * cfg.max_attempts_per_grasp
         while len(grasps) < count and attempts < max_attempts:
+            if progress is not None:
+                progress(len(grasps), count)
             pts, nrm = sample_surface(obj.mesh, cfg.batch, rng)
             rolls = rng.uniform(0, 2 * np.pi, cfg.batch)
             depths = _depths(obj, pts, nrm, rng, cfg)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -23,12 +24,17 @@ class PlanResult:
     stats: dict = field(default_factory=dict)
 
 
+#: ``progress(found, wanted)``: grasps found so far and grasps asked for; called after each sampled batch
+ProgressFn = Callable[[int, int], None]
+
+
 class Planner(Protocol):
     """``plan(obj, hand, count, rng)`` returns at most ``count`` force-closure grasps (object frame)."""
 
     name: str
 
-    def run(self, obj, hand, count: int, rng: np.random.Generator) -> PlanResult: ...
+    def run(self, obj, hand, count: int, rng: np.random.Generator,
+            progress: ProgressFn | None = None) -> PlanResult: ...
 
     def plan(self, obj, hand, count: int, rng: np.random.Generator) -> list[Grasp]: ...
 
@@ -41,19 +47,24 @@ class PlannerBase:
     def __init__(self, config):
         self.config = config
 
-    def run(self, obj, hand, count: int, rng: np.random.Generator) -> PlanResult:
+    def run(self, obj, hand, count: int, rng: np.random.Generator,
+            progress: ProgressFn | None = None) -> PlanResult:
+        """Plan; ``progress(found, count)`` after each sampled batch and once at the end (may be None)."""
         check_inputs(obj, hand, count)
         if not isinstance(rng, np.random.Generator):
             raise InvalidInput("rng must be a numpy.random.Generator")
         t0 = time.perf_counter()
-        result = self._run(obj, hand, int(count), rng)
+        result = self._run(obj, hand, int(count), rng, progress)
         result.seconds = time.perf_counter() - t0
+        if progress is not None:
+            progress(len(result.grasps), int(count))
         return result
 
     def plan(self, obj, hand, count: int, rng: np.random.Generator) -> list[Grasp]:
         return self.run(obj, hand, count, rng).grasps
 
-    def _run(self, obj, hand, count: int, rng: np.random.Generator) -> PlanResult:  # pragma: no cover
+    def _run(self, obj, hand, count: int, rng: np.random.Generator,
+             progress: ProgressFn | None = None) -> PlanResult:  # pragma: no cover
         raise NotImplementedError
 
 
