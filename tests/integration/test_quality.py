@@ -129,3 +129,30 @@ def test_demo_evaluates_objects_the_bundled_networks_never_saw():
     assert not shown & trained
     regression_objects = {f"rnd-{i:03d}" for i in range(81)}  # lite-panda-bundle-v2's training objects
     assert not shown & regression_objects
+
+
+def test_quality_outputs_never_overwrite_foreign_files(tmp_path, quality_data):
+    from training.quality.data import _check_output
+    from training.quality.train import QualityNet, save_quality
+
+    config = QualityDataConfig(objects=("rnd-100",))
+    thesis = tmp_path / "thesis"
+    thesis.mkdir()
+    (thesis / "thesis.txt").write_text("mine")
+    with pytest.raises(InvalidInput, match="no quality dataset"):
+        _check_output(thesis, config)
+    with pytest.raises(InvalidInput, match="not a part"):
+        write_part({}, config, thesis, {})
+    assert (thesis / "thesis.txt").read_text() == "mine"
+    ours = tmp_path / "ours"
+    ours.mkdir()
+    (ours / "config.json").write_text(json.dumps({"format": "depthgrasp-quality-data-1", **config.to_dict()}))
+    _check_output(ours, config)  # the same dataset: resumed
+    with pytest.raises(InvalidInput, match="another config"):
+        _check_output(ours, QualityDataConfig(objects=("rnd-101",)))
+    (thesis / "quality.pt").write_text("my own weights")
+    with pytest.raises(InvalidInput, match="not overwritten"):
+        save_quality(QualityNet(), {"kind": "grasp-quality"}, thesis)
+    assert (thesis / "quality.pt").read_text() == "my own weights"
+    save_quality(QualityNet(), {"kind": "grasp-quality"}, tmp_path / "model")
+    save_quality(QualityNet(), {"kind": "grasp-quality"}, tmp_path / "model")  # ours: replaced

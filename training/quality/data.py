@@ -94,6 +94,7 @@ def label_view(obj, hand, depth: np.ndarray, T_cam_obj: np.ndarray, camera, regr
     return {"network_input": prepared.network_input, "cand_pose": cands, **labels}
 
 
+DATASET_FORMAT = "depthgrasp-quality-data-1"
 _FIELDS = {"depth": np.uint16, "view_object": np.int32, "T_cam_obj": np.float32, "cand_view": np.int32,
            "cand_pose": np.float32, "avpp_pose": np.float32, "valid": bool, "fc": bool}
 
@@ -132,6 +133,7 @@ def write_part(rows: dict[str, list], config: QualityDataConfig, path: Path, sum
     """Write one part (a Zarr v3 group, see the module doc) and mark it complete last."""
     import zarr
 
+    _check_part_path(path)
     group = zarr.open_group(str(path), mode="w")
     for key, dtype in _FIELDS.items():
         group.create_array(key, data=np.asarray(rows[key], dtype=dtype))
@@ -177,8 +179,9 @@ def generate_dataset(config: QualityDataConfig, out: Path, workers: int = 1, obj
 
     check_training_objects(config.objects)
     out = Path(out)
+    _check_output(out, config)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
+    (out / "config.json").write_text(json.dumps({"format": DATASET_FORMAT, **config.to_dict()}, indent=2))
     ids = list(config.objects)
     jobs = [(config, i, ids[s:s + objects_per_part], out)
             for i, s in enumerate(range(0, len(ids), objects_per_part))
@@ -200,6 +203,35 @@ def check_training_objects(object_ids: tuple[str, ...]) -> None:
     if bad:
         raise InvalidInput(f"quality data is made from training objects only; not in the train split: "
                            f"{', '.join(bad[:5])}{' ...' if len(bad) > 5 else ''}")
+
+
+def _check_output(out: Path, config: QualityDataConfig) -> None:
+    """Refuse an output folder that is neither new, nor empty, nor a quality dataset made with ``config``
+    (resuming it with another config would mix two datasets); nothing is deleted or overwritten."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise InvalidInput(f"the quality data output {out.name!r} is a file, not a folder")
+    if not any(out.iterdir()):
+        return
+    path = out / "config.json"
+    try:
+        recorded = json.loads(path.read_text())
+    except (OSError, ValueError):
+        recorded = None
+    if not isinstance(recorded, dict):
+        raise InvalidInput(f"the quality data output {out.name!r} holds other files and no quality dataset; "
+                           "choose a new or empty folder")
+    recorded.pop("format", None)
+    if json.loads(json.dumps(config.to_dict())) != recorded:
+        raise InvalidInput(f"{out.name!r} holds a quality dataset made with another config; choose a new "
+                           "folder (or repeat the same command to complete it)")
+
+
+def _check_part_path(path: Path) -> None:
+    """A part is written only where nothing is, or over an earlier, incomplete part (a Zarr group)."""
+    if path.exists() and not (path / "zarr.json").is_file():
+        raise InvalidInput(f"{path.name!r} exists and is not a part of this quality dataset; not overwritten")
 
 
 def _run_part(job) -> dict:

@@ -229,7 +229,9 @@ def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict
 
 
 def save_quality(net: QualityNet, record: dict, out: Path) -> None:
-    """Write the weights and the record atomically into ``out``."""
+    """Write the weights and the record atomically into ``out``; an existing ``quality.pt`` or
+    ``quality.json`` there is replaced only when ``quality.json`` is a grasp-quality record (ours)."""
+    _check_quality_folder(out)
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / f".{QUALITY_MODEL}.tmp"
     torch.save({"state_dict": net.state_dict(), "crop": net.crop.to_dict(), "width": net.width}, tmp)
@@ -237,6 +239,21 @@ def save_quality(net: QualityNet, record: dict, out: Path) -> None:
     tmp = out / f".{QUALITY_RECORD}.tmp"
     tmp.write_text(json.dumps(record, indent=2))
     tmp.replace(out / QUALITY_RECORD)
+
+
+def _check_quality_folder(out: Path) -> None:
+    from shared.errors import InvalidInput
+
+    record, weights = out / QUALITY_RECORD, out / QUALITY_MODEL
+    if not record.exists() and not weights.exists():
+        return
+    try:
+        ours = json.loads(record.read_text()).get("kind") == "grasp-quality"
+    except (OSError, ValueError, AttributeError):
+        ours = False
+    if not ours:
+        raise InvalidInput(f"{out.name!r} holds a {QUALITY_MODEL} or {QUALITY_RECORD} that is not a "
+                           "grasp-quality model of ours; not overwritten, choose another folder")
 
 
 def load_quality_record(folder: Path) -> dict:
