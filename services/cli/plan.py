@@ -82,7 +82,8 @@ def register(app: typer.Typer) -> None:
         if png is not None:
             from shared.grasping.plot import plot_grasps
 
-            plot_grasps(obj, grasps, png, title=f"{obj.name}, {h.name}, {planner}: {len(grasps)} grasps")
+            plot_grasps(obj, grasps, png, title=f"{obj.name}, {h.name}, {planner}: {len(grasps)} grasps",
+                        hand=h)
         q = [g.quality_normalized for g in grasps]
         console.print(
             f"{obj.id}: {len(grasps)} force-closure grasps for {h.name} ({planner}) in {seconds:.1f} s"

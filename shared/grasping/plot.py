@@ -1,7 +1,8 @@
 """A picture of planned grasps like the paper's Fig. 2: the object with one marker per grasp.
 
 Each grasp is drawn as a dot at its GCP and a short line back along its approach direction (-Z of
-the GCP, where the hand comes from), coloured by normalised quality. matplotlib (Agg) is imported
+the GCP, where the hand comes from), coloured by normalised quality; with a ``hand``, the open hand is
+drawn at a few of the best grasps (approaches at least 45 degrees apart). matplotlib (Agg) is imported
 lazily.
 """
 
@@ -12,8 +13,43 @@ from pathlib import Path
 import numpy as np
 
 
-def plot_grasps(obj, grasps, path: str | Path, title: str | None = None, max_faces: int = 40000) -> Path:
-    """Write a PNG of ``obj`` (object frame) with a marker per grasp to ``path``; returns the path."""
+def shown_grasps(grasps, count: int, min_angle_deg: float = 45.0) -> list[int]:
+    """Indices of up to ``count`` of the best ``grasps`` (by quality) whose approach axes (Z of the GCP)
+    are at least ``min_angle_deg`` apart (fewer when the grasps do not spread that far)."""
+    order = sorted(range(len(grasps)), key=lambda i: -(grasps[i].quality_normalized or grasps[i].quality))
+    cos_min = np.cos(np.radians(min_angle_deg))
+    chosen: list[int] = []
+    for i in order:
+        z = np.asarray(grasps[i].pose)[:3, 2]
+        if all(float(z @ np.asarray(grasps[j].pose)[:3, 2]) < cos_min for j in chosen):
+            chosen.append(i)
+        if len(chosen) == count:
+            break
+    return chosen
+
+
+def _hand_triangles(hand, grasps, indices) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Triangles (n, 3, 3) and RGBA face colours of the open ``hand`` at each grasp of ``indices``."""
+    palette = np.array([[0.85, 0.45, 0.15], [0.20, 0.55, 0.80], [0.30, 0.65, 0.30], [0.70, 0.35, 0.60],
+                        [0.85, 0.70, 0.15]])
+    light = np.array([0.4, -0.5, 0.75]) / np.linalg.norm([0.4, -0.5, 0.75])
+    tris, cols = [], []
+    for k, i in enumerate(indices):
+        m = hand.mesh(np.asarray(grasps[i].pose), hand.open_config())
+        shade = 0.45 + 0.55 * np.clip(m.face_normals @ light, 0.0, 1.0)
+        rgb = palette[k % len(palette)][None, :] * shade[:, None]
+        tris.append(np.asarray(m.triangles))
+        cols.append(np.concatenate([rgb, np.full((len(rgb), 1), 0.45)], axis=1))
+    return tris, cols
+
+
+def plot_grasps(obj, grasps, path: str | Path, title: str | None = None, max_faces: int = 40000,
+                hand=None, hands: int = 3) -> Path:
+    """Write a PNG of ``obj`` (object frame) with a marker per grasp to ``path``; returns the path.
+
+    ``hand`` (a :class:`shared.hands.hand.Hand`): also draw it open at ``hands`` of the best grasps
+    (:func:`shown_grasps`); the view then takes in the whole hands.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -31,11 +67,24 @@ def plot_grasps(obj, grasps, path: str | Path, title: str | None = None, max_fac
     shade = 0.35 + 0.6 * np.clip(normals @ (light / np.linalg.norm(light)), 0, 1)
     colors = np.stack([shade * 0.80, shade * 0.82, shade * 0.88, np.ones_like(shade)], axis=1)
 
+    colors[:, 3] = 0.35
     fig = plt.figure(figsize=(7, 7), dpi=110)
     ax = fig.add_subplot(111, projection="3d")
-    ax.add_collection3d(Poly3DCollection(tri, facecolors=colors, edgecolors="none", alpha=0.35))
+    ax.computed_zorder = False  # the grasp markers stay on top of the (translucent) hands
     lo, hi = mesh.bounds
     span = float(np.max(hi - lo))
+    shown = shown_grasps(grasps, hands) if hand is not None and grasps and hands > 0 else []
+    all_tri, all_col = [tri], [colors]
+    if shown:
+        hand_tri, hand_col = _hand_triangles(hand, grasps, shown)
+        all_tri += hand_tri
+        all_col += hand_col
+        pts = np.concatenate([t.reshape(-1, 3) for t in hand_tri])
+        lo, hi = np.minimum(lo, pts.min(axis=0)), np.maximum(hi, pts.max(axis=0))
+    # one collection: matplotlib depth-sorts the faces of the object and the hands together
+    faces = Poly3DCollection(np.concatenate(all_tri), facecolors=np.concatenate(all_col), edgecolors="none")
+    faces.set_zorder(1)
+    ax.add_collection3d(faces)
     if grasps:
         P = np.stack([g.pose for g in grasps])
         pos = P[:, :3, 3]
@@ -44,8 +93,9 @@ def plot_grasps(obj, grasps, path: str | Path, title: str | None = None, max_fac
         qn = (q - q.min()) / (np.ptp(q) + 1e-12)
         cmap = plt.get_cmap("plasma")
         for a, b, c in zip(pos, back, qn, strict=True):
-            ax.plot([a[0], b[0]], [a[1], b[1]], [a[2], b[2]], color=cmap(c), linewidth=0.8, alpha=0.8)
-        sc = ax.scatter(pos[:, 0], pos[:, 1], pos[:, 2], c=q, cmap=cmap, s=14, depthshade=False)
+            ax.plot([a[0], b[0]], [a[1], b[1]], [a[2], b[2]], color=cmap(c), linewidth=0.8, alpha=0.8,
+                    zorder=3)
+        sc = ax.scatter(pos[:, 0], pos[:, 1], pos[:, 2], c=q, cmap=cmap, s=14, depthshade=False, zorder=4)
         fig.colorbar(
             sc,
             ax=ax,
@@ -53,7 +103,7 @@ def plot_grasps(obj, grasps, path: str | Path, title: str | None = None, max_fac
             label="quality (normalised)" if grasps[0].quality_normalized else "quality (epsilon)",
         )
     centre = (lo + hi) / 2
-    half = 0.5 * span * 1.3
+    half = 0.5 * float(np.max(hi - lo)) * (1.3 if not shown else 1.05)
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
@@ -62,7 +112,9 @@ def plot_grasps(obj, grasps, path: str | Path, title: str | None = None, max_fac
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.view_init(elev=25, azim=-60)
-    ax.set_title(title or f"{obj.name}: {len(grasps)} force-closure grasps")
+    ax.set_title((title or f"{obj.name}: {len(grasps)} force-closure grasps")
+                 + (f"\n{hand.name} hand open at the best {len(shown)} (approaches >= 45 deg apart)"
+                    if shown else ""))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, bbox_inches="tight")
