@@ -79,7 +79,7 @@ def run_demo(out: Path, samples_per_object: int, epochs: int, eval_samples: int,
     t0 = _step("2. analytic grasp planning (pb-duck, panda, approach planner)")
     duck = catalogue.load("pb-duck")
     grasps = planned_grasps(duck, panda, planner="approach", count=50, seed=0)
-    plot_grasps(duck, grasps, out / "plan_duck.png", title="pb-duck: panda grasps")
+    plot_grasps(duck, grasps, out / "plan_duck.png", title="pb-duck: panda grasps", hand=panda)
     q = np.array([g.quality_normalized for g in grasps])
     console.print(f"{len(grasps)} force-closure grasps, normalised quality mean {q.mean():.3f} "
                   f"-> {out / 'plan_duck.png'}")
@@ -105,15 +105,9 @@ def run_demo(out: Path, samples_per_object: int, epochs: int, eval_samples: int,
     console.print(f"model {result.model_id}: " + ", ".join(f"{k} {v:.3g}" for k, v in result.metrics.items()))
     _done(t0)
 
-    t0 = _step("5. Table I on objects no shipped model was trained on")
-    from training.evaluate import evaluate_objects, format_table
-    from training.predictor import load_predictor
-
-    predictor = load_predictor(None)
-    console.print(f"served model: {predictor.model_id} (bundled when present, else the newest registered)")
-    objects = [catalogue.load(e) for e in catalogue.select(EVAL_OBJECTS)]
-    rows = evaluate_objects(objects, panda, predictor, samples_per_object=eval_samples, robust_n=robust_n)
-    console.print(format_table(rows), highlight=False)
+    t0 = _step("5. Table I on objects no model was trained on: served policy, the network trained here, "
+               "the mean grasp")
+    _compare_with_mean(catalogue, panda, url, result, eval_samples, robust_n)
     _done(t0)
 
     if serve:
@@ -123,7 +117,50 @@ def run_demo(out: Path, samples_per_object: int, epochs: int, eval_samples: int,
     console.print(f"[bold green]demo finished[/]; pictures in {out}")
 
 
+def _compare_with_mean(catalogue, hand, store_url: str, result, eval_samples: int, robust_n: int) -> None:
+    """Table I of the served policy, the network trained in step 4 and the mean-grasp baseline (the mean
+    label of the demo's store) on the same views of :data:`EVAL_OBJECTS`, and a plain sentence."""
+    from services.cli.progress import CountProgress
+    from training.evaluate import HarnessConfig, format_table
+    from training.evaluate.core import mean_row
+    from training.evaluate.run import parse_methods, run_evaluation
+
+    specs = parse_methods(["default", result.model_id], ["mean"], mean_store=store_url)
+    objects = [catalogue.load(e) for e in catalogue.select(EVAL_OBJECTS)]
+    config = HarnessConfig(eval_samples, robust_n, 0)
+    with CountProgress("evaluating 3 methods", "views", transient=True) as bar:
+        bar(0, len(objects) * eval_samples)
+        run = run_evaluation(objects, hand, specs, config, progress=bar)
+    for m in run.methods:
+        name = m if run.model_ids[m] == m else f"{m} ({run.model_ids[m]})"
+        console.print(f"{name}:", highlight=False)
+        console.print(format_table(run.rows[m]), highlight=False)
+    console.print(_verdict(run, specs, result, mean_row), highlight=False)
+
+
+def _verdict(run, specs, result, mean_row) -> str:
+    """The plain sentence: how the network trained here and the served policy compare with the mean grasp."""
+    served, trained, mean = (s.label for s in specs)
+    fc = {m: mean_row(run.rows[m]).force_closure_pct for m in (served, trained, mean)}
+    n = len(run.rows[trained])
+    diff = fc[trained] - fc[mean]
+    word = "better than" if diff > 0 else "worse than" if diff < 0 else "level with"
+    text = (f"On {n} unseen objects x {run.config.samples_per_object} views, the network trained here "
+            f"({result.model_id}) gives a force-closure grasp in {fc[trained]:.0f} % of views, the "
+            f"mean-grasp baseline (always the mean training grasp) in {fc[mean]:.0f} %: the network is "
+            f"{word} the mean grasp ({diff:+.0f} points); the served policy ({run.model_ids[served]}) "
+            f"reaches {fc[served]:.0f} %.")
+    m = result.metrics
+    if "val_pos_mm" in m and "baseline_pos_mm" in m:
+        text += (f" On its validation objects it misses the label grasp by {m['val_pos_mm']:.0f} mm / "
+                 f"{m['val_rot_deg']:.0f} deg, the mean grasp by {m['baseline_pos_mm']:.0f} mm / "
+                 f"{m['baseline_rot_deg']:.0f} deg.")
+    return text
+
+
 def _serve_and_query(out: Path, obj) -> None:
+    import base64
+
     import httpx
     import numpy as np
     import uvicorn
@@ -158,11 +195,16 @@ def _serve_and_query(out: Path, obj) -> None:
                       f"fy {camera.fy:.4f} cx {camera.cx} cy {camera.cy} (the training camera; the same "
                       f"numbers work with depthgrasp predict {png.name} --fx ... --cy ...)", highlight=False)
         r = httpx.post(f"{base}/grasp", files={"depth": (png.name, png.read_bytes(), "image/png")},
-                       data={k: str(v) for k, v in form.items()}, timeout=30)
+                       data={k: str(v) for k, v in form.items()}, params={"visualize": "true"}, timeout=30)
         body = r.json()
         if r.status_code != 200:
             console.print(f"[red]POST /grasp -> {r.status_code}: {body}[/]")
             return
+        view = png.with_name(png.stem + "_view.png")  # 8-bit, colour-mapped, the grasp drawn (the server's)
+        view.write_bytes(base64.b64decode(body["visualization_png_base64"]))
+        console.print(f"{png.name} is 16-bit millimetres (dark in an image viewer); {view.name}: the same "
+                      "depth colour-mapped (near yellow, far blue) with the returned grasp drawn",
+                      highlight=False)
         pose = body["pose"]
         console.print(f"POST /grasp {png.name} -> {r.status_code}: "
                       f"position {np.round(pose['position'], 3)} m, "
