@@ -47,7 +47,7 @@ def run_demo(out: Path, samples_per_object: int, epochs: int, eval_samples: int,
              serve: bool) -> None:
     import numpy as np
 
-    from services.cli.progress import GenerationProgress
+    from services.cli.progress import CountProgress, GenerationProgress
     from shared.generation.local import generate_local
     from shared.generation.spec import DatasetSpec
     from shared.grasping.cache import planned_grasps
@@ -78,7 +78,8 @@ def run_demo(out: Path, samples_per_object: int, epochs: int, eval_samples: int,
     panda = load_hand("panda")
     t0 = _step("2. analytic grasp planning (pb-duck, panda, approach planner)")
     duck = catalogue.load("pb-duck")
-    grasps = planned_grasps(duck, panda, planner="approach", count=50, seed=0)
+    with CountProgress("planning pb-duck", "grasps", transient=True) as bar:
+        grasps = planned_grasps(duck, panda, planner="approach", count=50, seed=0, progress=bar)
     plot_grasps(duck, grasps, out / "plan_duck.png", title="pb-duck: panda grasps", hand=panda)
     q = np.array([g.quality_normalized for g in grasps])
     console.print(f"{len(grasps)} force-closure grasps, normalised quality mean {q.mean():.3f} "
