@@ -42,11 +42,12 @@ def list_objects(
     if as_json:
         emit_json([_entry_dict(e) for e in entries])
         return
+    from rich import box
     from rich.table import Table
 
-    table = Table(title=f"{len(entries)} objects ({set_})")
-    for column in ("id", "name", "source", "split", "scale", "file"):
-        table.add_column(column)
+    table = Table(title=f"{len(entries)} objects ({set_})", box=box.SIMPLE_HEAD, pad_edge=False)
+    for column in ("id", "name", "source", "split", "scale", "file"):  # ids never cut; name and file fold
+        table.add_column(column, no_wrap=column not in ("name", "file"), overflow="fold")
     for e in entries:
         table.add_row(e.id, e.name, e.source, e.split, f"{e.scale:g}", e.path.name)
     _stdout().print(table)

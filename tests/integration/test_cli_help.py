@@ -123,3 +123,17 @@ def test_models_list_names_the_bundled_and_the_served_model(app, tmp_path, monke
     monkeypatch.setenv("DEPTHGRASP_API_DEFAULT_MODEL", "heuristic")
     out = CliRunner().invoke(app, ["models", "list"], catch_exceptions=False).output
     assert "served by default (DEPTHGRASP_API_DEFAULT_MODEL=heuristic): heuristic" in out
+
+
+def test_objects_list_keeps_ids_whole_at_80_columns(app, tmp_path):
+    import trimesh
+
+    trimesh.creation.box(extents=(0.05, 0.04, 0.06)).export(tmp_path / "b.stl")
+    name = "a-rather-long-object-name-for-the-listing"
+    added = CliRunner().invoke(app, ["objects", "add", str(tmp_path / "b.stl"), "--name", name],
+                               catch_exceptions=False)
+    assert added.exit_code == 0, added.output
+    out = CliRunner().invoke(app, ["objects", "list", "--set", "usr-*"], env={"COLUMNS": "80"},
+                             catch_exceptions=False).output
+    assert f"usr-{name}" in out and "…" not in out, out
+    assert max(len(line) for line in out.splitlines()) <= 80
