@@ -34,8 +34,7 @@ def list_models(
     for line in _bundled_lines():
         typer.echo(line)
     typer.echo(f"registry {registry.root}: {len(records)} model(s)"
-               + (" (id, arch, status, epochs, validation position / rotation error, created)" if records
-                  else ""))
+               + ("; id, arch, status, epochs, validation error, created:" if records else ""))
     for line in _record_lines(records) if records else []:
         typer.echo(line)
 
@@ -60,8 +59,7 @@ def _bundled_lines() -> list[str]:
     quality = PRETRAINED_DIR / "quality.json"
     if quality.is_file() and (PRETRAINED_DIR / "quality.pt").is_file():
         q = json.loads(quality.read_text())
-        lines.append(f"  {q.get('id')}: grasp-quality network (hand {q.get('hand')}), quality.pt; ranks "
-                     "--model ranked's candidates")
+        lines.append(f"  {q.get('id')}: grasp-quality network ({q.get('hand')}), quality.pt; --model ranked")
     return ["bundled (training/pretrained/):", *lines] if lines else ["bundled: none (training/pretrained/ "
                                                                       "holds no model)"]
 
@@ -83,7 +81,7 @@ def _served_lines(registry, root: str | None) -> list[str]:
         return [f"served by default ({source}): none; POST /grasp answers 503 ({exc.message})"]
     hand = getattr(predictor.hand, "name", predictor.hand)
     quality = getattr(predictor, "quality_record", None)
-    what = (f"the ranked policy: grasp-quality network {quality.get('id')} ranks candidate grasps"
+    what = (f"ranked policy, grasp-quality network {quality.get('id')}"
             if isinstance(quality, dict) else f"{type(predictor).__name__}")
     return [f"served by default ({source}): {predictor.model_id}", f"  {what}; hand {hand}"]
 
