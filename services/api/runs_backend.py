@@ -30,11 +30,12 @@ class RunsBackend:
 
     def start_coordinator(self, interval_s: float) -> None:
         """Every ``interval_s``: send again whatever an active run lost (:func:`reconcile_all`)."""
-        if interval_s <= 0 or self._thread is not None:
-            return
-        self._thread = threading.Thread(target=self._loop, args=(interval_s,), name="run-coordinator",
-                                        daemon=True)
-        self._thread.start()
+        with _LOCK:
+            if interval_s <= 0 or self._thread is not None or self._stop.is_set():
+                return
+            self._thread = threading.Thread(target=self._loop, args=(interval_s,), name="run-coordinator",
+                                            daemon=True)
+            self._thread.start()
 
     def _loop(self, interval_s: float) -> None:
         from shared.generation.runs import reconcile_all
@@ -70,24 +71,29 @@ def build_backend(settings: GenerationSettings | None = None) -> RunsBackend:
     return RunsBackend(settings=s, runs=runs, celery=app)
 
 
-def get_backend(state) -> RunsBackend:
-    """The app's backend (``state.extra["runs"]``), built on first use."""
+def get_backend(state, coordinate: bool = False) -> RunsBackend:
+    """The app's backend (``state.extra["runs"]``), built on first use; ``coordinate``: also make sure the
+    coordinator loop runs (``POST /datasets`` does; an app that never launches a run starts no thread)."""
     backend = state.extra.get("runs")
     if backend is None:
         with _LOCK:
             backend = state.extra.get("runs")
             if backend is None:
                 backend = state.extra["runs"] = build_backend()
-                backend.start_coordinator(state.settings.coordinator_interval_s)
+    if coordinate:
+        backend.start_coordinator(state.settings.coordinator_interval_s)
     return backend
 
 
 def startup(state) -> None:
-    """At API start: build the backend and start the coordinator loop (a run survives an API restart)."""
+    """At API start: build the backend; start the coordinator loop when runs are active (they survive an
+    API restart)."""
     if state.settings.coordinator_interval_s <= 0:
         return
     try:
-        get_backend(state)
+        backend = get_backend(state)
+        if backend.runs.active_ids():  # runs launched before this process started: coordinate them
+            backend.start_coordinator(state.settings.coordinator_interval_s)
     except Exception as exc:  # a bad broker URL must not stop POST /grasp from being served
         log.warning("generation service unavailable: %s: %s", type(exc).__name__, exc)
 

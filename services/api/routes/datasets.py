@@ -44,7 +44,7 @@ def create_dataset(body: DatasetCreate, state: State, response: Response) -> dic
     from shared.generation.runs import submit_run
     from shared.generation.spec import spec_from_options
 
-    backend = get_backend(state)
+    backend = get_backend(state, coordinate=True)
     fields = body.model_dump(exclude={"objects", "store", "camera"})
     camera = body.camera.model_dump() if body.camera is not None else None
     spec = spec_from_options(objects=body.object_spec(), camera=camera, **fields)
