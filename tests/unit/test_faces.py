@@ -28,7 +28,7 @@ def _plane_depth(camera: CameraIntrinsics, normal: np.ndarray, point: np.ndarray
     return (t * rays[..., 2]).astype(np.float32)
 
 
-@given(st.floats(0.0, 40.0), st.floats(0.0, 2 * np.pi))
+@given(st.floats(0.0, 35.0), st.floats(0.0, 2 * np.pi))  # at 40 degrees the far side steps > 2 cm per 6 px
 @settings(max_examples=20, deadline=None)
 def test_normals_of_a_tilted_plane(tilt_deg, azimuth):
     camera = CameraIntrinsics()
