@@ -237,7 +237,7 @@ def test_readyz_against_hung_s3_and_broker_times_out_and_leaves_no_thread(regist
                 assert checks["store"].startswith("timed out"), checks
                 assert checks["broker"].startswith("timed out"), checks
                 assert elapsed < 2.0, elapsed  # both checks run at once, each bounded by 0.5 s
-            assert threading.active_count() == before  # no thread per check left blocked on the endpoint
+            assert threading.active_count() <= before  # no thread per check left blocked (others may end)
     finally:
         hung.close()
 
