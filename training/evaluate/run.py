@@ -83,9 +83,9 @@ def build_predictors(specs: list[MethodSpec], hand) -> dict:
     predictors = {s.label: s.build(hand) for s in specs}
     for p in predictors.values():
         if not hasattr(p, "observe"):  # the oracle answers only after observing a view
-            size = int(getattr(p, "image_size", 200))
-            yy, xx = np.mgrid[:size, :size]
-            blob = np.where((yy - size / 2) ** 2 + (xx - size / 2) ** 2 < (size / 8) ** 2, 0.42, 0.0)
+            h, w = int(p.camera.height), int(p.camera.width)  # shared.inference.predictor.Predictor
+            yy, xx = np.mgrid[:h, :w]
+            blob = np.where((yy - h / 2) ** 2 + (xx - w / 2) ** 2 < (min(h, w) / 8) ** 2, 0.42, 0.0)
             p.predict(blob.astype(np.float32))
     return predictors
 
