@@ -174,16 +174,23 @@ def scale(args, tmp: Path) -> dict:
     import subprocess
     import sys
 
-    for k in (1, 2):
-        # local: the `depthgrasp generate` command itself, in a fresh process, same spec and warm plan cache
-        cmd = [sys.executable, "-m", "services.cli.main", "generate", "--objects", args.objects,
-               "--samples-per-object", str(args.samples_per_object), "--shard-size", str(args.shard_size),
-               "--grasps-per-object", str(args.grasps), "--seed", str(args.seed), "--workers", str(k),
-               "--out", str(tmp / f"local{k}.zarr"), "--json"]
-        t = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True, env=dict(os.environ))
-        out[f"local_{k}_s"] = round(time.perf_counter() - t, 3)
-        out[f"service_{k}"] = _service_run(env, tmp, args, k, f"svc{k}")
+    out["repeats"] = args.repeat
+    for r in range(args.repeat):  # interleaved; the best of each kind is kept (the machine is shared)
+        for k in (1, 2):
+            # local: the `depthgrasp generate` command itself, in a fresh process, same spec and plan cache
+            cmd = [sys.executable, "-m", "services.cli.main", "generate", "--objects", args.objects,
+                   "--samples-per-object", str(args.samples_per_object), "--shard-size", str(args.shard_size),
+                   "--grasps-per-object", str(args.grasps), "--seed", str(args.seed), "--workers", str(k),
+                   "--out", str(tmp / f"local{k}-{r}.zarr"), "--json"]
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True, env=dict(os.environ))
+            sec = round(time.perf_counter() - t, 3)
+            out.setdefault(f"local_{k}_all_s", []).append(sec)
+            out[f"local_{k}_s"] = min(out[f"local_{k}_all_s"])
+            svc = _service_run(env, tmp, args, k, f"svc{k}-{r}")
+            out.setdefault(f"service_{k}_all_s", []).append(svc["seconds"])
+            if f"service_{k}" not in out or svc["seconds"] < out[f"service_{k}"]["seconds"]:
+                out[f"service_{k}"] = svc
     out["service_ratio_2_vs_1"] = round(out["service_1"]["seconds"] / out["service_2"]["seconds"], 3)
     out["local_ratio_2_vs_1"] = round(out["local_1_s"] / out["local_2_s"], 3)
     out["service_overhead_1"] = round(out["service_1"]["seconds"] / out["local_1_s"] - 1, 3)
@@ -233,6 +240,7 @@ def main() -> None:
     ap.add_argument("--grasps", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--requests", type=int, default=2000)
+    ap.add_argument("--repeat", type=int, default=1, help="scale: interleaved repeats, best kept")
     ap.add_argument("--nice-worker", type=int, default=0, help="latency: nice value of the worker")
     ap.add_argument("--json", type=Path, default=None, help="also write the result here")
     args = ap.parse_args()
