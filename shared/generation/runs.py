@@ -49,6 +49,7 @@ from shared.generation.runstate import (
 from shared.generation.spec import DatasetSpec
 from shared.store import schema
 from shared.store.location import StoreLocation
+from shared.store.verify import invalidate_damaged_shards
 
 START, PLAN, RENDER, FINALIZE = TASK_START_RUN, TASK_PLAN_RUN_OBJECT, TASK_GENERATE_SHARD, TASK_FINALIZE_RUN
 Send = Callable[[str, dict], None]
@@ -139,10 +140,12 @@ def start_run(runs: RunStore, run_id: str, send: Send) -> dict:
                                        "num_shards": num_shards_of(attrs),
                                        "num_samples": int(attrs["num_samples"])})
     runs.update(record)
+    repaired = invalidate_damaged_shards(record.store)  # a resumed store: damaged shards are rendered again
     runs.set_time(run_id, "started", time.time(), only_if_missing=True)
     for i in range(record.num_objects):
         _send(runs, send, run_id, PLAN, {"run_id": run_id, "object_index": i}, f"plan:{i}")
-    return {"run_id": run_id, "objects": record.num_objects, "shards": record.num_shards}
+    return {"run_id": run_id, "objects": record.num_objects, "shards": record.num_shards,
+            "repaired_shards": sorted(repaired)}
 
 
 def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send,
@@ -170,7 +173,9 @@ def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send,
     times = runs.times(run_id, tasks=True) if already else {}
     sent = []
     for s in shards_by_last_object(attrs)[object_index]:
-        if f"sent:shard:{s}" not in times and read_marker(loc, s) is None:
+        if read_marker(loc, s) is not None:  # complete already (a resumed store): counted, not rendered
+            _shard_done(runs, record, s, send)
+        elif f"sent:shard:{s}" not in times:
             _send(runs, send, run_id, RENDER, {"store_url": record.store, "shard_index": s, "run_id": run_id},
                   f"shard:{s}")
             sent.append(s)
@@ -190,7 +195,10 @@ def render_run_shard(runs: RunStore, run_id: str, shard_index: int, send: Send,
     record = runs.require(run_id)
     if (skip := _skip(runs, run_id)) is not None:
         return skip
-    if shard_index in runs.members(run_id, SHARDS) or _shard_written(record, shard_index):
+    if shard_index in runs.members(run_id, SHARDS):
+        return {"run_id": run_id, "shard_index": shard_index, "skipped": True, "reason": "complete"}
+    if _shard_written(record, shard_index):  # complete in a given (resumed) store: it counts as done
+        _shard_done(runs, record, shard_index, send)
         return {"run_id": run_id, "shard_index": shard_index, "skipped": True, "reason": "complete"}
     starts = runs.incr(run_id, f"starts:{shard_index}")
     if starts > max_deliveries:
@@ -202,6 +210,13 @@ def render_run_shard(runs: RunStore, run_id: str, shard_index: int, send: Send,
     runs.set_time(run_id, "rendering", now, only_if_missing=True)
     runs.set_time(run_id, "active", now)
     result = generate_shard(record.store, shard_index).to_dict()
+    _shard_done(runs, record, shard_index, send)
+    return result
+
+
+def _shard_done(runs: RunStore, record: RunRecord, shard_index: int, send: Send) -> None:
+    """Count shard ``shard_index`` (and its objects) done; the last one sends the finalize task, once."""
+    run_id = record.id
     done = runs.add(run_id, SHARDS, shard_index)
     runs.set_time(run_id, "active", time.time())
     for oi in _shard_objects(record, shard_index):
@@ -210,7 +225,6 @@ def render_run_shard(runs: RunStore, run_id: str, shard_index: int, send: Send,
     last = done >= record.num_shards
     if last and runs.set_time(run_id, "sent:finalize", time.time(), only_if_missing=True):
         send(FINALIZE, {"run_id": run_id})
-    return result
 
 
 def _shard_objects(record: RunRecord, shard_index: int) -> range:

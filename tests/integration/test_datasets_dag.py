@@ -194,3 +194,26 @@ def test_a_busy_queue_is_not_flooded_but_a_dead_workers_shard_is_resent(home, tm
     # nothing at all happens for longer than stale_after_s: the queue lost its tasks, all are sent again
     sent = R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 500)["sent"]
     assert set(sent) == {"shard:0", "shard:1", "shard:2"}
+
+
+def test_a_run_into_a_given_store_renders_its_damaged_shard_again(home, tmp_path):
+    from shared.store.location import StoreLocation
+
+    url = str(tmp_path / "given.zarr")
+    generate_local(spec(seed=8), url, workers=1, progress=False)
+    before = arrays(url)
+    loc = StoreLocation.parse(url)
+    chunk = loc.join("depth/c/1/0/0")
+    data = bytearray(loc.filesystem().cat_file(chunk))
+    data[len(data) // 2] ^= 0xFF
+    loc.filesystem().pipe_file(chunk, bytes(data))
+    assert not verify_store(url).ok
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    rec = R.submit_run(runs, spec(seed=8), str(tmp_path / "stores"), store=url)
+    ex = Inline(runs)
+    assert R.start_run(runs, rec.id, ex.send)["repaired_shards"] == [1]
+    ex.run()
+    assert ex.log.count(R.RENDER) == 1 and ex.log[-1] == R.FINALIZE  # only the damaged shard is rendered
+    assert runs.status(rec.id) == RunStatus.DONE and verify_store(url, expect_samples=12).ok
+    after = arrays(url)
+    assert all(after[k].tobytes() == before[k].tobytes() for k in before)
