@@ -57,6 +57,12 @@ def _init_worker(env: dict[str, str], owner_pid: int | None = None) -> None:
     for key in [k for k in os.environ if k.startswith(("DEPTHGRASP_", "AWS_")) and k not in env]:
         del os.environ[key]
     os.environ.update(env)
+    exit_with_owner(owner_pid)
+
+
+def exit_with_owner(owner_pid: int | None) -> None:
+    """In a pool worker: exit when its parent dies (the death signal) or when ``owner_pid``, the process
+    that owns the pool, dies (a watchdog thread; None: none). Used by generation and evaluation pools."""
     _die_with_parent()
     if owner_pid is not None:
         _start_watchdog(owner_pid)

@@ -125,3 +125,32 @@ def test_store_verify_repair_regenerates_damaged_and_missing_shards(tmp_path):
     assert "repaired: 1 damaged shard(s) [0], 16 samples regenerated" in " ".join(res.stderr.split())
     after = _all_arrays(url)
     assert all(after[k].tobytes() == before[k].tobytes() for k in before)
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc to list processes")
+def test_a_stopped_evaluate_leaves_no_worker_behind(tmp_path):
+    import trimesh
+
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.box((0.05, 0.04, 0.06)).export(meshes / "ebox.stl")
+    trimesh.creation.cylinder(radius=0.02, height=0.08, sections=16).export(meshes / "ecyl.stl")
+    args = ["evaluate", "--objects", str(meshes), "--model", "heuristic", "--samples-per-object", "400",
+            "--robust-n", "0", "--workers", "2", "--no-progress", "--out", str(tmp_path / "out")]
+    proc = subprocess.Popen(_cli(*args), env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None and len(_session(proc.pid)) < 3:
+            time.sleep(0.1)
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(1.0)  # the workers are past their start-up
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=60)
+        deadline = time.monotonic() + 10
+        while _session(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _session(proc.pid) == []  # before: both spawned workers ran on for the rest of the evaluation
+    finally:
+        for pid in _session(proc.pid):
+            os.kill(pid, signal.SIGKILL)

@@ -8,6 +8,7 @@ Table I row, every outcome, the report's kept views, run times); :mod:`training.
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import time
 from dataclasses import dataclass
@@ -119,7 +120,9 @@ def portable(obj):
     return dataclasses.replace(obj, mesh=mesh)
 
 
-def _init_worker(specs: list[MethodSpec], hand_name: str, renderer: str) -> None:
+def _init_worker(specs: list[MethodSpec], hand_name: str, renderer: str,
+                 owner_pid: int | None = None) -> None:
+    from shared.generation.local import exit_with_owner
     from shared.geometry.camera import CameraIntrinsics
     from shared.hands import load_hand
     from shared.rendering.base import get_renderer
@@ -130,6 +133,7 @@ def _init_worker(specs: list[MethodSpec], hand_name: str, renderer: str) -> None
         torch.set_num_threads(1)
     except ImportError:
         pass
+    exit_with_owner(owner_pid)  # a killed evaluate leaves no worker behind
     hand = load_hand(hand_name)
     _STATE.update(hand=hand, predictors=build_predictors(specs, hand),
                   renderer=get_renderer(renderer, CameraIntrinsics()))
@@ -180,7 +184,7 @@ def _pooled(objects, hand, specs, config, workers, progress) -> list[ObjectResul
     ctx = mp.get_context("spawn")
     results: list[ObjectResult | None] = [None] * len(objects)
     with ProcessPoolExecutor(max_workers=min(workers, len(objects)), mp_context=ctx, initializer=_init_worker,
-                             initargs=(specs, hand.name, config.renderer)) as pool:
+                             initargs=(specs, hand.name, config.renderer, os.getpid())) as pool:
         futures = {pool.submit(_work, portable(o), config): i for i, o in enumerate(objects)}
         for done, fut in enumerate(as_completed(futures), 1):
             results[futures[fut]] = fut.result()
