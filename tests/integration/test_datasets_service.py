@@ -70,7 +70,7 @@ def test_four_shard_run_through_the_api_on_two_workers(redis_service):
     server, workers = redis_service
     run_id = _post(server, tiny_body("svcbox,svccyl", 8, 4))
     run = wait_for(lambda: _run(server, run_id), lambda r: r["status"] in TERMINAL, 180, "the run")
-    assert run["status"] == "done", run
+    assert run["status"] == "done", (run.get("errors"), run.get("progress"))
     p = run["progress"]
     assert (p["shards_done"], p["samples_written"], p["objects_planned"]) == (4, 16, 2)
     assert verify_store(run["store"], expect_samples=16).ok
@@ -91,7 +91,7 @@ def test_sigkill_a_worker_mid_render_and_the_run_still_completes(redis_service):
                       lambda w: w is not None, 120, "a worker inside a render task", step_s=0.05)
     victim.kill()
     run = wait_for(lambda: _run(server, run_id), lambda r: r["status"] in TERMINAL, 240, "the run")
-    assert run["status"] == "done", run
+    assert run["status"] == "done", (run.get("errors"), run.get("progress"))
     assert run["progress"]["samples_written"] == 96
     report = verify_store(run["store"], expect_samples=96)
     assert report.ok and report.verified_samples == 96, report
@@ -195,7 +195,7 @@ def test_redis_restart_without_persistence_mid_run_and_the_run_completes(home, t
         time.sleep(2)
         redis_proc = start_redis()
         run = wait_for(lambda: _run(server, run_id), lambda r: r["status"] in TERMINAL, 300, "the run")
-        assert run["status"] == "done", run
+        assert run["status"] == "done", (run.get("errors"), run.get("progress"))
         assert verify_store(run["store"], expect_samples=96).ok
     finally:
         server.stop()
