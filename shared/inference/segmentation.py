@@ -172,18 +172,8 @@ def select_cluster(
 ) -> np.ndarray:
     """Mask (H, W) bool of the nearest significant depth cluster of ``depth`` (H, W) metres
     (clusters touching across a step below ``config.merge_gap_m`` count as one)."""
-    count, labels = depth_clusters(depth, config.tol_m, config.tol_rel)
-    count, labels = merge_touching(depth, labels, count, config.merge_gap_m)
-    if count == 0:
-        raise InvalidInput("depth image has no valid (non-zero) pixels: no object to grasp")
-    flat = labels[labels >= 0]
-    sizes = np.bincount(flat, minlength=count)
-    z = depth[labels >= 0].astype(np.float64)
-    area = np.bincount(flat, weights=z * z / (camera.fx * camera.fy), minlength=count)  # m^2 seen
-    significant = np.nonzero((sizes >= config.min_pixels) & (area >= config.min_area_m2))[0]
-    if significant.size == 0:
-        significant = np.array([int(np.argmax(sizes))])
-    medians = np.array([np.median(z[flat == k]) for k in significant])
+    labels, significant = significant_clusters(depth, camera, config)
+    medians = np.array([np.median(depth[labels == k].astype(np.float64)) for k in significant])
     best = significant[int(np.argmin(medians))]
     return labels == best
 
@@ -217,7 +207,8 @@ def significant_clusters(depth: np.ndarray, camera: CameraIntrinsics,
                          config: SegmentationConfig = SegmentationConfig()):
     """``(labels (H, W) int, -1 invalid; ids (k,) of the clusters large enough to be an object)``.
 
-    Clusters as in :func:`select_cluster`; when none is large enough, the largest one alone.
+    Clusters touching across a step below ``config.merge_gap_m`` count as one; when none is large enough,
+    the largest one alone.
     Raises InvalidInput when ``depth`` has no valid pixel.
     """
     count, labels = depth_clusters(depth, config.tol_m, config.tol_rel)
