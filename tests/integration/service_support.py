@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -13,7 +12,8 @@ from pathlib import Path
 
 import httpx
 
-REPO = Path(__file__).resolve().parents[2]
+from tests.integration.test_api_support import REPO, free_port
+
 TINY_CAMERA = {"width": 64, "height": 64, "fx": 150.0, "fy": 150.0, "cx": 31.5, "cy": 31.5}
 
 
@@ -23,12 +23,6 @@ def tiny_body(objects: str, samples: int, shard_size: int, **kw) -> dict:
             "planner": "antipodal", "grasps_per_object": 12, "seed": 1, "camera": TINY_CAMERA}
     body.update(kw)
     return body
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def service_env(home: Path, broker: str | None, **extra: str) -> dict:

@@ -6,50 +6,15 @@ from __future__ import annotations
 
 import os
 import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import httpx
 import pytest
 
-from tests.integration.test_api_support import REPO, free_port
+from tests.integration.service_support import Server
 
 HEADER_TIMEOUT_S = 1.0
 MAX_CONNECTIONS = 8
-
-
-class ServeProcess:
-    """``python -m services.cli.main serve`` (the uvicorn options of ``depthgrasp serve``) on a free port."""
-
-    def __init__(self, home: Path, env: dict):
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.log = open(home / "serve.log", "wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "services.cli.main", "serve", "--port", str(self.port),
-             "--log-level", "warning"],
-            cwd=REPO, env=dict(os.environ, DEPTHGRASP_HOME=str(home), **env), stdout=self.log,
-            stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            assert self.proc.poll() is None, Path(self.log.name).read_text()
-            try:
-                if httpx.get(self.url + "/healthz", timeout=1).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                time.sleep(0.2)
-        raise RuntimeError("serve did not start")
-
-    def stop(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(5)
-        self.log.close()
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +23,9 @@ def server(tmp_path_factory):
            "DEPTHGRASP_API_MAX_CONNECTIONS": str(MAX_CONNECTIONS),
            "DEPTHGRASP_API_MAX_IN_FLIGHT": "1",
            "DEPTHGRASP_API_LOAD_MODEL_ON_STARTUP": "false"}
-    srv = ServeProcess(tmp_path_factory.mktemp("slow_home"), env)
+    home = tmp_path_factory.mktemp("slow_home")
+    srv = Server(dict(os.environ, DEPTHGRASP_HOME=str(home), **env), home / "serve.log", workers=0)
+    srv.client.close()  # its idle keep-alive connection would count against the connection cap
     yield srv
     srv.stop()
 
