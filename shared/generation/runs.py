@@ -78,11 +78,12 @@ def validate_spec(spec: DatasetSpec) -> list:
 
 
 def submit_run(runs: RunStore, spec: DatasetSpec, store_root: str, store: str | None = None,
-               run_id: str | None = None, send: Send | None = None) -> RunRecord:
+               run_id: str | None = None, send: Send | None = None, confine: bool = False) -> RunRecord:
     """Record a new run (status queued) and send its start task.
 
     ``store`` None: a new store ``STORE_ROOT/ID.zarr``, owned by the run. The plan cache is
-    ``STORE_ROOT/plan-cache`` (every worker reads and writes the same plans).
+    ``STORE_ROOT/plan-cache`` (every worker reads and writes the same plans). ``confine`` (a remote
+    client's request): a given local ``store`` must lie under the store root (S3 anywhere).
     """
     validate_spec(spec)
     run_id = run_id or new_run_id()
@@ -91,13 +92,23 @@ def submit_run(runs: RunStore, spec: DatasetSpec, store_root: str, store: str | 
         url, owned = root.join(f"{run_id}.zarr"), True
         url = url if root.kind == "local" else f"s3://{url}"
     else:
-        url, owned = StoreLocation.parse(store).url, False
+        url, owned = _given_store(store, root, confine), False
     record = RunRecord(id=run_id, spec=spec, store=url, store_owned=owned,
                        plan_cache=StoreLocation.parse(_join(root, "plan-cache")).url, created_at=time.time())
     runs.create(record)
     if send is not None:
         _send(runs, send, run_id, START, {"run_id": run_id}, "start")
     return record
+
+
+def _given_store(store: str, root: StoreLocation, confine: bool) -> str:
+    """The URL of a client's ``store``; with ``confine``, S3 or a folder under ``root`` only."""
+    loc = StoreLocation.parse(store)
+    if confine and loc.kind != "s3" and (
+            root.kind != "local" or not loc.root.startswith(root.root.rstrip("/") + "/")):
+        raise InvalidInput(f"store: a local store must lie under the store root {root.url} "
+                           "(or give an s3:// URL)")
+    return loc.url
 
 
 def _join(root: StoreLocation, name: str) -> str:

@@ -14,28 +14,12 @@ from services.api.dataset_schemas import DatasetCreate, DatasetCreated, DatasetD
 from services.api.runs_backend import get_backend
 from services.api.schemas import ErrorPublic
 from services.api.state import State
-from shared.errors import InvalidInput
 from shared.generation.runstate import RunView
 
 router = APIRouter(prefix="/datasets", tags=["datasets"])
 RunId = Annotated[str, Path(pattern=r"^[A-Za-z0-9_-]{1,64}$", description="the run id")]
 ERRORS = {401: {"model": ErrorPublic}, 404: {"model": ErrorPublic}, 409: {"model": ErrorPublic},
           422: {"model": ErrorPublic}}
-
-
-def _store_url(requested: str | None, root: str) -> str | None:
-    """A client's store URL: S3, or a folder under the store root (never anywhere else on this machine)."""
-    if requested is None:
-        return None
-    from shared.store.location import StoreLocation
-
-    loc, base = StoreLocation.parse(requested), StoreLocation.parse(root)
-    if loc.kind == "s3":
-        return loc.url
-    if base.kind != "local" or not loc.root.startswith(base.root.rstrip("/") + "/"):
-        raise InvalidInput(f"store: a local store must lie under the store root {base.url} "
-                           "(or give an s3:// URL)")
-    return loc.url
 
 
 @router.post("", status_code=202, response_model=DatasetCreated, responses=ERRORS,
@@ -48,8 +32,8 @@ def create_dataset(body: DatasetCreate, state: State, response: Response) -> dic
     fields = body.model_dump(exclude={"objects", "store", "camera"})
     camera = body.camera.model_dump() if body.camera is not None else None
     spec = spec_from_options(objects=body.object_spec(), camera=camera, **fields)
-    root = backend.settings.stores()
-    record = submit_run(backend.runs, spec, root, _store_url(body.store, root), send=backend.send)
+    record = submit_run(backend.runs, spec, backend.settings.stores(), body.store, send=backend.send,
+                        confine=True)
     response.headers["Location"] = f"/datasets/{record.id}"
     return {"id": record.id, "status": "queued", "store": record.store, "location": f"/datasets/{record.id}"}
 
