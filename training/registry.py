@@ -25,7 +25,6 @@ import json
 import os
 import secrets
 import subprocess
-import tempfile
 from datetime import UTC, datetime
 from functools import lru_cache
 from pathlib import Path
@@ -35,6 +34,7 @@ import fsspec
 from pydantic import BaseModel, ConfigDict, Field
 
 from shared.errors import InvalidInput, NotFound, StoreError
+from shared.fileio import atomic_write_bytes
 
 RECORD = "record.json"
 MODEL = "model.pt"
@@ -169,16 +169,7 @@ class ModelRegistry:
         if self.local:
             folder = Path(target).parent
             folder.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
-            try:
-                with os.fdopen(fd, "wb") as fh:
-                    fh.write(data)
-                    fh.flush()
-                    os.fsync(fh.fileno())
-                os.replace(tmp, target)
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
+            atomic_write_bytes(target, data, fsync=True)
         else:
             self.fs.pipe_file(target, data)  # one PUT: the object appears whole or not at all
 

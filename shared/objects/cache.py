@@ -11,15 +11,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
-import uuid
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from shared import home as home_mod
+from shared.fileio import atomic_path, atomic_write_text
 from shared.objects.mesh_import import PIPELINE_VERSION
 from shared.objects.model import MassProperties, ObjectModel
 
@@ -75,19 +74,14 @@ def read_cached(object_id: str, key: str, home: Path | None = None) -> dict | No
 def write_cached(model: ObjectModel, key: str, home: Path | None = None) -> None:
     """Store ``model``'s derived data under ``(model.id, key)`` atomically; drop older keys."""
     folder = cache_dir(model.id, home)
-    tag = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"  # unique per writer (processes and threads)
-    tmp_npz = folder / f".{key}.{tag}.tmp.npz"
-    np.savez(
-        tmp_npz,
-        vertices=np.asarray(model.mesh.vertices, dtype=np.float64),
-        faces=np.asarray(model.mesh.faces, dtype=np.int32),
-    )
-    tmp_json = folder / f".{key}.{tag}.tmp.json"
-    tmp_json.write_text(
-        json.dumps({"mass": model.mass.to_dict(), "watertight": model.watertight, "report": model.report})
-    )
-    os.replace(tmp_npz, folder / f"{key}.npz")
-    os.replace(tmp_json, folder / f"{key}.json")
+    with atomic_path(folder / f"{key}.npz") as tmp, open(tmp, "wb") as handle:
+        np.savez(
+            handle,
+            vertices=np.asarray(model.mesh.vertices, dtype=np.float64),
+            faces=np.asarray(model.mesh.faces, dtype=np.int32),
+        )
+    info = {"mass": model.mass.to_dict(), "watertight": model.watertight, "report": model.report}
+    atomic_write_text(folder / f"{key}.json", json.dumps(info))
     for old in folder.iterdir():
         if old.stem != key and not old.name.startswith("."):
             old.unlink(missing_ok=True)

@@ -27,15 +27,14 @@ import difflib
 import fcntl
 import fnmatch
 import json
-import os
 import re
-import uuid
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from shared import home as home_mod
 from shared.errors import InvalidInput, NotFound
+from shared.fileio import atomic_path, atomic_write_text
 from shared.objects.builtin import builtin_entries
 from shared.objects.entry import SUPPORTED_SUFFIXES, ObjectEntry, check_label
 
@@ -192,10 +191,9 @@ class Catalogue:
             if object_id in taken:
                 raise InvalidInput(f"an object with id {object_id!r} already exists; choose another --name")
             mesh_path = self.mesh_dir / f"{object_id}.ply"
-            tmp = self.mesh_dir / f".{object_id}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp.ply"
             try:
-                write_ply(model.mesh, tmp)
-                os.replace(tmp, mesh_path)
+                with atomic_path(mesh_path) as tmp:
+                    write_ply(model.mesh, tmp)
                 record = {
                     "id": object_id,
                     "name": name,
@@ -206,7 +204,6 @@ class Catalogue:
                 }
                 self._write_records(records + [record])
             except BaseException:
-                tmp.unlink(missing_ok=True)
                 if not any(r["id"] == object_id for r in self._read_records()):
                     mesh_path.unlink(missing_ok=True)
                 raise
@@ -252,9 +249,8 @@ class Catalogue:
 
     def _write_records(self, records: list[dict]) -> None:
         self.dir.mkdir(parents=True, exist_ok=True)
-        tmp = self.dir / f".objects.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp.json"
-        tmp.write_text(json.dumps({"version": _CATALOGUE_VERSION, "objects": records}, indent=2))
-        os.replace(tmp, self.file)
+        text = json.dumps({"version": _CATALOGUE_VERSION, "objects": records}, indent=2)
+        atomic_write_text(self.file, text)
 
     @contextlib.contextmanager
     def _locked(self):
