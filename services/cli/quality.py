@@ -25,6 +25,8 @@ def generate(
     objects_per_part: Annotated[int, typer.Option("--objects-per-part", min=1, max=1000)] = 8,
     candidates: Annotated[str, typer.Option("--candidates", help="grid (cells of the inference grid) or "
                                             "random (random variations).")] = "grid",
+    robust_n: Annotated[int, typer.Option("--robust-n", min=0, max=1000, help="Displaced copies per "
+                                          "force-closure candidate for its robustness label (0: none).")] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="Print the part summaries as JSON.")] = False,
 ) -> None:
     """Render built-in objects, vary seed grasps and label each candidate on the full mesh."""
@@ -37,7 +39,7 @@ def generate(
     ids = tuple(e.id for e in Catalogue().select(objects))
     config = QualityDataConfig(objects=ids, views_per_object=views_per_object,
                                candidates_per_view=candidates_per_view, hand=hand, seed=seed,
-                               candidates=candidates)
+                               candidates=candidates, robust_n=robust_n)
     quiet = (lambda _s: None) if as_json else (lambda s: console.print(s, highlight=False))
     parts = generate_dataset(config, out, workers=workers, objects_per_part=objects_per_part, progress=quiet)
     if as_json:
@@ -69,13 +71,19 @@ def train(
     lr: Annotated[float, typer.Option("--lr", min=1e-6, max=1.0)] = 1e-3,
     threads: Annotated[int, typer.Option("--threads", min=1, max=256)] = 2,
     seed: Annotated[int, typer.Option("--seed")] = 0,
+    width: Annotated[int, typer.Option("--width", min=4, max=256, help="Channels of the first layer.")] = 16,
+    robust_weight: Annotated[float, typer.Option("--robust-weight", min=0.0, max=1.0, help="Target = force "
+                                                 "closure x (1 - w + w x robustness label).")] = 0.0,
+    init: Annotated[Path | None, typer.Option("--init", help="A quality.pt to fine-tune (same crop and "
+                                              "width).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the record as JSON.")] = False,
 ) -> None:
     """Train the quality network; the split is by object."""
     from training.quality.train import QualityTrainConfig, train_quality
 
     config = QualityTrainConfig(data=tuple(str(d) for d in data), epochs=epochs, batch_size=batch_size,
-                                lr=lr, threads=threads, seed=seed)
+                                lr=lr, threads=threads, seed=seed, width=width, robust_weight=robust_weight,
+                                init=None if init is None else str(init))
     quiet = (lambda _s: None) if as_json else (lambda s: console.print(s, highlight=False))
     record = train_quality(config, out, progress=quiet)
     if as_json:

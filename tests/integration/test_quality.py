@@ -14,7 +14,13 @@ from shared.geometry.camera import CameraIntrinsics
 from shared.hands import load_hand
 from shared.objects.mesh_import import import_mesh
 from shared.policies.candidates import CandidateGrid
-from training.quality.data import QualityDataConfig, check_training_objects, object_views, write_part
+from training.quality.data import (
+    _FIELDS,
+    QualityDataConfig,
+    check_training_objects,
+    object_views,
+    write_part,
+)
 from training.quality.train import (
     QualityTrainConfig,
     load_quality,
@@ -33,13 +39,13 @@ def quality_data(tmp_path_factory):
     meshes = {"q-box": trimesh.creation.box((0.05, 0.03, 0.07)),
               "q-cyl": trimesh.creation.cylinder(radius=0.025, height=0.08, sections=24)}
     config = QualityDataConfig(objects=tuple(meshes), views_per_object=3, candidates_per_view=24,
-                               p_network_seed=0.0, grid=CandidateGrid(psi_steps=8, depths_m=(0.0, 0.01)))
+                               p_network_seed=0.0, grid=CandidateGrid(psi_steps=8, depths_m=(0.0, 0.01)),
+                               robust_n=6)
     hand, renderer = load_hand("panda"), get_renderer("pybullet", CameraIntrinsics())
     for i, (name, mesh) in enumerate(meshes.items()):
         mesh.export(root / f"{name}.stl")
         obj = import_mesh(root / f"{name}.stl", name=name)
-        rows = {k: [] for k in ("depth", "view_object", "T_cam_obj", "cand_view", "cand_pose", "avpp_pose",
-                                "valid", "fc")}
+        rows = {k: [] for k in _FIELDS}
         object_views(obj, i, hand, renderer, None, config, rows)
         write_part(rows, config, root / "data" / f"part-{i:04d}",
                    {"part": i, "objects": [name], "views": len(rows["depth"])})
@@ -56,6 +62,44 @@ def test_parts_hold_consistent_labels(quality_data):
     along = np.einsum("ni,ni->n", delta, data.pose[:, :3, 2])
     assert np.all(along <= 1e-6)
     np.testing.assert_allclose(np.linalg.norm(delta, axis=1), -along, atol=1e-5)
+    # robustness labels exist exactly for the force-closure candidates, as shares
+    assert np.array_equal(np.isfinite(data.robust), data.fc)
+    assert np.all((data.robust[data.fc] >= 0) & (data.robust[data.fc] <= 1))
+    target = data.target(0.5)
+    assert np.all(target[~data.fc] == 0) and np.all((target[data.fc] >= 0.5) & (target[data.fc] <= 1))
+
+
+def test_robust_labels_match_the_judge_on_the_same_copies(quality_data):
+    """A robustness label is robust_force_closure's rate for the candidate's pose after AVPP."""
+    from training.quality.data import robust_labels
+
+    labels = {"force_closure": np.array([False, True]), "avpp_pose": np.stack([np.eye(4), np.eye(4)])}
+
+    class Prepared:  # network frame = camera frame, no Z shift
+        shift = 0.0
+
+        class resampled:
+            @staticmethod
+            def to_camera(P):
+                return P
+
+    mesh = trimesh.creation.box((0.04, 0.06, 0.08))
+    obj = _obj_from(mesh, quality_data.parent)
+    T_cam_obj = np.eye(4)
+    out = robust_labels(obj, load_hand("panda"), T_cam_obj, Prepared, labels, 12, np.random.default_rng(3))
+    from shared.grasping.robustness import robust_force_closure
+
+    ref = robust_force_closure(obj, load_hand("panda"), np.eye(4), n=12, rng=np.random.default_rng(3),
+                               quality=False).fraction_fc_of_valid
+    assert np.isnan(out[0]) and out[1] == pytest.approx(ref)
+    none = robust_labels(obj, load_hand("panda"), T_cam_obj, Prepared, labels, 0, np.random.default_rng(3))
+    assert np.isnan(none).all()
+
+
+def _obj_from(mesh, folder):
+    path = folder / "robust-box.stl"
+    mesh.export(path)
+    return import_mesh(path, name="robust-box")
 
 
 def test_training_writes_a_loadable_scorer_and_a_ranked_predictor(quality_data, tmp_path):
@@ -64,6 +108,16 @@ def test_training_writes_a_loadable_scorer_and_a_ranked_predictor(quality_data, 
     record = train_quality(config, tmp_path / "q", progress=lambda _s: None)
     assert record["hand"] == "panda" and record["objects"] == ["q-box", "q-cyl"]
     assert 0.0 <= record["metrics"]["top1_fc"] <= record["metrics"]["any_fc"] <= 1.0
+    # fine-tuning from those weights towards robust targets
+    tuned = train_quality(QualityTrainConfig(data=(str(quality_data),), epochs=1, batch_size=32, threads=1,
+                                             val_every_nth_object=2, robust_weight=0.5,
+                                             init=str(tmp_path / "q" / "quality.pt")),
+                          tmp_path / "q2", progress=lambda _s: None)
+    assert tuned["config"]["init"] == "q/quality.pt" and tuned["config"]["robust_weight"] == 0.5
+    assert 0.0 <= tuned["metrics"]["top1_robust"] <= tuned["metrics"]["top1_fc"]
+    with pytest.raises(InvalidInput, match="width"):
+        train_quality(QualityTrainConfig(data=(str(quality_data),), epochs=1, width=8,
+                                         init=str(tmp_path / "q" / "quality.pt")), tmp_path / "q3")
     net, saved = load_quality(tmp_path / "q")
     assert saved == json.loads((tmp_path / "q" / "quality.json").read_text())
 
@@ -90,6 +144,24 @@ def test_ranking_metrics_on_known_scores():
     assert perfect["auc"] == 1.0 and perfect["top1_fc"] == 1.0 and perfect["any_fc"] == 1.0
     wrong = ranking_metrics(np.array([0.0, 1, 2, 0, 0, 1]), data)
     assert wrong["top1_fc"] == 0.0 and wrong["random_fc"] == pytest.approx(1 / 3)
+
+
+def test_listwise_loss_with_binary_targets_is_the_softmax_mass_on_positives():
+    import torch
+
+    from training.quality.train import _loss
+
+    logits = torch.tensor([0.3, -1.0, 2.0, 0.5, 0.1])
+    view = np.array([0, 0, 0, 1, 1])
+    fc = np.array([1.0, 0.0, 1.0, 0.0, 0.0], dtype=np.float32)
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, torch.from_numpy(fc))
+    mass = torch.softmax(logits[:3], 0)[[0, 2]].sum()
+    assert float(_loss(logits, fc, view, 0.5)) == pytest.approx(float(bce - 0.5 * torch.log(mass)), rel=1e-6)
+    soft = np.array([0.5, 0.0, 1.0, 0.0, 0.0], dtype=np.float32)  # weights 0.5 and 1 of the best
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, torch.from_numpy(soft))
+    p = torch.softmax(logits[:3], 0)
+    assert float(_loss(logits, soft, view, 1.0)) == pytest.approx(
+        float(bce - torch.log(0.5 * p[0] + p[2])), rel=1e-6)
 
 
 def test_evaluation_objects_never_make_quality_data(tmp_path, ycb_dir):

@@ -19,6 +19,10 @@ that made it in its attributes::
     avpp_pose  (M, 4, 4) float32  the same after AVPP on the network input
     valid      (M,)      bool     open hand free of the full mesh after AVPP
     fc         (M,)      bool     force closure after AVPP
+    robust     (M,)      float32  with ``robust_n`` > 0: of ``robust_n`` displaced copies (10 mm / 5 degrees)
+                                  of a force-closure candidate's pose after AVPP, the share that are force
+                                  closure among the collision-free ones (the paper's average force closure);
+                                  NaN for the other candidates and with ``robust_n`` = 0
 """
 
 from __future__ import annotations
@@ -58,6 +62,7 @@ class QualityDataConfig:
     sampling: CandidateSampling = field(default_factory=CandidateSampling)
     candidates: Literal["random", "grid"] = "grid"  # random variations, or cells of the inference grid
     grid: CandidateGrid = field(default_factory=CandidateGrid)
+    robust_n: int = 0  # displaced copies per force-closure candidate for the ``robust`` label (0: none)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -91,12 +96,31 @@ def label_view(obj, hand, depth: np.ndarray, T_cam_obj: np.ndarray, camera, regr
         params = random_params(n, rng, config.sampling)
     cands = np.stack([apply_params(seeds[i], params[i:i + 1])[0] for i in range(n)])
     labels = label_candidates(obj, hand, T_cam_obj, prepared, cands, obj_co=obj_co)
-    return {"network_input": prepared.network_input, "cand_pose": cands, **labels}
+    robust = robust_labels(obj, hand, T_cam_obj, prepared, labels, config.robust_n, rng)
+    return {"network_input": prepared.network_input, "cand_pose": cands, "robust": robust, **labels}
+
+
+def robust_labels(obj, hand, T_cam_obj: np.ndarray, prepared, labels: dict, n: int,
+                  rng: np.random.Generator) -> np.ndarray:
+    """(M,) float32: for each force-closure candidate, the share of ``n`` displaced copies of its pose after
+    AVPP that are force closure among the collision-free copies (the judge's average force closure,
+    :func:`shared.grasping.robustness.robust_force_closure`); NaN elsewhere and when ``n`` is 0."""
+    from shared.grasping.robustness import robust_force_closure
+    from shared.policies.labels import network_to_object
+
+    out = np.full(len(labels["force_closure"]), np.nan, dtype=np.float32)
+    hits = np.flatnonzero(labels["force_closure"]) if n > 0 else np.zeros(0, dtype=int)
+    if not len(hits):
+        return out
+    T_obj = network_to_object(prepared, T_cam_obj, labels["avpp_pose"][hits])
+    for i, T in zip(hits, T_obj, strict=True):
+        out[i] = robust_force_closure(obj, hand, T, n=n, rng=rng, quality=False).fraction_fc_of_valid
+    return out
 
 
 DATASET_FORMAT = "depthgrasp-quality-data-1"
 _FIELDS = {"depth": np.uint16, "view_object": np.int32, "T_cam_obj": np.float32, "cand_view": np.int32,
-           "cand_pose": np.float32, "avpp_pose": np.float32, "valid": bool, "fc": bool}
+           "cand_pose": np.float32, "avpp_pose": np.float32, "valid": bool, "fc": bool, "robust": np.float32}
 
 
 def object_views(obj, object_index: int, hand, renderer, regression, config: QualityDataConfig,
@@ -127,6 +151,7 @@ def object_views(obj, object_index: int, hand, renderer, regression, config: Qua
         rows["avpp_pose"].extend(view["avpp_pose"])
         rows["valid"].extend(view["valid"])
         rows["fc"].extend(view["force_closure"])
+        rows["robust"].extend(view["robust"])
 
 
 def write_part(rows: dict[str, list], config: QualityDataConfig, path: Path, summary: dict) -> None:

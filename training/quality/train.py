@@ -42,6 +42,8 @@ class QualityTrainConfig:
     width: int = 16
     val_every_nth_object: int = 10
     listwise_weight: float = 0.5
+    robust_weight: float = 0.0  # target = fc x (1 - w + w x robust label); 0: force closure alone
+    init: str | None = None  # a quality.pt to start from (fine-tuning), or None for a new network
     threads: int = 2
     seed: int = 0
     crop: CropConfig = CropConfig()
@@ -49,13 +51,14 @@ class QualityTrainConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["data"] = [Path(p).name for p in self.data]
+        d["init"] = None if self.init is None else Path(self.init).parent.name + "/" + Path(self.init).name
         return d
 
 
 @dataclass
 class QualityData:
     """Views (V, H, W) float32 m, ``view_object`` (V,), candidates: ``view`` (M,), ``pose`` (M, 4, 4),
-    ``avpp_pose`` (M, 4, 4), ``fc`` (M,) bool."""
+    ``avpp_pose`` (M, 4, 4), ``fc`` (M,) bool, ``robust`` (M,) float32 (NaN where not labelled)."""
 
     depth: np.ndarray
     view_object: np.ndarray
@@ -65,20 +68,31 @@ class QualityData:
     fc: np.ndarray
     hand: str
     objects: tuple[str, ...] = ()
+    robust: np.ndarray | None = None  # None: no robustness labels (all NaN)
+
+    def __post_init__(self) -> None:
+        if self.robust is None:
+            self.robust = np.full(len(self.fc), np.nan, dtype=np.float32)
 
     def subset(self, views: np.ndarray) -> QualityData:
         keep = np.isin(self.view, views)
         remap = np.full(len(self.depth), -1)
         remap[views] = np.arange(len(views))
         return QualityData(self.depth[views], self.view_object[views], remap[self.view[keep]],
-                           self.pose[keep], self.avpp_pose[keep], self.fc[keep], self.hand, self.objects)
+                           self.pose[keep], self.avpp_pose[keep], self.fc[keep], self.hand, self.objects,
+                           self.robust[keep])
+
+    def target(self, robust_weight: float) -> np.ndarray:
+        """(M,) float32 training target: ``fc`` scaled by ``1 - w + w x robust`` (unlabelled robust: 1)."""
+        robust = np.nan_to_num(self.robust, nan=1.0)
+        return (self.fc * (1.0 - robust_weight + robust_weight * robust)).astype(np.float32)
 
 
 def load_quality_data(folders: list[str | Path]) -> QualityData:
     """Every complete part of the dataset folders, concatenated (objects renumbered per dataset)."""
     import zarr
 
-    parts = {k: [] for k in ("depth", "view_object", "view", "pose", "avpp_pose", "fc")}
+    parts = {k: [] for k in ("depth", "view_object", "view", "pose", "avpp_pose", "fc", "robust")}
     hands, objects, n_views, n_objects = set(), set(), 0, 0
     for folder in folders:
         for path in sorted(Path(folder).glob("part-*")):
@@ -93,6 +107,8 @@ def load_quality_data(folders: list[str | Path]) -> QualityData:
             parts["pose"].append(g["cand_pose"][...])
             parts["avpp_pose"].append(g["avpp_pose"][...])
             parts["fc"].append(g["fc"][...])
+            parts["robust"].append(g["robust"][...] if "robust" in g else
+                                   np.full(len(parts["fc"][-1]), np.nan, dtype=np.float32))
             n_views += len(parts["depth"][-1])
         n_objects += 100_000
     if not parts["depth"] or len(hands) != 1:
@@ -146,14 +162,20 @@ def ranking_metrics(scores: np.ndarray, data: QualityData) -> dict[str, float]:
     auc = (ranks[y == 1].sum() - pos * (pos + 1) / 2) / max(pos * (len(y) - pos), 1)
     p = 1 / (1 + np.exp(-scores))
     logloss = float(-np.mean(y * np.log(p + 1e-7) + (1 - y) * np.log(1 - p + 1e-7)))
-    top1, rnd, anyfc = [], [], []
+    top1, rnd, anyfc, top1_robust = [], [], [], []
+    robust = data.target(1.0)
     for v in np.unique(data.view):
         m = data.view == v
-        top1.append(data.fc[m][np.argmax(scores[m])])
+        best = np.argmax(scores[m])
+        top1.append(data.fc[m][best])
+        top1_robust.append(robust[m][best])
         rnd.append(data.fc[m].mean())
         anyfc.append(data.fc[m].any())
-    return {"auc": float(auc), "logloss": logloss, "top1_fc": float(np.mean(top1)),
-            "random_fc": float(np.mean(rnd)), "any_fc": float(np.mean(anyfc)), "views": len(top1)}
+    out = {"auc": float(auc), "logloss": logloss, "top1_fc": float(np.mean(top1)),
+           "random_fc": float(np.mean(rnd)), "any_fc": float(np.mean(anyfc)), "views": len(top1)}
+    if not np.isnan(data.robust[data.fc]).all():
+        out["top1_robust"] = float(np.mean(top1_robust))  # fc x robust label of the best-scored candidate
+    return out
 
 
 def view_groups(data: QualityData) -> list[np.ndarray]:
@@ -175,18 +197,21 @@ def _view_batch(groups: list[np.ndarray], size: int, rng: np.random.Generator, p
     return np.concatenate(out)
 
 
-def _loss(logits: torch.Tensor, fc: np.ndarray, view: np.ndarray, listwise_weight: float) -> torch.Tensor:
-    """Binary cross-entropy plus ``listwise_weight`` x the mean, over views with a force-closure
-    candidate, of -log(softmax probability mass on that view's force-closure candidates)."""
-    target = torch.from_numpy(fc.astype(np.float32))
-    loss = F.binary_cross_entropy_with_logits(logits, target)
+def _loss(logits: torch.Tensor, target: np.ndarray, view: np.ndarray, listwise_weight: float) -> torch.Tensor:
+    """Binary cross-entropy against ``target`` (M,) in [0, 1] plus ``listwise_weight`` x the mean, over
+    views with a positive candidate, of -log of the view's softmax mass weighted by its targets over
+    their maximum (with 0/1 targets: the softmax mass on the positive candidates)."""
+    t = torch.from_numpy(target.astype(np.float32))
+    loss = F.binary_cross_entropy_with_logits(logits, t)
     if listwise_weight <= 0:
         return loss
     terms = []
-    for v in np.unique(view[fc]):
+    for v in np.unique(view[target > 0]):
         m = torch.from_numpy(view == v)
-        lv, pv = logits[m], target[m] > 0
-        terms.append(torch.logsumexp(lv, 0) - torch.logsumexp(lv[pv], 0))
+        lv, tv = logits[m], t[m]
+        pv = tv > 0
+        w = tv[pv] / tv[pv].max()
+        terms.append(torch.logsumexp(lv, 0) - torch.logsumexp(lv[pv] + torch.log(w), 0))
     return loss + listwise_weight * torch.stack(terms).mean() if terms else loss
 
 
@@ -197,7 +222,8 @@ def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict
     rng = np.random.default_rng(config.seed)
     data = load_quality_data(list(config.data))
     train, val = split_by_object(data, config.val_every_nth_object)
-    net = QualityNet(config.crop, config.width)
+    net = _initial_net(config)
+    target = train.target(config.robust_weight)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     steps = config.epochs * max(len(train.fc) // config.batch_size, 1)  # one pass over the candidates
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, config.lr, total_steps=max(steps, 1))
@@ -209,7 +235,7 @@ def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict
         for _ in range(steps // max(config.epochs, 1)):
             idx = _view_batch(groups, config.batch_size, rng)
             logits = _batch_logits(net, train, idx, rng.random(len(idx)) < 0.5, rng.random(len(idx)) < 0.5)
-            loss = _loss(logits, train.fc[idx], train.view[idx], config.listwise_weight)
+            loss = _loss(logits, target[idx], train.view[idx], config.listwise_weight)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -226,6 +252,20 @@ def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict
               "history": history, "camera": network_camera(200).to_dict()}
     save_quality(net, record, Path(out))
     return record
+
+
+def _initial_net(config: QualityTrainConfig) -> QualityNet:
+    """A new network, or with ``config.init`` the weights of that ``quality.pt`` (its crop and width must
+    match the config's)."""
+    if config.init is None:
+        return QualityNet(config.crop, config.width)
+    data = torch.load(Path(config.init), map_location="cpu", weights_only=True)
+    if CropConfig(**data["crop"]) != config.crop or int(data["width"]) != config.width:
+        raise InvalidInput(f"--init {Path(config.init).name}: crop {data['crop']} / width {data['width']} "
+                           f"differ from the config's {config.crop.to_dict()} / {config.width}")
+    net = QualityNet(config.crop, config.width)
+    net.load_state_dict(data["state_dict"])
+    return net
 
 
 def save_quality(net: QualityNet, record: dict, out: Path) -> None:
