@@ -7,6 +7,12 @@ JSON body ``{"error": {"code", "message"}}``.
 
 from __future__ import annotations
 
+from collections.abc import Collection, Iterable, Mapping
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pydantic import ValidationError
+
 
 class DepthgraspError(Exception):
     """Base class of errors caused by input; ``code`` is a short machine-readable tag."""
@@ -43,3 +49,22 @@ class StoreError(DepthgraspError):
 
     code = "store_error"
     http_status = 409
+
+
+def describe_errors(errors: Iterable[Mapping[str, Any]], *, limit: int | None = None, where: str = "input",
+                    skip: Collection[object] = ()) -> str:
+    """``"loc: msg; loc: msg"`` of pydantic error dicts (``ValidationError.errors()``, FastAPI's
+    ``RequestValidationError.errors()``): the first ``limit`` (None: all); a location left empty once
+    the parts in ``skip`` are dropped reads ``where``."""
+    parts = []
+    for error in list(errors)[:limit]:
+        loc = ".".join(str(p) for p in error.get("loc", ()) if p not in skip) or where
+        parts.append(f"{loc}: {error.get('msg', 'invalid')}")
+    return "; ".join(parts)
+
+
+def invalid_input(exc: ValidationError, prefix: str = "", *, limit: int | None = None,
+                  where: str = "input") -> InvalidInput:
+    """The :class:`InvalidInput` (CLI exit 2, API 422) of a pydantic ``ValidationError``: ``prefix`` and
+    :func:`describe_errors`. Raise it ``from None``: the pydantic traceback says nothing more to a user."""
+    return InvalidInput(prefix + describe_errors(exc.errors(), limit=limit, where=where))

@@ -34,3 +34,23 @@ def subdir(*parts: str) -> Path:
     path = home().joinpath(*parts)
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+#: the prefixes of the settings a child process (pool worker, DataLoader worker) takes from its parent
+FORWARDED_PREFIXES = ("DEPTHGRASP_", "AWS_")
+
+
+def forwarded_env() -> dict[str, str]:
+    """This process's ``DEPTHGRASP_*`` and ``AWS_*`` settings, for :func:`apply_forwarded_env` in a child.
+
+    Needed where children do not inherit the current environment: a forkserver started earlier forks
+    them with its own, older one."""
+    return {k: v for k, v in os.environ.items() if k.startswith(FORWARDED_PREFIXES)}
+
+
+def apply_forwarded_env(env: dict[str, str]) -> None:
+    """In a child: make its ``DEPTHGRASP_*`` / ``AWS_*`` settings exactly ``env`` (from
+    :func:`forwarded_env` in the parent): ones the parent lacks are removed, the others set."""
+    for key in [k for k in os.environ if k.startswith(FORWARDED_PREFIXES) and k not in env]:
+        del os.environ[key]
+    os.environ.update(env)

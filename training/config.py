@@ -6,12 +6,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from shared.errors import InvalidInput
-from shared.rendering.noise import NoiseConfig
-
-
-def _default_sensor_noise() -> NoiseConfig:
-    return NoiseConfig(axial=True, quantization=0.001, dropout=0.01, edge_dropout=0.3)
+from shared.errors import invalid_input
+from shared.rendering.noise import KINECT_NOISE, NoiseConfig
 
 
 class AugmentConfig(BaseModel):
@@ -25,7 +21,7 @@ class AugmentConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     probability: float = Field(0.5, ge=0.0, le=1.0)
-    sensor: NoiseConfig = Field(default_factory=_default_sensor_noise)
+    sensor: NoiseConfig = KINECT_NOISE
 
 
 class TrainConfig(BaseModel):
@@ -88,7 +84,4 @@ class TrainConfig(BaseModel):
         try:
             return cls(**kw)
         except ValidationError as exc:
-            msgs = "; ".join(
-                f"{'.'.join(str(p) for p in e['loc']) or 'config'}: {e['msg']}" for e in exc.errors()
-            )
-            raise InvalidInput(f"bad training config: {msgs}") from None
+            raise invalid_input(exc, "bad training config: ", where="config") from None

@@ -25,7 +25,6 @@ as all-zero images).
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -34,6 +33,7 @@ import torch
 from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from shared.errors import InvalidInput, StoreError
+from shared.home import apply_forwarded_env, forwarded_env
 from shared.inference.zcomp import Z_TARGET_M, z_compensate
 from shared.rendering.noise import apply_noise
 from shared.store import schema
@@ -118,6 +118,47 @@ def split_objects(object_ids: Sequence[str], val_fraction: float, seed: int) -> 
     return ObjectSplit(train, val)
 
 
+def _check_urls(urls: Sequence[str] | str) -> tuple[str, ...]:
+    """The store URLs of a list or a comma list; InvalidInput when there is none."""
+    if isinstance(urls, str):
+        urls = [u for u in urls.split(",") if u.strip()]
+    if not urls:
+        raise InvalidInput("no sample store given")
+    return tuple(str(u) for u in urls)
+
+
+def _describe_store(store) -> dict:
+    """The record of one training store (``TrainResult.datasets``); StoreError when nothing is complete."""
+    done = store.completed_shards()
+    if not done:
+        raise StoreError(f"{store.url} has no complete shard yet")
+    return {
+        "url": store.url,
+        "num_samples": store.num_samples,
+        "complete_shards": len(done),
+        "num_shards": store.num_shards,
+        "seed": store.attrs.get("seed"),
+        "num_objects": len(store.objects),
+        "camera": store.attrs.get("camera"),  # the network's camera (training.predictor)
+        "hand": store.attrs.get("hand"),
+    }
+
+
+def _shard_plans(s: int, store, keys: list[str], wanted: set[str]) -> list[ShardPlan]:
+    """The samples of store number ``s`` whose object key is in ``wanted``, one plan per complete shard
+    (an object index out of range counts as not wanted)."""
+    in_split = np.array([k in wanted for k in keys] + [False], dtype=bool)
+    obj_index = np.asarray(store.array(schema.OBJECT_INDEX)[...])
+    obj_index = np.where((obj_index >= 0) & (obj_index < len(keys)), obj_index, len(keys))
+    plans = []
+    for shard in store.completed_shards():
+        start, stop = store.shard_bounds(shard)
+        keep = np.nonzero(in_split[obj_index[start:stop]])[0]
+        if keep.size:
+            plans.append(ShardPlan(s, shard, keep))
+    return plans
+
+
 class StoreDataset(IterableDataset):
     """Samples of ``split`` ("train", "val" or "all") from the stores ``urls``.
 
@@ -143,13 +184,9 @@ class StoreDataset(IterableDataset):
         z_target: float = Z_TARGET_M,
         check: bool = True,
     ):
-        if isinstance(urls, str):
-            urls = [u for u in urls.split(",") if u.strip()]
-        if not urls:
-            raise InvalidInput("no sample store given")
+        self.urls = _check_urls(urls)
         if split not in ("train", "val", "all"):
             raise InvalidInput(f"split must be train, val or all, got {split!r}")
-        self.urls = tuple(str(u) for u in urls)
         self.split_name = split
         self.seed = int(seed)
         self.shuffle = (split == "train") if shuffle is None else bool(shuffle)
@@ -159,48 +196,21 @@ class StoreDataset(IterableDataset):
         self.epoch = 0
         self._stores: list | None = None
         # the store settings of this process, re-applied in workers (a forkserver started earlier lacks them)
-        self._env = {k: v for k, v in os.environ.items() if k.startswith(("DEPTHGRASP_", "AWS_"))}
+        self._env = forwarded_env()
         if check:
             check_stores(self.urls)
         stores = [_open(u) for u in self.urls]
-        self.datasets = []
-        keys_per_store, index_per_store = [], []
-        for store in stores:
-            done = store.completed_shards()
-            if not done:
-                raise StoreError(f"{store.url} has no complete shard yet")
-            keys_per_store.append(_object_keys(store))
-            index_per_store.append(np.asarray(store.array(schema.OBJECT_INDEX)[...]))
-            self.datasets.append(
-                {
-                    "url": store.url,
-                    "num_samples": store.num_samples,
-                    "complete_shards": len(done),
-                    "num_shards": store.num_shards,
-                    "seed": store.attrs.get("seed"),
-                    "num_objects": len(store.objects),
-                    "camera": store.attrs.get("camera"),  # the network's camera (training.predictor)
-                    "hand": store.attrs.get("hand"),
-                }
-            )
+        self.datasets = [_describe_store(store) for store in stores]
+        keys_per_store = [_object_keys(store) for store in stores]
         all_ids = [k for keys in keys_per_store for k in keys]
         self.object_split = split_objects(all_ids, val_fraction, split_seed)
-        wanted = set(self.object_split.val if split == "val" else self.object_split.train)
         if split == "all":
             wanted = set(all_ids)
-        plans = []
-        for s, store in enumerate(stores):
-            keys = keys_per_store[s]
-            in_split = np.array([k in wanted for k in keys] + [False], dtype=bool)
-            obj_index = index_per_store[s]
-            obj_index = np.where((obj_index >= 0) & (obj_index < len(keys)), obj_index, len(keys))
-            for shard in store.completed_shards():
-                start, stop = store.shard_bounds(shard)
-                keep = np.nonzero(in_split[obj_index[start:stop]])[0]
-                if keep.size:
-                    plans.append(ShardPlan(s, shard, keep))
-        self.plans = plans
-        self.num_samples = int(sum(p.keep.size for p in plans))
+        else:
+            wanted = set(self.object_split.val if split == "val" else self.object_split.train)
+        self.plans = [plan for s, store in enumerate(stores)
+                      for plan in _shard_plans(s, store, keys_per_store[s], wanted)]
+        self.num_samples = int(sum(p.keep.size for p in self.plans))
         self.height, self.width = (int(v) for v in stores[0].array(schema.DEPTH).shape[1:])
 
     def __len__(self) -> int:
@@ -218,7 +228,7 @@ class StoreDataset(IterableDataset):
     def _store(self, i: int):
         if self._stores is None:
             if get_worker_info() is not None:
-                os.environ.update(self._env)
+                apply_forwarded_env(self._env)
             self._stores = [None] * len(self.urls)
         if self._stores[i] is None:
             self._stores[i] = _open(self.urls[i])

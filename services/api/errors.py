@@ -10,7 +10,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from shared.errors import DepthgraspError
+from shared.errors import DepthgraspError, describe_errors
 
 log = logging.getLogger("depthgrasp.api")
 
@@ -63,16 +63,11 @@ def error_response(status: int, code: str, message: str, **extra) -> JSONRespons
     return JSONResponse(error_body(code, message, **extra), status_code=status)
 
 
-def _location(loc) -> str:
-    parts = [str(p) for p in loc if p not in ("body", "query", "path", "header", "cookie")]
-    return ".".join(parts) or "request"
+_REQUEST_PARTS = ("body", "query", "path", "header", "cookie")
 
 
 async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-    problems = []
-    for err in exc.errors():
-        problems.append(f"{_location(err.get('loc', ()))}: {err.get('msg', 'invalid')}")
-    message = "; ".join(problems) or "invalid request"
+    message = describe_errors(exc.errors(), where="request", skip=_REQUEST_PARTS) or "invalid request"
     return error_response(422, "validation_error", message)
 
 

@@ -37,23 +37,13 @@ def generate(
 ) -> None:
     """Generate (or resume) a dataset: plan grasps once per object, render, label, write shards."""
     from services.cli.progress import GenerationProgress
-    from shared.errors import InvalidInput
     from shared.generation.local import GenerationInterrupted, generate_local
-    from shared.generation.spec import DatasetSpec
-    from shared.rendering.noise import NoiseConfig
-    from shared.rendering.poses import PoseSamplerConfig, TableConfig
+    from shared.generation.spec import spec_from_options
 
-    try:
-        spec = DatasetSpec(
-            objects=objects, samples_per_object=samples_per_object, hand=hand, planner=planner,
-            grasps_per_object=grasps_per_object, seed=seed, shard_size=shard_size, renderer=renderer,
-            pose=PoseSamplerConfig(distance=distance, distance_range=distance_range), k_best=k_best,
-            noise=NoiseConfig(axial=True, quantization=0.001, dropout=0.01, edge_dropout=0.3) if noise
-            else NoiseConfig(),
-            table=TableConfig(enabled=table),
-        )
-    except ValueError as exc:  # pydantic validation
-        raise InvalidInput(f"invalid dataset settings: {exc}") from None
+    spec = spec_from_options(objects, samples_per_object, hand=hand, planner=planner,
+                             grasps_per_object=grasps_per_object, seed=seed, shard_size=shard_size,
+                             renderer=renderer, distance=distance, distance_range=distance_range,
+                             k_best=k_best, noise=noise, table=table)
     if enqueue:
         from services.cli.datasets import enqueue_and_follow
 

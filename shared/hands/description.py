@@ -52,7 +52,7 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from shared.errors import InvalidInput, NotFound
+from shared.errors import InvalidInput, NotFound, invalid_input
 
 PYBULLET_DATA_SCHEME = "pybullet_data://"
 
@@ -325,10 +325,7 @@ def parse_hand_yaml(text: str, source: str = "<string>") -> HandDescription:
     try:
         return HandDescription.model_validate(data)
     except ValidationError as exc:
-        errors = "; ".join(
-            f"{'.'.join(str(p) for p in e['loc']) or '<top>'}: {e['msg']}" for e in exc.errors()[:5]
-        )
-        raise InvalidInput(f"hand file {source} is invalid: {errors}") from None
+        raise invalid_input(exc, f"hand file {source} is invalid: ", limit=5, where="<top>") from None
 
 
 def read_hand_file(path: str | Path) -> HandDescription:

@@ -30,6 +30,11 @@ class NoiseConfig(BaseModel):
         return self.axial or self.quantization > 0 or self.dropout > 0 or self.edge_dropout > 0
 
 
+#: the Kinect-like sensor preset (``depthgrasp generate --noise``, ``POST /datasets`` ``noise``, the training
+#: augmentation's default): axial noise, 1 mm steps, 1 % dropout, 30 % edge dropout
+KINECT_NOISE = NoiseConfig(axial=True, quantization=0.001, dropout=0.01, edge_dropout=0.3)
+
+
 def kinect_axial_sigma(z: np.ndarray) -> np.ndarray:
     """Axial noise standard deviation (metres) at depth ``z`` (metres), Nguyen et al. 2012."""
     z = np.asarray(z, dtype=float)
