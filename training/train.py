@@ -143,6 +143,26 @@ def _find_resume(registry: ModelRegistry, config: TrainConfig) -> str:
     return running[-1].id
 
 
+@dataclass
+class _Run:
+    """The state of one run that the epochs carry on: network, optimiser, schedule, record, history."""
+
+    config: TrainConfig
+    model_id: str
+    registry: ModelRegistry
+    device: torch.device
+    net: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LambdaLR
+    steps: int  # optimiser steps per epoch
+    drop_last: bool
+    record: ModelRecord | None = None
+    label_mean: torch.Tensor | None = None
+    start_epoch: int = 0
+    global_step: int = 0
+    history: list[dict[str, float]] = field(default_factory=list)
+
+
 def train(config: TrainConfig, progress: Progress | None = None) -> TrainResult:
     """Train network ``config.arch`` on ``config.data``; returns the registered model. See the module doc."""
     emit = progress or (lambda event: None)
@@ -151,190 +171,194 @@ def train(config: TrainConfig, progress: Progress | None = None) -> TrainResult:
     device = select_device(config.device)
     registry = ModelRegistry(config.out)
     seed_everything(config.seed)
+    train_ds, val_ds = _datasets(config)
+    model_id, checkpoint, record = _resolve_run(registry, config)
+    config = config.model_copy(update={"model_id": model_id})
+    run = _build(config, model_id, registry, device, len(train_ds))
+    if checkpoint is None:
+        _initialise(run, train_ds, val_ds)
+    else:
+        _restore(run, checkpoint, record)
+    _to_device(run)
+    train_loader = make_loader(train_ds, config.batch_size, config.workers, drop_last=run.drop_last)
+    val_loader = make_loader(val_ds, config.batch_size, min(config.workers, 1)) if len(val_ds) else None
+    emit({"event": "start", "model_id": model_id, "epochs": config.epochs, "steps": run.steps,
+          "train_samples": len(train_ds), "val_samples": len(val_ds), "start_epoch": run.start_epoch,
+          "device": str(device), "root": registry.root})
+    metrics: dict[str, float] = dict(run.history[-1]) if run.history else {}
+    for epoch in range(run.start_epoch, config.epochs):
+        train_ds.set_epoch(epoch)
+        metrics = _train_epoch(run, train_loader, epoch, emit)
+        if val_loader is not None:
+            metrics.update(evaluate(run.net, val_loader, config, device, run.label_mean))
+        run.history.append(metrics)
+        _save_epoch(run, epoch, metrics)
+        emit({"event": "epoch", **metrics})
+    return _finish(run, metrics, emit)
 
-    train_ds = StoreDataset(
-        config.data,
-        "train",
-        config.val_fraction,
-        config.split_seed,
-        config.seed,
-        shuffle_shards=config.shuffle_shards,
-        noise=config.noise,
-    )
+
+def _datasets(config: TrainConfig) -> tuple[StoreDataset, StoreDataset]:
+    """The training and validation sides of ``config.data``; InvalidInput when training has no sample."""
+    train_ds = StoreDataset(config.data, "train", config.val_fraction, config.split_seed, config.seed,
+                            shuffle_shards=config.shuffle_shards, noise=config.noise)
     val_ds = StoreDataset(config.data, "val", config.val_fraction, config.split_seed, config.seed)
     if len(train_ds) == 0:
         raise InvalidInput("the training split is empty (every object was held out for validation?)")
+    return train_ds, val_ds
 
-    checkpoint = None
-    if config.resume:
-        model_id = _find_resume(registry, config)
-        checkpoint = registry.load_torch(model_id, CHECKPOINT)
-        saved = TrainConfig.build(**checkpoint["config"])
-        for key in (
-            "arch",
-            "rotation",
-            "net_kwargs",
-            "data",
-            "seed",
-            "split_seed",
-            "val_fraction",
-            "batch_size",
-        ):
-            if getattr(saved, key) != getattr(config, key):
-                raise InvalidInput(
-                    f"cannot resume {model_id}: {key} was {getattr(saved, key)!r}, "
-                    f"now {getattr(config, key)!r}"
-                )
-        record = registry.get(model_id).model_copy(update={"status": "running"})
-    else:
+
+#: settings a resumed run must share with the run that wrote the checkpoint
+_RESUME_FIXED = ("arch", "rotation", "net_kwargs", "data", "seed", "split_seed", "val_fraction", "batch_size")
+
+
+def _resolve_run(registry: ModelRegistry, config: TrainConfig) -> tuple[str, dict | None, ModelRecord | None]:
+    """The run's model id, and for ``resume`` its checkpoint and record (status running again)."""
+    if not config.resume:
         model_id = config.model_id or new_model_id(config.arch)
         if registry.exists(model_id):
             raise InvalidInput(f"model {model_id!r} already exists in {registry.root} (use --resume)")
-        record = None
-    config = config.model_copy(update={"model_id": model_id})
+        return model_id, None, None
+    model_id = _find_resume(registry, config)
+    checkpoint = registry.load_torch(model_id, CHECKPOINT)
+    saved = TrainConfig.build(**checkpoint["config"])
+    for key in _RESUME_FIXED:
+        if getattr(saved, key) != getattr(config, key):
+            raise InvalidInput(
+                f"cannot resume {model_id}: {key} was {getattr(saved, key)!r}, now {getattr(config, key)!r}"
+            )
+    return model_id, checkpoint, registry.get(model_id).model_copy(update={"status": "running"})
 
+
+def _build(config: TrainConfig, model_id: str, registry: ModelRegistry, device: torch.device,
+           train_samples: int) -> _Run:
+    """A fresh network, its Adam optimiser and learning-rate schedule over every epoch's steps."""
     net = build_net(config.arch, rotation=config.rotation, **config.net_kwargs)
-    drop_last = len(train_ds) > config.batch_size
-    steps = steps_per_epoch(len(train_ds), config.batch_size, drop_last)
+    drop_last = train_samples > config.batch_size
+    steps = steps_per_epoch(train_samples, config.batch_size, drop_last)
     if config.max_steps_per_epoch:
         steps = min(steps, config.max_steps_per_epoch)
     optimizer = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, _lr_lambda(config, steps * config.epochs))
+    return _Run(config, model_id, registry, device, net, optimizer, scheduler, steps, drop_last)
 
-    if checkpoint is None:
-        label_mean = torch.from_numpy(label_statistics(train_ds, seed=config.seed))
-        if config.init_output_bias:
-            set_output_bias(net, grasp_to_target(label_mean[None], config.rotation)[0])
-        start_epoch, global_step, history = 0, 0, []
-        record = ModelRecord(
-            id=model_id,
-            arch=config.arch,
-            rotation=config.rotation,
-            net_kwargs=dict(config.net_kwargs),
-            num_parameters=count_parameters(net),
-            config=config.model_dump(mode="json"),
-            datasets=train_ds.datasets,
-            label_mean=label_mean.tolist(),
-            created=now_iso(),
-            code_version=code_version(),
-            split={
-                "train_objects": list(train_ds.object_split.train),
-                "val_objects": list(val_ds.object_split.val),
-                "train_samples": len(train_ds),
-                "val_samples": len(val_ds),
-            },
-        )
-        registry.save_record(record)
-    else:
-        net.load_state_dict(checkpoint["model"])
-        optimizer.load_state_dict(checkpoint["optimizer"])
-        scheduler.load_state_dict(checkpoint["scheduler"])
-        torch.set_rng_state(checkpoint["torch_rng"])
-        start_epoch, global_step = int(checkpoint["epoch"]), int(checkpoint["global_step"])
-        history = list(checkpoint["history"])
-        label_mean = torch.tensor(checkpoint["label_mean"], dtype=torch.float32)
-    net.to(device)
-    for state in optimizer.state.values():
-        for k, v in state.items():
-            if torch.is_tensor(v) and k != "step":
-                state[k] = v.to(device)
 
-    loss_fn = _loss_fn(config)
-    train_loader = make_loader(train_ds, config.batch_size, config.workers, drop_last=drop_last)
-    val_loader = make_loader(val_ds, config.batch_size, min(config.workers, 1)) if len(val_ds) else None
-    emit(
-        {
-            "event": "start",
-            "model_id": model_id,
-            "epochs": config.epochs,
-            "steps": steps,
+def _initialise(run: _Run, train_ds: StoreDataset, val_ds: StoreDataset) -> None:
+    """A new run: the label mean (and the output bias from it), the first record in the registry."""
+    config = run.config
+    label_mean = torch.from_numpy(label_statistics(train_ds, seed=config.seed))
+    if config.init_output_bias:
+        set_output_bias(run.net, grasp_to_target(label_mean[None], config.rotation)[0])
+    run.label_mean = label_mean
+    run.record = ModelRecord(
+        id=run.model_id, arch=config.arch, rotation=config.rotation, net_kwargs=dict(config.net_kwargs),
+        num_parameters=count_parameters(run.net), config=config.model_dump(mode="json"),
+        datasets=train_ds.datasets, label_mean=label_mean.tolist(), created=now_iso(),
+        code_version=code_version(),
+        split={
+            "train_objects": list(train_ds.object_split.train),
+            "val_objects": list(val_ds.object_split.val),
             "train_samples": len(train_ds),
             "val_samples": len(val_ds),
-            "start_epoch": start_epoch,
-            "device": str(device),
-            "root": registry.root,
-        }
+        },
     )
-    metrics: dict[str, float] = dict(history[-1]) if history else {}
-    for epoch in range(start_epoch, config.epochs):
-        net.train()
-        train_ds.set_epoch(epoch)
-        t0 = time.perf_counter()
-        seen, loss_sum, step = 0, 0.0, 0
-        t_window, seen_window = t0, 0
-        for depth, grasp in train_loader:
-            if depth.shape[0] < 2:  # BatchNorm cannot train on one sample
-                continue
-            depth, grasp = depth.to(device, non_blocking=True), grasp.to(device, non_blocking=True)
-            loss = loss_fn(net(depth), grasp_to_target(grasp, config.rotation))
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            scheduler.step()
-            step += 1
-            global_step += 1
-            b = depth.shape[0]
-            seen += b
-            seen_window += b
-            loss_sum += float(loss.detach()) * b
-            if step % config.log_every == 0 or step == steps:
-                now = time.perf_counter()
-                emit(
-                    {
-                        "event": "step",
-                        "epoch": epoch + 1,
-                        "step": step,
-                        "steps": steps,
-                        "loss": float(loss.detach()),
-                        "samples_per_s": seen_window / max(now - t_window, 1e-9),
-                    }
-                )
-                t_window, seen_window = now, 0
-            if config.max_steps_per_epoch and step >= config.max_steps_per_epoch:
-                break
-        if seen == 0:
-            raise InvalidInput("no training batch of at least 2 samples; use a smaller --batch-size")
-        train_time = time.perf_counter() - t0
-        metrics = {
-            "epoch": float(epoch + 1),
-            "train_loss": loss_sum / seen,
-            "train_samples_per_s": seen / train_time,
-            "lr": float(scheduler.get_last_lr()[0]),
-        }
-        if val_loader is not None:
-            metrics.update(evaluate(net, val_loader, config, device, label_mean))
-        history.append(metrics)
-        ckpt = {
-            "model": {k: v.detach().cpu() for k, v in net.state_dict().items()},
-            "optimizer": _cpu(optimizer.state_dict()),
-            "scheduler": scheduler.state_dict(),
-            "epoch": epoch + 1,
-            "global_step": global_step,
-            "torch_rng": torch.get_rng_state(),
-            "config": config.model_dump(mode="json"),
-            "history": history,
-            "label_mean": label_mean.tolist(),
-            "datasets": record.datasets,
-            "code_version": code_version(),
-        }
-        registry.save_torch(model_id, CHECKPOINT, ckpt)
-        registry.write_bytes(model_id, LOG, _log_csv(history))
-        record = record.model_copy(
-            update={
-                "metrics": metrics,
-                "history": history,
-                "epochs_done": epoch + 1,
-                "config": config.model_dump(mode="json"),
-            }
-        )
-        registry.save_record(record)
-        emit({"event": "epoch", **metrics})
+    run.registry.save_record(run.record)
 
-    registry.save_model(record, {k: v.detach().cpu() for k, v in net.state_dict().items()})
-    record = record.model_copy(update={"status": "complete"})
-    registry.save_record(record)
-    emit({"event": "done", "model_id": model_id, **metrics})
-    return TrainResult(model_id, registry.root, record, metrics, history)
+
+def _restore(run: _Run, checkpoint: dict, record: ModelRecord | None) -> None:
+    """A resumed run: network, optimiser, schedule, RNG, epoch, step and history from ``checkpoint``."""
+    run.net.load_state_dict(checkpoint["model"])
+    run.optimizer.load_state_dict(checkpoint["optimizer"])
+    run.scheduler.load_state_dict(checkpoint["scheduler"])
+    torch.set_rng_state(checkpoint["torch_rng"])
+    run.start_epoch, run.global_step = int(checkpoint["epoch"]), int(checkpoint["global_step"])
+    run.history = list(checkpoint["history"])
+    run.label_mean = torch.tensor(checkpoint["label_mean"], dtype=torch.float32)
+    run.record = record
+
+
+def _to_device(run: _Run) -> None:
+    """Move the network and the optimiser state (but its step counts) to the run's device."""
+    run.net.to(run.device)
+    for state in run.optimizer.state.values():
+        for k, v in state.items():
+            if torch.is_tensor(v) and k != "step":
+                state[k] = v.to(run.device)
+
+
+def _train_epoch(run: _Run, loader, epoch: int, emit: Progress) -> dict[str, float]:
+    """One pass over ``loader`` (at most ``max_steps_per_epoch`` steps); ``step`` events every
+    ``log_every`` steps. Returns the epoch's training metrics (epoch, train_loss, samples/s, lr)."""
+    config, net, device = run.config, run.net, run.device
+    loss_fn = _loss_fn(config)
+    net.train()
+    t0 = time.perf_counter()
+    seen, loss_sum, step = 0, 0.0, 0
+    t_window, seen_window = t0, 0
+    for depth, grasp in loader:
+        if depth.shape[0] < 2:  # BatchNorm cannot train on one sample
+            continue
+        depth, grasp = depth.to(device, non_blocking=True), grasp.to(device, non_blocking=True)
+        loss = loss_fn(net(depth), grasp_to_target(grasp, config.rotation))
+        run.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        run.optimizer.step()
+        run.scheduler.step()
+        step += 1
+        run.global_step += 1
+        b = depth.shape[0]
+        seen += b
+        seen_window += b
+        loss_sum += float(loss.detach()) * b
+        if step % config.log_every == 0 or step == run.steps:
+            now = time.perf_counter()
+            emit({"event": "step", "epoch": epoch + 1, "step": step, "steps": run.steps,
+                  "loss": float(loss.detach()), "samples_per_s": seen_window / max(now - t_window, 1e-9)})
+            t_window, seen_window = now, 0
+        if config.max_steps_per_epoch and step >= config.max_steps_per_epoch:
+            break
+    if seen == 0:
+        raise InvalidInput("no training batch of at least 2 samples; use a smaller --batch-size")
+    return {
+        "epoch": float(epoch + 1),
+        "train_loss": loss_sum / seen,
+        "train_samples_per_s": seen / (time.perf_counter() - t0),
+        "lr": float(run.scheduler.get_last_lr()[0]),
+    }
+
+
+def _save_epoch(run: _Run, epoch: int, metrics: dict[str, float]) -> None:
+    """The end-of-epoch checkpoint (everything a resume needs), the CSV log and the updated record."""
+    assert run.record is not None and run.label_mean is not None
+    config, registry, model_id = run.config, run.registry, run.model_id
+    ckpt = {
+        "model": {k: v.detach().cpu() for k, v in run.net.state_dict().items()},
+        "optimizer": _cpu(run.optimizer.state_dict()),
+        "scheduler": run.scheduler.state_dict(),
+        "epoch": epoch + 1,
+        "global_step": run.global_step,
+        "torch_rng": torch.get_rng_state(),
+        "config": config.model_dump(mode="json"),
+        "history": run.history,
+        "label_mean": run.label_mean.tolist(),
+        "datasets": run.record.datasets,
+        "code_version": code_version(),
+    }
+    registry.save_torch(model_id, CHECKPOINT, ckpt)
+    registry.write_bytes(model_id, LOG, _log_csv(run.history))
+    run.record = run.record.model_copy(update={"metrics": metrics, "history": run.history,
+                                               "epochs_done": epoch + 1,
+                                               "config": config.model_dump(mode="json")})
+    registry.save_record(run.record)
+
+
+def _finish(run: _Run, metrics: dict[str, float], emit: Progress) -> TrainResult:
+    """Save the final weights, mark the record complete, send ``done``."""
+    assert run.record is not None
+    run.registry.save_model(run.record, {k: v.detach().cpu() for k, v in run.net.state_dict().items()})
+    record = run.record.model_copy(update={"status": "complete"})
+    run.registry.save_record(record)
+    emit({"event": "done", "model_id": run.model_id, **metrics})
+    return TrainResult(run.model_id, run.registry.root, record, metrics, run.history)
 
 
 def _cpu(obj):
