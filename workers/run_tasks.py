@@ -29,16 +29,17 @@ _S = get_settings()
 log = logging.getLogger("depthgrasp.workers")
 
 
-def send(task: str, payload: dict) -> None:
-    """Enqueue ``task`` with ``payload`` on its queue (the coordinator's ``send``).
+def send(task: str, payload: dict) -> str | None:
+    """Enqueue ``task`` with ``payload`` on its queue (the coordinator's ``send``); returns the task id.
 
     A broker that is down does not fail the task: the coordinator sends whatever the run still lacks again
     (``reconcile_run``, from the store's markers) once the broker is back.
     """
     try:
-        app.send_task(task, args=[payload], queue=TASK_QUEUES[task])
+        return app.send_task(task, args=[payload], queue=TASK_QUEUES[task]).id
     except Exception as exc:
         log.warning("could not send %s %s (the coordinator will send it again): %s", task, payload, exc)
+        return None
 
 
 class RunTask(Task):
@@ -68,7 +69,7 @@ def start_run_task(payload: dict) -> dict:
     """Prepare the run's store and send one plan task per object."""
     from shared.generation.runs import start_run
 
-    return start_run(run_store(), parse_payload(RunPayload, payload).run_id, send)
+    return start_run(run_store(), parse_payload(RunPayload, payload).run_id, send, _S.lease_s)
 
 
 @app.task(name=TASK_PLAN_RUN_OBJECT, base=RunTask, queue=TASK_QUEUES[TASK_PLAN_RUN_OBJECT],
@@ -78,7 +79,7 @@ def plan_run_object_task(payload: dict) -> dict:
     from shared.generation.runs import plan_run_object
 
     p = parse_payload(RunObjectPayload, payload)
-    return plan_run_object(run_store(), p.run_id, p.object_index, send, _S.max_deliveries)
+    return plan_run_object(run_store(), p.run_id, p.object_index, send, _S.max_deliveries, _S.lease_s)
 
 
 @app.task(name=TASK_FINALIZE_RUN, base=RunTask, queue=TASK_QUEUES[TASK_FINALIZE_RUN], ignore_result=True)
@@ -86,4 +87,4 @@ def finalize_run_task(payload: dict) -> dict:
     """Write the planning group, finalize and verify the store, mark the run done."""
     from shared.generation.runs import finalize_run
 
-    return finalize_run(run_store(), parse_payload(RunPayload, payload).run_id)
+    return finalize_run(run_store(), parse_payload(RunPayload, payload).run_id, _S.lease_s)

@@ -31,7 +31,8 @@ def generate_shard_task(payload: dict) -> dict:
     if p.run_id is not None:
         from shared.generation.runs import render_run_shard
 
-        return render_run_shard(run_store(), p.run_id, p.shard_index, send, get_settings().max_deliveries)
+        s = get_settings()
+        return render_run_shard(run_store(), p.run_id, p.shard_index, send, s.max_deliveries, s.lease_s)
     from shared.generation.shard import generate_shard
 
     return generate_shard(p.store_url, p.shard_index).to_dict()

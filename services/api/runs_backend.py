@@ -25,8 +25,17 @@ class RunsBackend:
     _stop: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
 
-    def send(self, task: str, payload: dict) -> None:
-        self.celery.send_task(task, args=[payload], queue=TASK_QUEUES[task])
+    def send(self, task: str, payload: dict) -> str | None:
+        """Enqueue ``task`` by name on its queue; the task id (recorded by the coordinator for cancel)."""
+        return getattr(self.celery.send_task(task, args=[payload], queue=TASK_QUEUES[task]), "id", None)
+
+    def revoke(self, task_ids: list[str]) -> None:
+        """Tell every worker to drop these tasks unstarted (a broadcast; workers that start later learn
+        nothing, but the run's tasks check its cancelled status before working)."""
+        try:
+            self.celery.control.revoke(task_ids)
+        except Exception as exc:  # the broker is down: the tasks still return at once when they start
+            log.warning("could not revoke %d tasks: %s: %s", len(task_ids), type(exc).__name__, exc)
 
     def start_coordinator(self, interval_s: float) -> None:
         """Every ``interval_s``: send again whatever an active run lost (:func:`reconcile_all`)."""
@@ -42,7 +51,7 @@ class RunsBackend:
 
         while not self._stop.wait(interval_s):
             try:
-                reconcile_all(self.runs, self.send, self.settings.stale_after_s)
+                reconcile_all(self.runs, self.send, self.settings.stale_after_s, self.settings.lease_s)
             except Exception as exc:  # the broker or run store is down: try again next time
                 log.warning("run coordinator: %s: %s", type(exc).__name__, exc)
 

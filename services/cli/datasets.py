@@ -187,7 +187,8 @@ def enqueue_and_follow(spec, store: str, as_json: bool = False, wait: bool = Tru
 
     def get() -> dict:
         if time.monotonic() - last[0] > backend.settings.reconcile_interval_s:
-            reconcile_run(backend.runs, record.id, backend.send, backend.settings.stale_after_s)
+            reconcile_run(backend.runs, record.id, backend.send, backend.settings.stale_after_s,
+                          lease_s=backend.settings.lease_s)
             last[0] = time.monotonic()
         return run_view(backend.runs, record.id).model_dump(mode="json")
 

@@ -13,16 +13,22 @@ task adapter passes ``send(task_name, payload)``, which enqueues a task):
 
 The DAG is not a Celery chord on purpose: a chord waits for every member's result, so one lost task (a Redis
 restart drops queued tasks) hangs it forever. Completion is owned by :func:`reconcile_run` instead, which the
-API's coordinator loop calls: it reads the store's shard markers and sends again whatever is pending and has
-not been sent or started for ``stale_after_s``, so a run always ends done or failed. Every task is idempotent
-(a planned object is cached, a complete shard is skipped), so a duplicate is harmless.
+API's coordinator loop calls: it reads the store's shard markers and sends again whatever is pending and was
+lost, so a run always ends done or failed. A running task holds a lease: a thread in its worker renews it
+(``beat:WHAT`` in the run store) every quarter of ``lease_s``; a task whose lease expired (its worker was
+killed, on any broker: the embedded filesystem transport never redelivers) is sent again at the next look. A
+task sent and never started is sent again only when the whole run was idle for ``stale_after_s`` (a lost
+queue). Every task is idempotent (a planned object is cached, a complete shard is skipped), so a duplicate is
+harmless. ``send`` returns the broker's task id; :func:`cancel_run` revokes the run's pending tasks with them.
 """
 
 from __future__ import annotations
 
+import contextlib
+import threading
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 from shared.contract import TASK_FINALIZE_RUN, TASK_GENERATE_SHARD, TASK_PLAN_RUN_OBJECT, TASK_START_RUN
 from shared.errors import DepthgraspError, InvalidInput, StoreError
@@ -52,7 +58,9 @@ from shared.store.location import StoreLocation
 from shared.store.verify import invalidate_damaged_shards
 
 START, PLAN, RENDER, FINALIZE = TASK_START_RUN, TASK_PLAN_RUN_OBJECT, TASK_GENERATE_SHARD, TASK_FINALIZE_RUN
-Send = Callable[[str, dict], None]
+Send = Callable[[str, dict], "str | None"]  # enqueue (task name, payload); returns the task id, if known
+Revoke = Callable[[list[str]], None]  # revoke these task ids (the broker drops them unstarted)
+LEASE_S = 30.0  # default lease of a running task (GenerationSettings.lease_s)
 ACTIVE = frozenset({RunStatus.QUEUED, RunStatus.PLANNING, RunStatus.RENDERING, RunStatus.FINALIZING})
 
 
@@ -116,9 +124,38 @@ def _join(root: StoreLocation, name: str) -> str:
     return path if root.kind == "local" else f"s3://{path}"
 
 
-def _send(runs: RunStore, send: Send, run_id: str, task: str, payload: dict, what: str) -> None:
-    runs.set_time(run_id, f"sent:{what}", time.time())
-    send(task, payload)
+def _send(runs: RunStore, send: Send, run_id: str, task: str, payload: dict, what: str,
+          stamp: bool = True) -> None:
+    """Send ``task`` for ``what`` (``plan:3``, ``shard:7``, ``finalize``); its sent time and id recorded."""
+    if stamp:
+        runs.set_time(run_id, f"sent:{what}", time.time())
+    task_id = send(task, payload)
+    if isinstance(task_id, str):
+        runs.add_task_id(run_id, what, task_id)
+
+
+@contextlib.contextmanager
+def task_lease(runs: RunStore, run_id: str, what: str, lease_s: float = LEASE_S) -> Iterator[None]:
+    """Hold the lease of running task ``what`` for the block: ``start:WHAT`` now, ``beat:WHAT`` renewed by
+    a daemon thread every ``lease_s / 4`` s. When the worker dies the beats stop and, ``lease_s`` later,
+    :func:`reconcile_run` sends the task again."""
+    runs.set_time(run_id, f"start:{what}", time.time())
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(lease_s / 4):
+            try:
+                runs.set_time(run_id, f"beat:{what}", time.time())
+            except Exception:  # the run store is unreachable for a moment: a duplicate is harmless
+                pass
+
+    thread = threading.Thread(target=beat, name=f"lease-{run_id}-{what}", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join(timeout=5)
 
 
 def _attrs(record: RunRecord) -> dict:
@@ -137,11 +174,17 @@ def _skip(runs: RunStore, run_id: str) -> dict | None:
     return None
 
 
-def start_run(runs: RunStore, run_id: str, send: Send) -> dict:
+def start_run(runs: RunStore, run_id: str, send: Send, lease_s: float = LEASE_S) -> dict:
     """Prepare the run's store and send a plan task per object (or, on a planned store, the shards)."""
     record = runs.require(run_id)
     if (skip := _skip(runs, run_id)) is not None:
         return skip
+    with task_lease(runs, run_id, "start", lease_s):
+        return _start(runs, record, send)
+
+
+def _start(runs: RunStore, record: RunRecord, send: Send) -> dict:
+    run_id = record.id
     runs.set_status(run_id, RunStatus.PLANNING, only_from=frozenset({RunStatus.QUEUED}))
     attrs = prepare_store(record.spec, record.store, plan_cache=record.plan_cache,
                           extra_attrs={"run_id": run_id})
@@ -160,11 +203,8 @@ def start_run(runs: RunStore, run_id: str, send: Send) -> dict:
 
 
 def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send,
-                    max_deliveries: int = 3) -> dict:
+                    max_deliveries: int = 3, lease_s: float = LEASE_S) -> dict:
     """Plan object ``object_index`` (cached) and send the render tasks of the shards it completes."""
-    from shared.generation.planning import store_object_grasps
-    from shared.store.writer import read_marker
-
     record = runs.require(run_id)
     if (skip := _skip(runs, run_id)) is not None:
         return skip
@@ -173,9 +213,18 @@ def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send,
         fail_run(runs, run_id, PLAN, f"planning object {object_index} was started {starts} times without "
                  f"completing (limit {max_deliveries}): its worker keeps dying", object_index)
         return {"skipped": True, "reason": "redelivery limit"}
-    if not already:
-        runs.set_time(run_id, f"start:plan:{object_index}", time.time())
-        runs.set_time(run_id, "active", time.time())
+    if already:
+        return _plan(runs, record, object_index, send, already)
+    runs.set_time(run_id, "active", time.time())
+    with task_lease(runs, run_id, f"plan:{object_index}", lease_s):
+        return _plan(runs, record, object_index, send, already)
+
+
+def _plan(runs: RunStore, record: RunRecord, object_index: int, send: Send, already: bool) -> dict:
+    from shared.generation.planning import store_object_grasps
+    from shared.store.writer import read_marker
+
+    run_id = record.id
     attrs = _attrs(record)
     grasps = store_object_grasps(attrs, object_index)
     planned = runs.add(run_id, PLANNED, object_index)
@@ -196,7 +245,7 @@ def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send,
 
 
 def render_run_shard(runs: RunStore, run_id: str, shard_index: int, send: Send,
-                     max_deliveries: int = 3) -> dict:
+                     max_deliveries: int = 3, lease_s: float = LEASE_S) -> dict:
     """Write shard ``shard_index`` of the run's store; the task completing the last shard sends finalize.
 
     A shard started more than ``max_deliveries`` times (its worker keeps dying) fails the run.
@@ -217,10 +266,10 @@ def render_run_shard(runs: RunStore, run_id: str, shard_index: int, send: Send,
                  f"(limit {max_deliveries}): its worker keeps dying", shard_index)
         return {"skipped": True, "reason": "redelivery limit"}
     now = time.time()
-    runs.set_time(run_id, f"start:shard:{shard_index}", now)
     runs.set_time(run_id, "rendering", now, only_if_missing=True)
     runs.set_time(run_id, "active", now)
-    result = generate_shard(record.store, shard_index).to_dict()
+    with task_lease(runs, run_id, f"shard:{shard_index}", lease_s):
+        result = generate_shard(record.store, shard_index).to_dict()
     _shard_done(runs, record, shard_index, send)
     return result
 
@@ -235,7 +284,7 @@ def _shard_done(runs: RunStore, record: RunRecord, shard_index: int, send: Send)
     runs.set_time(run_id, "last_shard", time.time())
     last = done >= record.num_shards
     if last and runs.set_time(run_id, "sent:finalize", time.time(), only_if_missing=True):
-        send(FINALIZE, {"run_id": run_id})
+        _send(runs, send, run_id, FINALIZE, {"run_id": run_id}, "finalize", stamp=False)
 
 
 def _shard_objects(record: RunRecord, shard_index: int) -> range:
@@ -244,15 +293,21 @@ def _shard_objects(record: RunRecord, shard_index: int) -> range:
     return shard_objects(fake, shard_index)
 
 
-def finalize_run(runs: RunStore, run_id: str) -> dict:
+def finalize_run(runs: RunStore, run_id: str, lease_s: float = LEASE_S) -> dict:
     """Write ``planning``, finalize and verify the store; the run ends done (or failed with the problems)."""
+    record = runs.require(run_id)
+    if (skip := _skip(runs, run_id)) is not None:
+        return skip
+    with task_lease(runs, run_id, "finalize", lease_s):
+        return _finalize(runs, record)
+
+
+def _finalize(runs: RunStore, record: RunRecord) -> dict:
     import zarr
 
     from shared.store.verify import verify_store
 
-    record = runs.require(run_id)
-    if (skip := _skip(runs, run_id)) is not None:
-        return skip
+    run_id = record.id
     pending = pending_shards(record.store)
     if pending:  # a shard marker is missing after all: the coordinator sends it again
         return {"run_id": run_id, "finalized": False, "pending": pending}
@@ -297,25 +352,55 @@ def _shard_written(record: RunRecord, shard_index: int) -> bool:
         return False
 
 
-def cancel_run(runs: RunStore, run_id: str) -> RunStatus:
-    """Stop the run: every task not yet started returns at once; the store is kept. Returns the status."""
+def cancel_run(runs: RunStore, run_id: str, revoke: Revoke | None = None) -> RunStatus:
+    """Stop the run; the store is kept. Returns the status.
+
+    ``revoke(task_ids)`` (the adapter's ``app.control.revoke``) gets the ids of the run's tasks whose work is
+    not done, so the broker drops them unstarted; a task that still starts (a worker that joined later, one
+    sent by a task that was running) sees the cancelled status and returns at once without working.
+    """
     runs.require(run_id)
     if runs.set_status(run_id, RunStatus.CANCELLED):
         runs.set_time(run_id, "finished", time.time(), only_if_missing=True)
-    return runs.status(run_id)
+    status = runs.status(run_id)
+    if revoke is not None and status == RunStatus.CANCELLED:
+        ids = pending_task_ids(runs, run_id)
+        if ids:
+            revoke(ids)
+    return status
+
+
+def pending_task_ids(runs: RunStore, run_id: str) -> list[str]:
+    """Ids of the run's sent tasks whose work is not done (unplanned objects, shards without a count)."""
+    record = runs.require(run_id)
+    planned, shards = runs.members(run_id, PLANNED), runs.members(run_id, SHARDS)
+
+    def done(what: str) -> bool:
+        kind, _, item = what.partition(":")
+        if kind == "start":
+            return record.num_shards > 0
+        if kind == "plan":
+            return int(item) in planned
+        if kind == "shard":
+            return int(item) in shards
+        return False
+
+    return [task_id for what, task_id in runs.task_ids(run_id) if not done(what)]
 
 
 def reconcile_run(runs: RunStore, run_id: str, send: Send, stale_after_s: float = 600.0,
-                  now: float | None = None) -> dict:
+                  now: float | None = None, lease_s: float | None = None) -> dict:
     """Send again the tasks a run has lost; returns what was sent.
 
     Pending shards come from the store's markers (the truth), not from task results. A task is taken for lost
-    when it started more than ``stale_after_s`` ago and never ended (its worker died), or when it was sent
-    and never started while no task of the run started or ended for ``stale_after_s`` (the queue lost it,
-    for example in a Redis restart without persistence). A long queue that is being worked on is left
-    alone, so a slow run is not flooded with duplicates.
+    when it started and its lease (:func:`task_lease`; ``lease_s``, None: ``stale_after_s``) was not renewed
+    for ``lease_s`` (its worker died), or when it was sent and never started while no task of the run
+    started or ended for ``stale_after_s`` (the queue lost it, for example in a Redis restart without
+    persistence). A long queue that is being worked on is left alone, so a slow run is not flooded with
+    duplicates.
     """
     now = time.time() if now is None else now
+    lease = stale_after_s if lease_s is None else lease_s
     status = runs.status(run_id)
     if status is None or status in TERMINAL:
         return {"run_id": run_id, "sent": []}
@@ -325,29 +410,28 @@ def reconcile_run(runs: RunStore, run_id: str, send: Send, stale_after_s: float 
     def stale(*names: str) -> bool:
         return now - max([times.get(n, 0.0) for n in names] + [record.created_at]) > stale_after_s
 
+    idle = stale("active", "started")  # no task of the run started or ended for stale_after_s
+
+    def lost(what: str) -> bool:
+        """Started and its lease expired (its worker died), or sent, never started and the run idle."""
+        started = times.get(f"start:{what}")
+        if started is not None and started >= times.get(f"sent:{what}", 0.0):
+            return now - max(started, times.get(f"beat:{what}", 0.0)) > lease
+        return idle and stale(f"sent:{what}")
+
     sent: list[str] = []
-    if record.num_shards == 0:  # the start task never ran (or was lost)
-        if stale("sent:start"):
+    if record.num_shards == 0:  # the start task never ran (or was lost, or its worker died)
+        if lost("start"):
             _send(runs, send, run_id, START, {"run_id": run_id}, "start")
             sent.append("start")
         return {"run_id": run_id, "sent": sent}
     pending = pending_shards(record.store)
     if not pending:
-        if stale("sent:finalize"):
-            runs.set_time(run_id, "sent:finalize", now)
-            send(FINALIZE, {"run_id": run_id})
+        if "sent:finalize" not in times or lost("finalize"):
+            _send(runs, send, run_id, FINALIZE, {"run_id": run_id}, "finalize")
             sent.append("finalize")
         return {"run_id": run_id, "sent": sent}
     planned = runs.members(run_id, PLANNED)
-    idle = stale("active", "started")  # no task of the run started or ended for stale_after_s
-
-    def lost(what: str) -> bool:
-        """Started and never ended (its worker died), or sent and never started while the run is idle."""
-        started = times.get(f"start:{what}")
-        if started is not None and started >= times.get(f"sent:{what}", 0.0):
-            return now - started > stale_after_s
-        return idle and stale(f"sent:{what}")
-
     for i in range(record.num_objects):
         if i not in planned and lost(f"plan:{i}"):
             _send(runs, send, run_id, PLAN, {"run_id": run_id, "object_index": i}, f"plan:{i}")
@@ -361,12 +445,13 @@ def reconcile_run(runs: RunStore, run_id: str, send: Send, stale_after_s: float 
     return {"run_id": run_id, "sent": sent}
 
 
-def reconcile_all(runs: RunStore, send: Send, stale_after_s: float = 600.0) -> list[dict]:
+def reconcile_all(runs: RunStore, send: Send, stale_after_s: float = 600.0,
+                  lease_s: float | None = None) -> list[dict]:
     """:func:`reconcile_run` on every active run; an error on one run is recorded there, not raised."""
     out = []
     for run_id in runs.active_ids():
         try:
-            out.append(reconcile_run(runs, run_id, send, stale_after_s))
+            out.append(reconcile_run(runs, run_id, send, stale_after_s, lease_s=lease_s))
         except DepthgraspError as exc:
             fail_run(runs, run_id, "reconcile", exc.message)
     return out

@@ -6,7 +6,8 @@ store by tasks on any number of workers. Its state lives in a :class:`RunStore`:
 * the frozen :class:`RunRecord` (spec, store URL, plan cache, sizes once known);
 * the status (:class:`RunStatus`; a terminal status is never left again: a cancelled run stays cancelled);
 * idempotent member sets (``planned`` objects, ``shards`` done: adding twice counts once, so a redelivered
-  task never counts twice), counters (task starts per shard, for the redelivery cap), times, errors.
+  task never counts twice), counters (task starts per shard, for the redelivery cap), times (with each
+  running task's heartbeat, its lease), errors, the broker ids of the tasks sent (cancel revokes them).
 
 Two stores, one interface: :class:`RedisRunStore` over any redis-py compatible client (the real Redis or
 fakeredis; no import of redis here) and :class:`SqliteRunStore` (the embedded default, one file under
@@ -40,7 +41,7 @@ class RunStatus(StrEnum):
 TERMINAL = frozenset({RunStatus.DONE, RunStatus.FAILED, RunStatus.CANCELLED})
 PLANNED = "planned"  # member set: object indices planned
 SHARDS = "shards"  # member set: shard indices complete
-TASK_TIMES = ("sent:", "start:")  # per-task times, stored apart from the run's own
+TASK_TIMES = ("sent:", "start:", "beat:")  # per-task times, stored apart from the run's own
 
 
 class RunRecord(BaseModel):
@@ -135,6 +136,14 @@ class RunStore:
         raise NotImplementedError
 
     def add_error(self, run_id: str, error: RunError) -> None:
+        raise NotImplementedError
+
+    def add_task_id(self, run_id: str, what: str, task_id: str) -> None:
+        """Record the broker's id of a task sent for ``what`` (``plan:3``, ``shard:7``, ...)."""
+        raise NotImplementedError
+
+    def task_ids(self, run_id: str) -> list[tuple[str, str]]:
+        """Every ``(what, task id)`` sent for the run (a task sent again has several ids)."""
         raise NotImplementedError
 
     def errors(self, run_id: str) -> list[RunError]:
@@ -249,6 +258,13 @@ class RedisRunStore(RunStore):
         raw = self.r.lrange(self._k(run_id, "errors"), 0, 99)
         return [RunError.model_validate_json(_text(e)) for e in raw]
 
+    def add_task_id(self, run_id: str, what: str, task_id: str) -> None:
+        self.r.sadd(self._k(run_id, "task_ids"), f"{what}|{task_id}")
+
+    def task_ids(self, run_id: str) -> list[tuple[str, str]]:
+        pairs = (_text(m).split("|", 1) for m in self.r.smembers(self._k(run_id, "task_ids")))
+        return sorted((w, i) for w, i in pairs)
+
     def list_ids(self, offset: int = 0, limit: int = 50) -> tuple[list[str], int]:
         index = f"{self.p}:index"
         ids = [_text(i) for i in self.r.zrevrange(index, offset, offset + limit - 1)]
@@ -261,6 +277,7 @@ CREATE TABLE IF NOT EXISTS times (id TEXT, name TEXT, t REAL, PRIMARY KEY (id, n
 CREATE TABLE IF NOT EXISTS members (id TEXT, kind TEXT, idx INTEGER, PRIMARY KEY (id, kind, idx));
 CREATE TABLE IF NOT EXISTS counts (id TEXT, key TEXT, n INTEGER, PRIMARY KEY (id, key));
 CREATE TABLE IF NOT EXISTS errors (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT, body TEXT);
+CREATE TABLE IF NOT EXISTS task_ids (id TEXT, what TEXT, task_id TEXT, PRIMARY KEY (id, task_id));
 """
 
 
@@ -352,6 +369,13 @@ class SqliteRunStore(RunStore):
     def errors(self, run_id: str) -> list[RunError]:
         rows = self._run("SELECT body FROM errors WHERE id = ? ORDER BY seq LIMIT 100", (run_id,))
         return [RunError.model_validate_json(r[0]) for r in rows]
+
+    def add_task_id(self, run_id: str, what: str, task_id: str) -> None:
+        self._run("INSERT OR IGNORE INTO task_ids VALUES (?, ?, ?)", (run_id, what, task_id))
+
+    def task_ids(self, run_id: str) -> list[tuple[str, str]]:
+        rows = self._run("SELECT what, task_id FROM task_ids WHERE id = ? ORDER BY what, task_id", (run_id,))
+        return [(w, i) for w, i in rows]
 
     def list_ids(self, offset: int = 0, limit: int = 50) -> tuple[list[str], int]:
         rows = self._run("SELECT id FROM runs ORDER BY created_at DESC, id LIMIT ? OFFSET ?", (limit, offset))

@@ -24,7 +24,10 @@ class GenerationSettings(BaseSettings):
     result_backend: str | None = Field(None, description="Celery results; None = broker's Redis or files")
     runs_url: str | None = Field(None, description="run store: redis://... or sqlite:///PATH")
     store_root: str | None = Field(None, description="where new run stores go (folder or s3://)")
-    stale_after_s: float = Field(600.0, gt=0, description="resend a task not sent/started for this long")
+    stale_after_s: float = Field(600.0, gt=0, description="resend a task sent and never started after the "
+                                 "whole run was idle this long (a lost queue)")
+    lease_s: float = Field(30.0, gt=0, description="resend a started task whose worker stopped renewing its "
+                           "lease for this long (renewed every lease_s / 4)")
     max_deliveries: int = Field(3, ge=1, description="starts of one task before its run fails")
     task_time_limit_s: int = Field(3600, gt=0, description="hard limit of a plan or render task")
     longest_task_s: int = Field(4 * 3600, gt=0, description="longest task of any queue (training)")

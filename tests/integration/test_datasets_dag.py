@@ -217,3 +217,41 @@ def test_a_run_into_a_given_store_renders_its_damaged_shard_again(home, tmp_path
     assert runs.status(rec.id) == RunStatus.DONE and verify_store(url, expect_samples=12).ok
     after = arrays(url)
     assert all(after[k].tobytes() == before[k].tobytes() for k in before)
+
+
+def test_a_started_task_whose_lease_is_not_renewed_is_sent_again_soon(home, tmp_path):
+    import time
+
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    rec = R.submit_run(runs, spec(seed=12), str(tmp_path / "stores"))
+    held = Inline(runs)
+    R.start_run(runs, rec.id, held.send)
+    while held.queue and held.queue[0][0] == R.PLAN:
+        task, p = held.queue.popleft()
+        R.plan_run_object(runs, p["run_id"], p["object_index"], held.send)
+    now = time.time()
+    runs.set_time(rec.id, "active", now)
+    runs.set_time(rec.id, "start:shard:0", now)  # a worker took shard 0 ...
+    runs.set_time(rec.id, "beat:shard:0", now + 20)  # ... and renewed its lease 20 s later
+    kw = dict(stale_after_s=600, lease_s=30)
+    assert R.reconcile_run(runs, rec.id, held.send, now=now + 45, **kw)["sent"] == []  # lease until now + 50
+    # its worker was killed: no beat after now + 20, the lease ends at now + 50; the other shards (sent,
+    # never started, the run not idle for 600 s) are left alone
+    assert R.reconcile_run(runs, rec.id, held.send, now=now + 55, **kw)["sent"] == ["shard:0"]
+    assert R.reconcile_run(runs, rec.id, held.send, now=now + 90, **kw)["sent"] == []  # sent again: waits
+    held.run()
+    assert runs.status(rec.id) == RunStatus.DONE and verify_store(rec.store, expect_samples=12).ok
+
+
+def test_a_running_task_renews_its_lease(home, tmp_path):
+    import time
+
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    rec = R.submit_run(runs, spec(seed=13), str(tmp_path / "stores"))
+    with R.task_lease(runs, rec.id, "shard:2", lease_s=0.2):
+        time.sleep(0.5)
+    times = runs.times(rec.id, tasks=True)
+    assert times["beat:shard:2"] - times["start:shard:2"] >= 0.1
+    assert "beat:shard:2" not in runs.times(rec.id)  # per-task times stay out of GET /datasets/{id}
+    time.sleep(0.2)
+    assert runs.times(rec.id, tasks=True)["beat:shard:2"] == times["beat:shard:2"]  # the thread stopped

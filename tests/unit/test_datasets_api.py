@@ -114,3 +114,53 @@ def test_unknown_hand_or_object_lists_the_known_names(api):
     assert r.status_code == 422 and "panda" in r.json()["error"]["message"]
     r = client.post("/datasets", json={"objects": "pb-duk", "samples_per_object": 2})
     assert r.status_code == 422 and "pb-duck" in r.json()["error"]["message"]
+
+
+class RecordedCelery(SentTasks):
+    """Sent tasks get ids (as Celery's AsyncResult), revokes are recorded."""
+
+    def __init__(self):
+        super().__init__()
+        self.revoked: list[list[str]] = []
+        self.control = self
+
+    def send_task(self, name, args, queue):
+        super().send_task(name, args, queue)
+        return type("AsyncResult", (), {"id": f"task-{len(self.sent)}"})()
+
+    def revoke(self, task_ids):
+        self.revoked.append(list(task_ids))
+
+
+def test_cancel_revokes_the_pending_tasks_and_a_late_one_does_nothing(api, tmp_path):
+    import trimesh
+
+    from shared.generation import runs as R
+    from shared.objects.catalogue import Catalogue
+    from shared.store.location import StoreLocation
+    from shared.store.writer import read_marker
+
+    client, backend, redis = api
+    backend.celery = celery = RecordedCelery()
+    trimesh.creation.box(extents=(0.05, 0.035, 0.09)).export(tmp_path / "cbox.stl")
+    Catalogue().add(tmp_path / "cbox.stl", name="cbox", split="unit")
+    body = {"objects": "cbox", "samples_per_object": 8, "shard_size": 4, "planner": "antipodal",
+            "grasps_per_object": 12, "camera": {"width": 48, "height": 48, "fx": 110.0, "fy": 110.0,
+                                                "cx": 23.5, "cy": 23.5}}
+    run_id = client.post("/datasets", json=body).json()["id"]
+    # what the workers would do: the start task, the plan task (sends both render tasks), shard 0
+    R.start_run(backend.runs, run_id, backend.send)
+    R.plan_run_object(backend.runs, run_id, 0, backend.send)
+    renders = [(p, f"task-{i + 1}") for i, (name, p, _) in enumerate(celery.sent) if name == R.RENDER]
+    assert [p["shard_index"] for p, _ in renders] == [0, 1]
+    R.render_run_shard(backend.runs, run_id, 0, backend.send)
+    assert redis.smembers(f"depthgrasp:run:{run_id}:task_ids")  # the ids live in Redis
+    r = client.post(f"/datasets/{run_id}/cancel")
+    assert r.status_code == 200 and r.json()["status"] == "cancelled"
+    assert celery.revoked == [[renders[1][1]]]  # only shard 1's task was pending
+    # a worker that never heard of the revoke gets shard 1 anyway: it returns at once, nothing is written
+    out = R.render_run_shard(backend.runs, run_id, 1, backend.send)
+    assert out == {"skipped": True, "reason": "cancelled"}
+    loc = StoreLocation.parse(backend.runs.record(run_id).store)
+    assert read_marker(loc, 0) is not None and read_marker(loc, 1) is None
+    assert client.get(f"/datasets/{run_id}").json()["progress"]["shards_done"] == 1

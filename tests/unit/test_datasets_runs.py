@@ -125,3 +125,19 @@ def test_open_run_store_urls(tmp_path):
     assert isinstance(store, RedisRunStore)
     with pytest.raises(InvalidInput):
         open_run_store("ftp://x")
+
+
+def test_cancel_revokes_only_the_tasks_whose_work_is_not_done(runs):
+    runs.create(_record("ds-1", num_objects=2, num_shards=3))
+    for what, task_id in [("start", "t-start"), ("plan:0", "t-p0"), ("plan:1", "t-p1"), ("shard:0", "t-s0"),
+                          ("shard:1", "t-s1"), ("shard:1", "t-s1-again"), ("shard:2", "t-s2")]:
+        runs.add_task_id("ds-1", what, task_id)
+    runs.add("ds-1", PLANNED, 0)
+    runs.add("ds-1", SHARDS, 0)
+    revoked = []
+    assert cancel_run(runs, "ds-1", revoke=revoked.append) == RunStatus.CANCELLED
+    assert revoked == [["t-p1", "t-s1", "t-s1-again", "t-s2"]]  # start ran, object 0 planned, shard 0 done
+    assert cancel_run(runs, "ds-1", revoke=revoked.append) == RunStatus.CANCELLED  # again: same ids
+    runs.create(_record("ds-2"))
+    runs.set_status("ds-2", RunStatus.DONE)
+    assert cancel_run(runs, "ds-2", revoke=revoked.append) == RunStatus.DONE and len(revoked) == 2

@@ -59,13 +59,13 @@ def list_datasets(state: State, offset: int = Query(0, ge=0, le=10**9),
 
 
 @router.post("/{run_id}/cancel", response_model=RunView, responses=ERRORS,
-             dependencies=[Depends(require_key)], summary="Stop scheduling a run's tasks")
+             dependencies=[Depends(require_key)], summary="Stop a run: pending tasks revoked, the store kept")
 def cancel_dataset(run_id: RunId, state: State) -> RunView:
     from shared.generation.runs import cancel_run, run_view
 
-    runs = get_backend(state).runs
-    cancel_run(runs, run_id)
-    return run_view(runs, run_id)
+    backend = get_backend(state)
+    cancel_run(backend.runs, run_id, revoke=backend.revoke)
+    return run_view(backend.runs, run_id)
 
 
 @router.delete("/{run_id}", responses=ERRORS, dependencies=[Depends(require_key)],
