@@ -16,6 +16,7 @@ import socket
 import threading
 import time
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -216,19 +217,23 @@ def _serve_and_query(out: Path, obj) -> None:
         thread.join(timeout=10)
 
 
+def demo(
+    out: Annotated[Path | None, typer.Option("--out", help="Output folder (default HOME/demo).")] = None,
+    samples_per_object: Annotated[int, typer.Option("--samples-per-object", min=1)] = 96,
+    epochs: Annotated[int, typer.Option("--epochs", min=1)] = 3,
+    eval_samples: Annotated[int, typer.Option(
+        "--eval-samples", min=1, help="Views per evaluation object.")] = 8,
+    robust_n: Annotated[int, typer.Option(
+        "--robust-n", min=0, help="Displaced copies per evaluated grasp.")] = 100,
+    serve: Annotated[bool, typer.Option(
+        "--serve/--no-serve", help="Finish with a POST /grasp round trip.")] = True,
+) -> None:
+    """Run the whole pipeline: plan, generate, train, evaluate, serve."""
+    from shared.home import home
+
+    run_demo(out or home() / "demo", samples_per_object, epochs, eval_samples, robust_n, serve)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``demo`` to ``app``."""
-
-    @app.command("demo")
-    def demo(
-        out: Path | None = typer.Option(None, "--out", help="Output folder (default HOME/demo)."),
-        samples_per_object: int = typer.Option(96, "--samples-per-object", min=1),
-        epochs: int = typer.Option(3, "--epochs", min=1),
-        eval_samples: int = typer.Option(8, "--eval-samples", min=1, help="Views per evaluation object."),
-        robust_n: int = typer.Option(100, "--robust-n", min=0, help="Displaced copies per evaluated grasp."),
-        serve: bool = typer.Option(True, "--serve/--no-serve", help="Finish with a POST /grasp round trip."),
-    ) -> None:
-        """Run the whole pipeline: plan, generate, train, evaluate, serve."""
-        from shared.home import home
-
-        run_demo(out or home() / "demo", samples_per_object, epochs, eval_samples, robust_n, serve)
+    app.command("demo")(demo)

@@ -7,58 +7,65 @@ Thin adapter over :func:`training.evaluate.run.run_evaluation` and
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
 from services.cli.common import emit_json
 
 
+def evaluate(
+    objects: Annotated[str, typer.Option("--objects", help="Set, glob, split, folder of meshes or id list.")],
+    model: Annotated[list[str] | None, typer.Option(
+        "--model", help="Model id(s), repeatable or comma list "
+                   "('default': bundled, else newest). Default: the default model.")] = None,
+    baseline: Annotated[list[str] | None, typer.Option(
+        "--baseline", help="heuristic, oracle and/or mean; repeatable "
+                      "or comma list.")] = None,
+    mean_store: Annotated[str | None, typer.Option(
+        "--mean-store", help="Training store of the mean "
+                        "baseline (default: the default model's recorded label mean).")] = None,
+    hand: Annotated[str, typer.Option("--hand", help="Hand name.")] = "panda",
+    samples_per_object: Annotated[int, typer.Option("--samples-per-object", help="Views per object.")] = 256,
+    robust_n: Annotated[int, typer.Option("--robust-n", help="Displaced copies per grasp (0: skip).")] = 300,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Processes over objects.")] = 1,
+    report_views: Annotated[int, typer.Option(
+        "--report-views", min=0, help="Views per object in the report.")] = 4,
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="Folder for tables, comparison, grasps, report.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the mean rows as JSON.")] = False,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show the progress bar.")] = True,
+) -> None:
+    """Render unseen objects once, run every method on the same views, score on the full object model."""
+    from services.cli.progress import CountProgress
+    from shared.hands import load_hand
+    from shared.objects.catalogue import Catalogue
+    from training.evaluate import HarnessConfig, format_table
+    from training.evaluate.outputs import comparison_records, write_outputs
+    from training.evaluate.run import parse_methods, run_evaluation
+
+    specs = parse_methods(model or [], baseline or [], mean_store)
+    catalogue = Catalogue()
+    models = [catalogue.load(e) for e in catalogue.select(objects)]
+    config = HarnessConfig(samples_per_object, robust_n, seed, renderer="pybullet",
+                           keep_views=report_views if out is not None else 0)
+    label = f"evaluating {', '.join(s.label for s in specs)} on {len(models)} object(s)"
+    with CountProgress(label, "views", enabled=not as_json and progress, transient=True) as bar:
+        bar(0, len(models) * samples_per_object)  # shown while the methods load
+        run = run_evaluation(models, load_hand(hand), specs, config, workers, progress=bar)
+    paths = write_outputs(run, out) if out is not None else {}
+    if as_json:
+        emit_json({"hand": run.hand, "methods": comparison_records(run),
+                   "files": {k: str(v) for k, v in paths.items()}})
+        return
+    for m in run.methods:
+        typer.echo(f"\n{m} ({run.model_ids[m]}), hand {run.hand}, {run.seconds[m]:.1f} s")
+        typer.echo(format_table(run.rows[m]))
+    if paths:
+        typer.echo(f"\nwrote {out} (report: {paths.get('report')})")
+
+
 def register(app: typer.Typer) -> None:
     """Add ``evaluate`` to ``app``."""
-
-    @app.command("evaluate")
-    def evaluate(
-        objects: str = typer.Option(..., "--objects", help="Set, glob, split, folder of meshes or id list."),
-        model: list[str] = typer.Option([], "--model", help="Model id(s), repeatable or comma list "
-                                        "('default': bundled, else newest). Default: the default model."),
-        baseline: list[str] = typer.Option([], "--baseline", help="heuristic, oracle and/or mean; repeatable "
-                                           "or comma list."),
-        mean_store: str | None = typer.Option(None, "--mean-store", help="Training store of the mean "
-                                              "baseline (default: the default model's recorded label mean)."),
-        hand: str = typer.Option("panda", "--hand", help="Hand name."),
-        samples_per_object: int = typer.Option(256, "--samples-per-object", help="Views per object."),
-        robust_n: int = typer.Option(300, "--robust-n", help="Displaced copies per grasp (0: skip)."),
-        seed: int = typer.Option(0, "--seed"),
-        workers: int = typer.Option(1, "--workers", min=1, help="Processes over objects."),
-        report_views: int = typer.Option(4, "--report-views", min=0, help="Views per object in the report."),
-        out: Path | None = typer.Option(None, "--out", help="Folder for tables, comparison, grasps, report."),
-        as_json: bool = typer.Option(False, "--json", help="Print the mean rows as JSON."),
-        progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress bar."),
-    ) -> None:
-        """Render unseen objects once, run every method on the same views, score on the full object model."""
-        from services.cli.progress import CountProgress
-        from shared.hands import load_hand
-        from shared.objects.catalogue import Catalogue
-        from training.evaluate import HarnessConfig, format_table
-        from training.evaluate.outputs import comparison_records, write_outputs
-        from training.evaluate.run import parse_methods, run_evaluation
-
-        specs = parse_methods(model, baseline, mean_store)
-        catalogue = Catalogue()
-        models = [catalogue.load(e) for e in catalogue.select(objects)]
-        config = HarnessConfig(samples_per_object, robust_n, seed, renderer="pybullet",
-                               keep_views=report_views if out is not None else 0)
-        label = f"evaluating {', '.join(s.label for s in specs)} on {len(models)} object(s)"
-        with CountProgress(label, "views", enabled=not as_json and progress, transient=True) as bar:
-            bar(0, len(models) * samples_per_object)  # shown while the methods load
-            run = run_evaluation(models, load_hand(hand), specs, config, workers, progress=bar)
-        paths = write_outputs(run, out) if out is not None else {}
-        if as_json:
-            emit_json({"hand": run.hand, "methods": comparison_records(run),
-                       "files": {k: str(v) for k, v in paths.items()}})
-            return
-        for m in run.methods:
-            typer.echo(f"\n{m} ({run.model_ids[m]}), hand {run.hand}, {run.seconds[m]:.1f} s")
-            typer.echo(format_table(run.rows[m]))
-        if paths:
-            typer.echo(f"\nwrote {out} (report: {paths.get('report')})")
+    app.command("evaluate")(evaluate)

@@ -6,34 +6,45 @@ resumes (only missing shards are generated).
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import typer
 
 from services.cli.common import console, emit_json
 
 
 def generate(
-    objects: str = typer.Option(..., "--objects", help="Set name, glob, split, folder or comma list of ids."),
-    samples_per_object: int = typer.Option(..., "--samples-per-object", min=1, help="Samples per object."),
-    out: str = typer.Option(..., "--out", help="Store URL: a local directory or s3://bucket/prefix."),
-    hand: str = typer.Option("panda", "--hand", help="Hand name or hand YAML file."),
-    workers: int = typer.Option(1, "--workers", min=1, max=256, help="Local worker processes."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Dataset seed (planning and sampling)."),
-    shard_size: int = typer.Option(512, "--shard-size", min=1, max=65536, help="Samples per shard."),
-    planner: str = typer.Option("approach", "--planner", help="Grasp planner name."),
-    grasps_per_object: int = typer.Option(250, "--grasps-per-object", min=1, help="Planned grasps/object."),
-    renderer: str = typer.Option("pybullet", "--renderer", help="pybullet (default) or raycast."),
-    distance: float = typer.Option(0.42, "--distance", min=0.05, help="Mean object distance (m)."),
-    distance_range: float = typer.Option(0.05, "--distance-range", min=0.0, help="Distance +- range (m)."),
-    k_best: int = typer.Option(1, "--k-best", min=1, max=64, help="Also store the k best grasps."),
-    noise: bool = typer.Option(False, "--noise/--no-noise", help="Kinect-like axial noise, 1 mm steps, "
-                               "1% dropout, 30% edge dropout."),
-    table: bool = typer.Option(False, "--table/--no-table", help="Render a table plane under the object."),
-    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a sample store made from another spec "
-                                   "(only a depthgrasp store: any other folder is refused)."),
-    as_json: bool = typer.Option(False, "--json", help="Print the run summary as JSON."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress bar."),
-    enqueue: bool = typer.Option(False, "--enqueue", help="Submit through the broker to `depthgrasp worker`s "
-                                 "(DEPTHGRASP_BROKER_URL, or the embedded one) instead of the local pool."),
+    objects: Annotated[str, typer.Option(
+        "--objects", help="Set name, glob, split, folder or comma list of ids.")],
+    samples_per_object: Annotated[int, typer.Option(
+        "--samples-per-object", min=1, help="Samples per object.")],
+    out: Annotated[str, typer.Option("--out", help="Store URL: a local directory or s3://bucket/prefix.")],
+    hand: Annotated[str, typer.Option("--hand", help="Hand name or hand YAML file.")] = "panda",
+    workers: Annotated[int, typer.Option("--workers", min=1, max=256, help="Local worker processes.")] = 1,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Dataset seed (planning and sampling).")] = 0,
+    shard_size: Annotated[int, typer.Option(
+        "--shard-size", min=1, max=65536, help="Samples per shard.")] = 512,
+    planner: Annotated[str, typer.Option("--planner", help="Grasp planner name.")] = "approach",
+    grasps_per_object: Annotated[int, typer.Option(
+        "--grasps-per-object", min=1, help="Planned grasps/object.")] = 250,
+    renderer: Annotated[str, typer.Option("--renderer", help="pybullet (default) or raycast.")] = "pybullet",
+    distance: Annotated[float, typer.Option("--distance", min=0.05, help="Mean object distance (m).")] = 0.42,
+    distance_range: Annotated[float, typer.Option(
+        "--distance-range", min=0.0, help="Distance +- range (m).")] = 0.05,
+    k_best: Annotated[int, typer.Option("--k-best", min=1, max=64, help="Also store the k best grasps.")] = 1,
+    noise: Annotated[bool, typer.Option(
+        "--noise/--no-noise", help="Kinect-like axial noise, 1 mm steps, "
+                              "1% dropout, 30% edge dropout.")] = False,
+    table: Annotated[bool, typer.Option(
+        "--table/--no-table", help="Render a table plane under the object.")] = False,
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="Replace a sample store made from another spec "
+                       "(only a depthgrasp store: any other folder is refused).")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the run summary as JSON.")] = False,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show the progress bar.")] = True,
+    enqueue: Annotated[bool, typer.Option(
+        "--enqueue", help="Submit through the broker to `depthgrasp worker`s "
+                     "(DEPTHGRASP_BROKER_URL, or the embedded one) instead of the local pool.")] = False,
 ) -> None:
     """Generate (or resume) a dataset: plan grasps once per object, render, label, write shards."""
     from services.cli.progress import GenerationProgress

@@ -1,37 +1,41 @@
 """Entry point of the ``depthgrasp`` console script.
 
-Each command group lives in its own module, which exposes ``register(app)``.
+Each command (or command group) lives in its own module, defined at module level; the module's
+``register(app)`` only adds it (``app.command(NAME)(function)`` or ``app.add_typer(group, name=NAME)``).
 Errors caused by input (:class:`shared.errors.DepthgraspError`) exit with code
 2 and a one-line message; nothing else is swallowed.
 """
 
 from __future__ import annotations
 
-import importlib
+from typing import Annotated
 
 import typer
 from rich.table import Table
 from rich.text import Text
 
+from services.cli import (
+    datasets,
+    demo,
+    evaluate,
+    generate,
+    hands,
+    models,
+    objects,
+    plan,
+    predict,
+    quality,
+    serve,
+    store,
+    train,
+    worker,
+)
 from services.cli.common import console
 from shared.errors import DepthgraspError
 
-COMMAND_MODULES = (
-    "objects",
-    "hands",
-    "plan",
-    "store",
-    "generate",
-    "train",
-    "models",
-    "predict",
-    "evaluate",
-    "quality",
-    "serve",
-    "worker",
-    "datasets",
-    "demo",
-)
+#: the command modules in the order of ``depthgrasp --help``; each adds its commands with ``register(app)``
+COMMAND_MODULES = (objects, hands, plan, store, generate, train, models, predict, evaluate, quality, serve,
+                   worker, datasets, demo)
 
 
 class _HelpTable(Table):
@@ -69,6 +73,21 @@ def _version(value: bool) -> None:
         raise typer.Exit()
 
 
+def _root(
+    show_version: Annotated[bool, typer.Option(
+        "--version", callback=_version, is_eager=True,
+        help="Print the depthgrasp version and exit.")] = False,
+) -> None:
+    """Grasping unknown objects from a single depth image."""
+
+
+def version() -> None:
+    """Print the depthgrasp version."""
+    import shared
+
+    typer.echo(shared.__version__)
+
+
 def build_app() -> typer.Typer:
     _keep_option_names_whole()
     app = typer.Typer(
@@ -79,22 +98,9 @@ def build_app() -> typer.Typer:
         add_completion=False,
     )
 
-    @app.callback()
-    def _root(
-        version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                     help="Print the depthgrasp version and exit."),
-    ) -> None:
-        """Grasping unknown objects from a single depth image."""
-
-    @app.command()
-    def version() -> None:
-        """Print the depthgrasp version."""
-        import shared
-
-        typer.echo(shared.__version__)
-
-    for name in COMMAND_MODULES:
-        module = importlib.import_module(f"services.cli.{name}")
+    app.callback()(_root)
+    app.command("version")(version)
+    for module in COMMAND_MODULES:
         module.register(app)
     return app
 

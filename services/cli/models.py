@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -15,10 +16,12 @@ _ROOT_HELP = "Registry root (folder or s3:// URL)." + default_note("DEPTHGRASP_H
 
 @models_app.command("list")
 def list_models(
-    root: str = typer.Option(None, "--root", help=_ROOT_HELP),
-    as_json: bool = typer.Option(False, "--json", help="Print the registered records as JSON (a list)."),
-    served: bool = typer.Option(True, "--served/--no-served", help="Also load the model `depthgrasp serve` "
-                                "would use to name it (a few seconds: it loads torch)."),
+    root: Annotated[str | None, typer.Option("--root", help=_ROOT_HELP)] = None,
+    as_json: Annotated[bool, typer.Option(
+        "--json", help="Print the registered records as JSON (a list).")] = False,
+    served: Annotated[bool, typer.Option(
+        "--served/--no-served", help="Also load the model `depthgrasp serve` "
+                                "would use to name it (a few seconds: it loads torch).")] = True,
 ) -> None:
     """List the bundled models, the model `serve` uses by default, and the registered models, oldest first."""
     from training.registry import ModelRegistry
@@ -101,8 +104,8 @@ def _record_lines(records) -> list[str]:
 
 @models_app.command("show")
 def show_model(
-    model_id: str = typer.Argument(..., help="Model id."),
-    root: str = typer.Option(None, "--root", help=_ROOT_HELP),
+    model_id: Annotated[str, typer.Argument(help="Model id.")],
+    root: Annotated[str | None, typer.Option("--root", help=_ROOT_HELP)] = None,
 ) -> None:
     """Print one model's record as JSON."""
     from training.registry import ModelRegistry
@@ -112,9 +115,9 @@ def show_model(
 
 @models_app.command("export")
 def export_model(
-    model_id: str = typer.Argument(..., help="Model id ('pretrained' = the bundled model)."),
-    onnx: Path = typer.Option(..., "--onnx", help="Output .onnx file."),
-    root: str = typer.Option(None, "--root", help=_ROOT_HELP),
+    model_id: Annotated[str, typer.Argument(help="Model id ('pretrained' = the bundled model).")],
+    onnx: Annotated[Path, typer.Option("--onnx", help="Output .onnx file.")],
+    root: Annotated[str | None, typer.Option("--root", help=_ROOT_HELP)] = None,
 ) -> None:
     """Export a model to ONNX (input 'depth' (B, 1, H, W) metres Z-compensated, output 'output')."""
     from training.predictor import export_onnx
@@ -126,10 +129,10 @@ def export_model(
 
 @models_app.command("bundle")
 def bundle(
-    model_id: str = typer.Argument(..., help="Id of a complete model."),
-    root: str = typer.Option(None, "--root", help=_ROOT_HELP),
-    folder: Path = typer.Option(None, "--folder",
-                                help="Target folder." + default_note("training/pretrained")),
+    model_id: Annotated[str, typer.Argument(help="Id of a complete model.")],
+    root: Annotated[str | None, typer.Option("--root", help=_ROOT_HELP)] = None,
+    folder: Annotated[Path | None, typer.Option(
+        "--folder", help="Target folder." + default_note("training/pretrained"))] = None,
 ) -> None:
     """Make a registered model the bundled default (copies model.pt and record.json)."""
     from training.predictor import bundle_model

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -34,8 +35,10 @@ def _stdout():
 
 @objects_app.command("list")
 def list_objects(
-    set_: str = typer.Option("all", "--set", help="Selection: id, name, glob, split, folder or comma list."),
-    as_json: bool = typer.Option(False, "--json", help="Machine-readable output (a JSON list of entries)."),
+    set_: Annotated[str, typer.Option(
+        "--set", help="Selection: id, name, glob, split, folder or comma list.")] = "all",
+    as_json: Annotated[bool, typer.Option(
+        "--json", help="Machine-readable output (a JSON list of entries).")] = False,
 ) -> None:
     """List catalogue objects (no mesh is loaded)."""
     entries = _catalogue().select(set_)
@@ -103,11 +106,12 @@ def _print_model(data: dict, title: str) -> None:
 
 @objects_app.command("add")
 def add_object(
-    path: Path = typer.Argument(..., help="Mesh file: OBJ, STL, PLY or a single-body URDF."),
-    name: str = typer.Option(None, "--name", help="Object name (default: the file name)."),
-    scale: float = typer.Option(1.0, "--scale", help="Factor to metres, e.g. 0.001 for a millimetre mesh."),
-    split: str = typer.Option("user", "--split", help="Split label: train, test or your own."),
-    as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
+    path: Annotated[Path, typer.Argument(help="Mesh file: OBJ, STL, PLY or a single-body URDF.")],
+    name: Annotated[str | None, typer.Option("--name", help="Object name (default: the file name).")] = None,
+    scale: Annotated[float, typer.Option(
+        "--scale", help="Factor to metres, e.g. 0.001 for a millimetre mesh.")] = 1.0,
+    split: Annotated[str, typer.Option("--split", help="Split label: train, test or your own.")] = "user",
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Import a mesh into the catalogue (nothing is added when the import fails)."""
     import shared.objects.mesh_import  # noqa: F401  (imports trimesh outside the timed import)
@@ -125,8 +129,8 @@ def add_object(
 
 @objects_app.command("show")
 def show_object(
-    object_id: str = typer.Argument(..., metavar="ID", help="Object id or name."),
-    as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
+    object_id: Annotated[str, typer.Argument(metavar="ID", help="Object id or name.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Mass properties, extents, faces and watertightness of one object."""
     import shared.objects.mesh_import  # noqa: F401  (imports trimesh outside the timed load)
@@ -144,8 +148,8 @@ def show_object(
 
 @objects_app.command("remove")
 def remove_object(
-    object_id: str = typer.Argument(..., metavar="ID", help="Id or name of a user-added object."),
-    as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
+    object_id: Annotated[str, typer.Argument(metavar="ID", help="Id or name of a user-added object.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Remove a user-added object (built-ins cannot be removed)."""
     entry = _catalogue().remove(object_id)

@@ -7,6 +7,7 @@ request's fields (the API's form reads the same model).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 from rich.markup import escape
@@ -23,29 +24,33 @@ def _help(name: str) -> str:
 
 
 def predict(
-    depth: Path = typer.Argument(..., help="16-bit PNG (depth_scale units/m) or float32 .npy (m)."),
-    fx: float = typer.Option(None, "--fx", help=_help("fx")),
-    fy: float = typer.Option(None, "--fy", help=_help("fy")),
-    cx: float = typer.Option(None, "--cx", help=_help("cx")),
-    cy: float = typer.Option(None, "--cy", help=_help("cy")),
-    K: str = typer.Option(None, "--K", help=_help("K")),
-    camera: Path = typer.Option(None, "--camera", help=(
-        "Camera file instead of --fx/--fy/--cx/--cy or --K: ROS CameraInfo or calibration YAML/JSON, or a "
-        "RealSense intrinsics JSON.")),
-    depth_scale: float = typer.Option(1000.0, "--depth-scale", help=_help("depth_scale")),
-    hand: str = typer.Option(None, "--hand", help=_help("hand")),
-    model: str = typer.Option(None, "--model", help=_help("model")),
-    table_height: float = typer.Option(None, "--table-height", help=_help("table_height")),
-    table_transform: str = typer.Option(None, "--table-transform", help=_help("table_transform")),
-    roi: str = typer.Option(None, "--roi", help=_help("roi")),
-    seed_pixel: str = typer.Option(None, "--seed-pixel", help=_help("seed_pixel")),
-    no_plane: bool = typer.Option(False, "--no-plane-removal", help="Do not fit and remove a support plane."),
-    avpp_method: str = typer.Option("exact", "--avpp", help="AVPP method: exact or iterative."),
-    avpp_step: float = typer.Option(0.005, "--avpp-step", help=_help("avpp_step")),
-    no_segment: bool = typer.Option(False, "--no-segment", help="Keep every valid pixel (no segmentation)."),
-    png: Path = typer.Option(None, "--png", help=(
-        "Write the depth image with the grasp drawn to this PNG (colour-mapped, 8-bit).")),
-    as_json: bool = typer.Option(False, "--json", help="Print the full result as JSON."),
+    depth: Annotated[Path, typer.Argument(help="16-bit PNG (depth_scale units/m) or float32 .npy (m).")],
+    fx: Annotated[float | None, typer.Option("--fx", help=_help("fx"))] = None,
+    fy: Annotated[float | None, typer.Option("--fy", help=_help("fy"))] = None,
+    cx: Annotated[float | None, typer.Option("--cx", help=_help("cx"))] = None,
+    cy: Annotated[float | None, typer.Option("--cy", help=_help("cy"))] = None,
+    K: Annotated[str | None, typer.Option("--K", help=_help("K"))] = None,
+    camera: Annotated[Path | None, typer.Option(
+        "--camera", help="Camera file instead of --fx/--fy/--cx/--cy or --K: ROS CameraInfo or calibration "
+        "YAML/JSON, or a RealSense intrinsics JSON.")] = None,
+    depth_scale: Annotated[float, typer.Option("--depth-scale", help=_help("depth_scale"))] = 1000.0,
+    hand: Annotated[str | None, typer.Option("--hand", help=_help("hand"))] = None,
+    model: Annotated[str | None, typer.Option("--model", help=_help("model"))] = None,
+    table_height: Annotated[float | None, typer.Option("--table-height", help=_help("table_height"))] = None,
+    table_transform: Annotated[str | None, typer.Option(
+        "--table-transform", help=_help("table_transform"))] = None,
+    roi: Annotated[str | None, typer.Option("--roi", help=_help("roi"))] = None,
+    seed_pixel: Annotated[str | None, typer.Option("--seed-pixel", help=_help("seed_pixel"))] = None,
+    no_plane: Annotated[bool, typer.Option(
+        "--no-plane-removal", help="Do not fit and remove a support plane.")] = False,
+    avpp_method: Annotated[str, typer.Option("--avpp", help="AVPP method: exact or iterative.")] = "exact",
+    avpp_step: Annotated[float, typer.Option("--avpp-step", help=_help("avpp_step"))] = 0.005,
+    no_segment: Annotated[bool, typer.Option(
+        "--no-segment", help="Keep every valid pixel (no segmentation).")] = False,
+    png: Annotated[Path | None, typer.Option(
+        "--png",
+        help="Write the depth image with the grasp drawn to this PNG (colour-mapped, 8-bit).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the full result as JSON.")] = False,
 ) -> None:
     """Infer a grasp for the object in DEPTH; prints the pose in the camera optical frame."""
     from shared.inference.camera_file import parse_camera_file

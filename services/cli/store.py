@@ -7,6 +7,7 @@ Thin adapter over ``shared.store``: :func:`shared.store.verify.verify_store`,
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -17,12 +18,14 @@ store_app = typer.Typer(help="Inspect sample stores: verify, info, preview.", no
 
 @store_app.command("verify")
 def verify(
-    url: str = typer.Argument(..., help="Store URL: a local directory or s3://bucket/prefix."),
-    expect: int | None = typer.Option(None, "--expect", help="Fail unless exactly this many samples verify."),
-    as_json: bool = typer.Option(False, "--json", help="Machine-readable report."),
-    repair: bool = typer.Option(False, "--repair", help="Regenerate damaged and missing shards (a store "
-                                "made by depthgrasp generate), then verify again."),
-    workers: int = typer.Option(1, "--workers", min=1, max=256, help="Processes for --repair."),
+    url: Annotated[str, typer.Argument(help="Store URL: a local directory or s3://bucket/prefix.")],
+    expect: Annotated[int | None, typer.Option(
+        "--expect", help="Fail unless exactly this many samples verify.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable report.")] = False,
+    repair: Annotated[bool, typer.Option(
+        "--repair", help="Regenerate damaged and missing shards (a store "
+                    "made by depthgrasp generate), then verify again.")] = False,
+    workers: Annotated[int, typer.Option("--workers", min=1, max=256, help="Processes for --repair.")] = 1,
 ) -> None:
     """Check every shard is complete, shapes, digests and labels; exit 1 on any problem."""
     from shared.store.verify import verify_store
@@ -54,8 +57,8 @@ def verify(
 
 @store_app.command("info")
 def info(
-    url: str = typer.Argument(..., help="Store URL: a local directory or s3://bucket/prefix."),
-    as_json: bool = typer.Option(False, "--json", help="Machine-readable summary."),
+    url: Annotated[str, typer.Argument(help="Store URL: a local directory or s3://bucket/prefix.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable summary.")] = False,
 ) -> None:
     """Print a summary: samples, shards, camera, hand, Phi, objects, arrays."""
     from shared.store.reader import SampleStore
@@ -96,10 +99,10 @@ def info(
 
 @store_app.command("preview")
 def preview(
-    url: str = typer.Argument(..., help="Store URL: a local directory or s3://bucket/prefix."),
-    png: Path = typer.Option(..., "--png", help="Output PNG file."),
-    count: int = typer.Option(16, "--count", min=1, max=256, help="Number of samples drawn."),
-    seed: int = typer.Option(0, "--seed", help="Which random samples are drawn."),
+    url: Annotated[str, typer.Argument(help="Store URL: a local directory or s3://bucket/prefix.")],
+    png: Annotated[Path, typer.Option("--png", help="Output PNG file.")],
+    count: Annotated[int, typer.Option("--count", min=1, max=256, help="Number of samples drawn.")] = 16,
+    seed: Annotated[int, typer.Option("--seed", help="Which random samples are drawn.")] = 0,
 ) -> None:
     """Write a grid of depth images with their label grasps drawn (like the paper's Fig. 3)."""
     from shared.store.preview import render_preview

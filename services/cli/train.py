@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -40,38 +41,50 @@ _WRAP_DEFAULT = TrainConfig.model_fields["wrap_angles"].default
 
 
 def train(
-    data: str = typer.Option(None, "--data", help="Sample store URL(s), comma separated (local or s3://); "
-                             "required here or in --config."),
-    arch: str = typer.Option(None, "--arch", help="Network: paper or lite." + _default("arch")),
-    epochs: int = typer.Option(None, "--epochs", help="Number of epochs." + _default("epochs")),
-    batch_size: int = typer.Option(None, "--batch-size", help="Batch size." + _default("batch_size")),
-    out: str = typer.Option(None, "--out", help="Model registry root (folder or s3:// URL)."
-                            + default_note("DEPTHGRASP_HOME/models")),
-    resume: bool = typer.Option(
-        False, "--resume", help="Continue --model-id (or the newest unfinished run)."
-    ),
-    model_id: str = typer.Option(None, "--model-id", help="Id of the new run, or of the run to resume."
-                                 + default_note("a generated id")),
-    device: str = typer.Option(None, "--device", help="auto, cpu or cuda." + _default("device")),
-    seed: int = typer.Option(None, "--seed", help="Seed of initialisation, shuffle and noise."
-                             + _default("seed")),
-    workers: int = typer.Option(None, "--workers", help="DataLoader worker processes." + _default("workers")),
-    threads: int = typer.Option(None, "--threads",
-                                help="torch CPU threads." + default_note("torch's choice")),
-    lr: float = typer.Option(None, "--lr", help="Adam learning rate." + _default("lr")),
-    rotation: str = typer.Option(None, "--rotation", help="rpy (paper) or 6d (Zhou et al. 2019, geodesic)."
-                                 + _default("rotation")),
-    wrap_angles: bool = typer.Option(None, "--wrap-angles/--no-wrap-angles", help="Wrap rpy differences."
-                                     + default_note("wrap-angles" if _WRAP_DEFAULT else "no-wrap-angles")),
-    val_fraction: float = typer.Option(None, "--val-fraction", help="Share of objects held out."
-                                       + _default("val_fraction")),
-    noise: bool = typer.Option(None, "--noise/--no-noise", help="Sensor-noise augmentation of training."
-                               + default_note("no-noise")),
-    config: Path = typer.Option(
-        None, "--config", help="JSON or YAML file of TrainConfig fields (options given here override it)."
-    ),
-    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress bar."),
+    data: Annotated[str | None, typer.Option(
+        "--data", help="Sample store URL(s), comma separated (local or s3://); "
+                  "required here or in --config.")] = None,
+    arch: Annotated[str | None, typer.Option(
+        "--arch", help="Network: paper or lite." + _default("arch"))] = None,
+    epochs: Annotated[int | None, typer.Option(
+        "--epochs", help="Number of epochs." + _default("epochs"))] = None,
+    batch_size: Annotated[int | None, typer.Option(
+        "--batch-size", help="Batch size." + _default("batch_size"))] = None,
+    out: Annotated[str | None, typer.Option(
+        "--out", help="Model registry root (folder or s3:// URL)."
+                 + default_note("DEPTHGRASP_HOME/models"))] = None,
+    resume: Annotated[bool, typer.Option(
+        "--resume", help="Continue --model-id (or the newest unfinished run).")] = False,
+    model_id: Annotated[str | None, typer.Option(
+        "--model-id", help="Id of the new run, or of the run to resume."
+                      + default_note("a generated id"))] = None,
+    device: Annotated[str | None, typer.Option(
+        "--device", help="auto, cpu or cuda." + _default("device"))] = None,
+    seed: Annotated[int | None, typer.Option(
+        "--seed", help="Seed of initialisation, shuffle and noise."
+                  + _default("seed"))] = None,
+    workers: Annotated[int | None, typer.Option(
+        "--workers", help="DataLoader worker processes." + _default("workers"))] = None,
+    threads: Annotated[int | None, typer.Option(
+        "--threads", help="torch CPU threads." + default_note("torch's choice"))] = None,
+    lr: Annotated[float | None, typer.Option("--lr", help="Adam learning rate." + _default("lr"))] = None,
+    rotation: Annotated[str | None, typer.Option(
+        "--rotation", help="rpy (paper) or 6d (Zhou et al. 2019, geodesic)."
+                      + _default("rotation"))] = None,
+    wrap_angles: Annotated[bool | None, typer.Option(
+        "--wrap-angles/--no-wrap-angles",
+        help="Wrap rpy differences."
+        + default_note("wrap-angles" if _WRAP_DEFAULT else "no-wrap-angles"))] = None,
+    val_fraction: Annotated[float | None, typer.Option(
+        "--val-fraction", help="Share of objects held out."
+                          + _default("val_fraction"))] = None,
+    noise: Annotated[bool | None, typer.Option(
+        "--noise/--no-noise", help="Sensor-noise augmentation of training."
+                              + default_note("no-noise"))] = None,
+    config: Annotated[Path | None, typer.Option(
+        "--config", help="JSON or YAML file of TrainConfig fields (options given here override it).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show the progress bar.")] = True,
 ) -> None:
     """Train a network, validate every epoch, checkpoint every epoch, register the model."""
     from shared.errors import InvalidInput
