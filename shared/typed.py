@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 
     from shared.geometry.camera import CameraIntrinsics
     from shared.hands.hand import Finger, Pad
+    from shared.hands.kinematics import Chain
     from shared.objects.model import MassProperties
 
 __all__ = [
@@ -113,6 +114,11 @@ class HandLike(Protocol):
 
     @property
     def max_aperture(self) -> float: ...
+
+    @property
+    def chain(self) -> Chain:
+        """The kinematic tree (joints with parent and child links)."""
+        ...
 
     def config_at(self, t: Any, preshape: dict[str, float] | None = None) -> ArrayF: ...
 

@@ -18,17 +18,24 @@ from __future__ import annotations
 
 import time
 import weakref
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from shared.avpp.hulls import Halfspaces, hand_hulls
 from shared.avpp.shift import IntervalHull, Primitive, collides_at, smallest_free_shift
 from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
+from shared.geometry.pose import as_rigid
+from shared.typed import ArrayF, ArrayLike, HandLike
 
 Method = Literal["exact", "iterative"]
+#: a support plane ``(normal (3,), offset)``: ``normal . p + offset = 0``, camera frame
+Plane = tuple[ArrayLike, float]
+#: the support plane's collision interval along the shift, ``(lo, hi, h0, rate)``: :func:`table_interval`
+TableInterval = tuple[float, float, float, float]
 _CLEARANCE = 1e-5  # metres added to an exact boundary shift so the primitives are strictly outside
 _EZ = np.array([0.0, 0.0, 1.0])
 
@@ -56,32 +63,46 @@ class AvppConfig:
             raise InvalidInput(f"AVPP table_clearance must be in [0, 0.05] m, got {self.table_clearance}")
 
 
+#: the obstacles AVPP always avoids, and the support plane when one is given
+POINTS, PLANE = "object depth points", "support plane"
+
+
 @dataclass(frozen=True)
 class AvppResult:
     """Outcome of AVPP: ``T_cam_gcp`` (4, 4) after the shift, ``shift_m`` metres along -Z_gcp,
-    ``applied`` (a shift was needed), ``collision_free`` at the result, ``method``, ``iterations``."""
+    ``applied`` (a shift was needed), ``collision_free`` at the result, ``method``, ``iterations``.
+
+    What resolved it: ``obstacles`` avoided, ``points_shift_m`` (the shift the depth points alone need),
+    ``limited_by`` (the obstacle that set the shift, None without a shift), ``table_clearance_m`` (the
+    hand's height above the support plane at the result, None without a plane), ``approach_tilt_deg``
+    (set by :func:`shared.avpp.table.avpp_on_table`) and ``reason`` (why it failed, None when free).
+    """
 
     method: str
     shift_m: float
     applied: bool
     collision_free: bool
-    T_cam_gcp: np.ndarray
+    T_cam_gcp: ArrayF
     iterations: int = 0
     num_points: int = 0
     elapsed_ms: float = 0.0
-    extra: dict = field(default_factory=dict)
+    obstacles: tuple[str, ...] = (POINTS,)
+    points_shift_m: float = 0.0
+    limited_by: str | None = None
+    table_clearance_m: float | None = None
+    approach_tilt_deg: float | None = None
+    reason: str | None = None
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"method": self.method, "shift_m": self.shift_m, "applied": self.applied,
                 "collision_free": self.collision_free, "iterations": self.iterations,
-                "obstacles": self.extra.get("obstacles", ["object depth points"]),
-                "limited_by": self.extra.get("limited_by"),
-                "table_clearance_m": self.extra.get("table_clearance_m"),
-                "approach_tilt_deg": self.extra.get("approach_tilt_deg"),
-                "reason": self.extra.get("reason")}
+                "obstacles": list(self.obstacles), "limited_by": self.limited_by,
+                "table_clearance_m": self.table_clearance_m, "approach_tilt_deg": self.approach_tilt_deg,
+                "reason": self.reason}
 
 
-def depth_primitives(depth: np.ndarray, camera: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
+def depth_primitives(depth: ArrayLike,
+                     camera: CameraIntrinsics) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """Valid pixels of ``depth`` (H, W) metres -> points (n, 3) float32 camera frame, half-sizes (n,) metres.
 
     A pixel at depth ``z`` covers ``z / fx`` x ``z / fy`` metres; its primitive's
@@ -101,24 +122,24 @@ def depth_primitives(depth: np.ndarray, camera: CameraIntrinsics) -> tuple[np.nd
     return points, half
 
 
-def shifted_pose(T_cam_gcp: np.ndarray, shift: float) -> np.ndarray:
+def shifted_pose(T_cam_gcp: ArrayLike, shift: float) -> ArrayF:
     """``T_cam_gcp`` (4, 4) translated by ``-shift`` metres along its own Z axis."""
     T = np.array(T_cam_gcp, dtype=float)
     T[:3, 3] -= shift * T[:3, 2]
     return T
 
 
-def placed_hulls(hand, T_cam_gcp: np.ndarray, q: np.ndarray | None = None) -> list[Halfspaces]:
+def placed_hulls(hand: HandLike, T_cam_gcp: ArrayLike, q: ArrayF | None = None) -> list[Halfspaces]:
     """Convex hull of every collision shape of ``hand`` (open unless ``q``), GCP at ``T_cam_gcp`` (4, 4)."""
     q = hand.open_config() if q is None else q
     poses = hand.link_poses(np.asarray(T_cam_gcp, dtype=float), q)
     return [hull.transformed(poses[name]) for name, hull in hand_hulls(hand) if name in poses]
 
 
-_gcp_cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_gcp_cache: weakref.WeakKeyDictionary[Any, list[IntervalHull]] = weakref.WeakKeyDictionary()
 
 
-def gcp_interval_hulls(hand) -> list[IntervalHull]:
+def gcp_interval_hulls(hand: HandLike) -> list[IntervalHull]:
     """The open hand's hulls in its GCP frame, prepared for shifts along -Z (cached per hand)."""
     try:
         cached = _gcp_cache.get(hand)
@@ -133,8 +154,7 @@ def gcp_interval_hulls(hand) -> list[IntervalHull]:
     return cached
 
 
-def table_interval(ihulls: list[IntervalHull], T: np.ndarray, plane: tuple[np.ndarray, float],
-                   clearance: float) -> tuple[float, float, float, float]:
+def table_interval(ihulls: list[IntervalHull], T: ArrayF, plane: Plane, clearance: float) -> TableInterval:
     """Shifts ``(lo, hi)`` (metres along -Z_gcp) at which the open hand's hulls reach below
     ``clearance`` above the plane ``normal . p + offset = 0`` (camera frame, normal to the camera's
     side), the hand's lowest height ``h0`` above the plane at shift 0 and ``rate``, the height gained
@@ -156,43 +176,85 @@ def table_interval(ihulls: list[IntervalHull], T: np.ndarray, plane: tuple[np.nd
     return (-np.inf, s0, h0, rate) if rate > 0 else (s0, np.inf, h0, rate)
 
 
+#: per hull, the depth points (m, 3) in the GCP frame that may touch it and their half-sizes (m,)
+Subsets = list[tuple[IntervalHull, NDArray[np.float32], NDArray[np.float32]]]
+
+
+@dataclass(frozen=True)
+class _Shift:
+    """A method's answer: ``shift`` metres (inf: none), whether the hand was ``initial``-ly colliding,
+    ``free`` within ``max_shift``, ``iterations`` (iterative), and the shift the points alone need."""
+
+    shift: float
+    initial: bool
+    free: bool
+    iterations: int
+    points_need: float
+
+
 def avpp(
-    hand,
-    T_cam_gcp: np.ndarray,
-    points: np.ndarray,
-    method: Method = "exact",
-    step: float = 0.005,
-    half_sizes: float | np.ndarray = 0.0,
+    hand: HandLike,
+    T_cam_gcp: ArrayLike,
+    points: ArrayLike,
+    *,
+    half_sizes: float | ArrayLike = 0.0,
     config: AvppConfig | None = None,
-    plane: tuple[np.ndarray, float] | None = None,
+    plane: Plane | None = None,
 ) -> AvppResult:
     """Move the open ``hand`` back from ``T_cam_gcp`` (4, 4, camera frame, metres) until free.
 
     ``points`` (n, 3) camera frame metres, ``half_sizes`` scalar or (n,) metres (the
     primitive half-size, see :func:`depth_primitives`; cubes are axis-aligned in the
-    camera frame). ``config`` overrides ``method`` and ``step`` when given. The work is
-    done in the GCP frame, where the shift direction is -Z and the hand's hulls are fixed.
+    camera frame). ``config`` (default ``AvppConfig()``) gives the method, step and limits. The work
+    is done in the GCP frame, where the shift direction is -Z and the hand's hulls are fixed.
     ``plane``: ``(normal (3,), offset)`` of a support plane ``normal . p + offset = 0`` (camera
     frame, normal towards the camera): an obstacle too; the hand must stay ``config.table_clearance``
     above it (:func:`table_interval`). ``collision_free`` is False when no shift up to
-    ``config.max_shift`` frees the hand; ``extra["reason"]`` then says why.
+    ``config.max_shift`` frees the hand; ``reason`` then says why.
     """
     t0 = time.perf_counter()
-    cfg = config or AvppConfig(method=method, step=step)
-    T = np.asarray(T_cam_gcp, dtype=float)
-    if T.shape != (4, 4) or not np.isfinite(T).all():
-        raise InvalidInput("grasp pose must be a finite 4 x 4 matrix")
-    R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
-        raise InvalidInput("grasp pose rotation must be orthonormal")
-    points = np.asarray(points)
-    if points.dtype not in (np.float32, np.float64):
-        points = points.astype(np.float64)
-    points = points.reshape(-1, 3)
-    half = np.broadcast_to(np.asarray(half_sizes, dtype=np.float32), (points.shape[0],))
+    cfg = config or AvppConfig()
+    T = as_rigid_grasp(T_cam_gcp)
+    pts, half = _as_primitives(points, half_sizes)
     ihulls = gcp_interval_hulls(hand)
-    reach_factor = np.float32(np.sqrt(3.0) if cfg.primitive == "cube" else 1.0)
-    Rf = R.astype(np.float32)
+    subsets = near_points(ihulls, T, pts, half, cfg.primitive)
+    table = None if plane is None else table_interval(ihulls, T, plane, cfg.table_clearance)
+    found = (exact_shift if cfg.method == "exact" else iterative_shift)(subsets, T[:3, :3], table, cfg)
+    shift = found.shift if np.isfinite(found.shift) else 0.0
+    return AvppResult(
+        method=cfg.method,
+        shift_m=float(shift),
+        applied=found.initial,
+        collision_free=found.free,
+        T_cam_gcp=shifted_pose(T, shift),
+        iterations=found.iterations,
+        num_points=int(pts.shape[0]),
+        elapsed_ms=(time.perf_counter() - t0) * 1e3,
+        **_explain(cfg, table, found),
+    )
+
+
+def as_rigid_grasp(T_cam_gcp: ArrayLike) -> ArrayF:
+    """The grasp pose as a (4, 4) float rigid transform, else ``InvalidInput``."""
+    return as_rigid(T_cam_gcp, "grasp pose", atol=1e-6)
+
+
+def _as_primitives(points: ArrayLike,
+                   half_sizes: float | ArrayLike) -> tuple[NDArray[Any], NDArray[np.float32]]:
+    """``points`` as (n, 3) float (float32 kept) and ``half_sizes`` broadcast to (n,) float32."""
+    pts = np.asarray(points)
+    if pts.dtype not in (np.float32, np.float64):
+        pts = pts.astype(np.float64)
+    pts = pts.reshape(-1, 3)
+    return pts, np.broadcast_to(np.asarray(half_sizes, dtype=np.float32), (pts.shape[0],))
+
+
+def near_points(ihulls: list[IntervalHull], T: ArrayF, points: NDArray[Any], half: NDArray[np.float32],
+                primitive: Primitive) -> Subsets:
+    """Broad phase, in float32: per hull, the points (moved into the GCP frame) that a shift along -Z
+    can bring into it."""
+    reach_factor = np.float32(np.sqrt(3.0) if primitive == "cube" else 1.0)
+    Rf = T[:3, :3].astype(np.float32)
     tf = T[:3, 3].astype(np.float32)
     pts = points.astype(np.float32, copy=False)
     # broad phase 1: only points not beyond the hand's top along the GCP's Z can ever touch it
@@ -204,97 +266,98 @@ def avpp(
     # (m, 3) GCP frame: d @ R written out (no BLAS call for a 3 x 3 product)
     p_gcp = d[:, 0:1] * Rf[0] + d[:, 1:2] * Rf[1] + d[:, 2:3] * Rf[2]
     reach = half * reach_factor
-    subsets = []
+    subsets: Subsets = []
     for ih in ihulls:
         idx = ih.candidates(p_gcp, reach)
         subsets.append((ih, p_gcp[idx], half[idx]))
+    return subsets
 
-    table = None if plane is None else table_interval(ihulls, T, plane, cfg.table_clearance)
-    if cfg.method == "exact":
-        los, his = [], []
-        for ih, pts, hs in subsets:
-            lo, hi = ih.intervals(pts, hs, cfg.primitive, R)
-            los.append(lo)
-            his.append(hi)
-        points_need = smallest_free_shift(np.concatenate(los).astype(float),
-                                          np.concatenate(his).astype(float))
-        if table is not None:
-            los.append(np.array([table[0]]))
-            his.append(np.array([table[1]]))
-        lo = np.concatenate(los).astype(float)
-        hi = np.concatenate(his).astype(float)
-        initial = bool(((lo < 0) & (hi > 0)).any())
-        shift = smallest_free_shift(lo, hi)
-        if shift > 0:
-            shift += _CLEARANCE
-        free, iterations = bool(np.isfinite(shift) and shift <= cfg.max_shift), 0
-    else:
-        shift, iterations, free, initial = 0.0, 0, False, False
 
-        def under_table(s: float) -> bool:
-            return table is not None and table[0] < s < table[1]
+def _points_need(subsets: Subsets, R: ArrayF,
+                 primitive: Primitive) -> tuple[list[ArrayF], list[ArrayF], float]:
+    """The collision intervals ``(lo, hi)`` of every (point, hull) and the smallest shift freeing them."""
+    pairs = [ih.intervals(p, s, primitive, R) for ih, p, s in subsets]
+    los, his = [a for a, _ in pairs], [b for _, b in pairs]
+    need = smallest_free_shift(np.concatenate(los).astype(float), np.concatenate(his).astype(float))
+    return los, his, need
 
-        while True:
-            hit = under_table(shift) or any(
-                collides_at([ih.hull], p, s, _EZ, shift, cfg.primitive, R) for ih, p, s in subsets)
-            if iterations == 0:
-                initial = hit
-            if not hit:
-                free = True
-                break
-            if shift + cfg.step > cfg.max_shift + 1e-12:
-                break
-            iterations += 1
-            shift = iterations * cfg.step
-        points_need = 0.0
-        if table is not None and shift > 0:
-            pairs = [ih.intervals(p, s, cfg.primitive, R) for ih, p, s in subsets]
-            los, his = [a for a, _ in pairs], [b for _, b in pairs]
-            points_need = smallest_free_shift(np.concatenate(los).astype(float),
-                                              np.concatenate(his).astype(float))
-    extra = _explain(cfg, table, free, shift, points_need)
+
+def exact_shift(subsets: Subsets, R: ArrayF, table: TableInterval | None, cfg: AvppConfig) -> _Shift:
+    """The smallest collision-free shift from the union of the collision intervals (plus ``_CLEARANCE``)."""
+    los, his, points_need = _points_need(subsets, R, cfg.primitive)
+    if table is not None:
+        los.append(np.array([table[0]]))
+        his.append(np.array([table[1]]))
+    lo = np.concatenate(los).astype(float)
+    hi = np.concatenate(his).astype(float)
+    initial = bool(((lo < 0) & (hi > 0)).any())
+    shift = smallest_free_shift(lo, hi)
+    if shift > 0:
+        shift += _CLEARANCE
+    return _Shift(shift, initial, bool(np.isfinite(shift) and shift <= cfg.max_shift), 0, points_need)
+
+
+def iterative_shift(subsets: Subsets, R: ArrayF, table: TableInterval | None, cfg: AvppConfig) -> _Shift:
+    """The paper's loop: shift by ``cfg.step`` and re-test until free or past ``cfg.max_shift``."""
+    shift, iterations, free, initial = 0.0, 0, False, False
+
+    def under_table(s: float) -> bool:
+        return table is not None and table[0] < s < table[1]
+
+    while True:
+        hit = under_table(shift) or any(
+            collides_at([ih.hull], p, s, _EZ, shift, cfg.primitive, R) for ih, p, s in subsets)
+        if iterations == 0:
+            initial = hit
+        if not hit:
+            free = True
+            break
+        if shift + cfg.step > cfg.max_shift + 1e-12:
+            break
+        iterations += 1
+        shift = iterations * cfg.step
+    points_need = 0.0
+    if table is not None and shift > 0:
+        points_need = _points_need(subsets, R, cfg.primitive)[2]
+    return _Shift(shift, bool(initial), free, iterations, points_need)
+
+
+def _explain(cfg: AvppConfig, table: TableInterval | None, found: _Shift) -> dict[str, Any]:
+    """What AVPP resolved (the :class:`AvppResult` fields after ``elapsed_ms``): its obstacles, which one
+    set the shift, the table clearance at the result, and a failure reason."""
+    shift = found.shift
+    out: dict[str, Any] = {"obstacles": (POINTS, PLANE) if table is not None else (POINTS,),
+                           "points_shift_m": float(found.points_need)}
+    if table is not None and np.isfinite(shift):
+        out["table_clearance_m"] = float(table[2] + shift * table[3])
+    if not found.free:
+        out["reason"] = _failure_reason(cfg, table, shift)
+    out["limited_by"] = _limited_by(cfg, table, found)
+    return out
+
+
+def _failure_reason(cfg: AvppConfig, table: TableInterval | None, shift: float) -> str:
+    if not np.isfinite(shift) and table is not None and table[3] < 0:
+        return ("the open hand reaches into the support plane and backing off along the "
+                "approach axis only lowers it (the grasp approaches from below the table)")
     if not np.isfinite(shift):
-        shift = 0.0
-    return AvppResult(
-        method=cfg.method,
-        shift_m=float(shift),
-        applied=bool(initial),
-        collision_free=bool(free),
-        T_cam_gcp=shifted_pose(T, shift),
-        iterations=iterations,
-        num_points=int(points.shape[0]),
-        elapsed_ms=(time.perf_counter() - t0) * 1e3,
-        extra=extra,
-    )
+        return "the open hand reaches into the support plane at every shift (level approach)"
+    return (f"no collision-free shift within max_shift {cfg.max_shift} m "
+            f"(the first free one is {shift:.3f} m)")
 
 
-def _explain(cfg: AvppConfig, table, free: bool, shift: float, points_need: float) -> dict:
-    """What AVPP resolved: its obstacles, which one set the shift (``points_need``: the shift the
-    depth points alone need), the table clearance at the result, and a failure reason."""
-    extra: dict = {"obstacles": ["object depth points"] + (["support plane"] if table is not None else []),
-                   "points_shift_m": float(points_need)}
+def _limited_by(cfg: AvppConfig, table: TableInterval | None, found: _Shift) -> str | None:
+    """The obstacle that set the shift (None: no shift was needed)."""
+    shift, points_need = found.shift, found.points_need
     table_need = 0.0
     if table is not None:
-        lo, hi, h0, rate = table
+        lo, hi = table[0], table[1]
         table_need = hi if lo <= 0 < hi else 0.0
-        if np.isfinite(shift):
-            extra["table_clearance_m"] = float(h0 + shift * rate)
-    if not free:
-        if not np.isfinite(shift) and table is not None and table[3] < 0:
-            extra["reason"] = ("the open hand reaches into the support plane and backing off along the "
-                               "approach axis only lowers it (the grasp approaches from below the table)")
-        elif not np.isfinite(shift):
-            extra["reason"] = "the open hand reaches into the support plane at every shift (level approach)"
-        else:
-            extra["reason"] = (f"no collision-free shift within max_shift {cfg.max_shift} m "
-                               f"(the first free one is {shift:.3f} m)")
     tol = (_CLEARANCE if cfg.method == "exact" else cfg.step) + 1e-6
-    if shift <= 0 and free:
-        extra["limited_by"] = None
-    elif not np.isfinite(shift):
-        extra["limited_by"] = "support plane"
-    elif max(table_need, points_need) < shift - tol:  # each alone would need less: their intervals overlap
-        extra["limited_by"] = "object depth points and support plane"
-    else:
-        extra["limited_by"] = "support plane" if table_need >= points_need else "object depth points"
-    return extra
+    if shift <= 0 and found.free:
+        return None
+    if not np.isfinite(shift):
+        return PLANE
+    if max(table_need, points_need) < shift - tol:  # each alone would need less: their intervals overlap
+        return f"{POINTS} and {PLANE}"
+    return PLANE if table_need >= points_need else POINTS

@@ -7,33 +7,36 @@ tens of centimetres, far from the object, or can never clear the table. :func:`a
 approach axis about the GCP towards straight down (``-normal``), ``step_deg`` at a time, keeping the GCP and
 the grasp's rotation about its approach as far as the turn allows, and takes the first pose whose shift the
 table lengthens by at most ``max_table_extra_m`` over what the object's points alone need. The result says
-by how much the approach was turned (``extra["approach_tilt_deg"]``).
+by how much the approach was turned (``approach_tilt_deg``).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from shared.avpp.core import AvppConfig, AvppResult, avpp
+from shared.avpp.core import AvppConfig, AvppResult, Plane, avpp
+from shared.typed import ArrayF, ArrayLike, HandLike
 
 MAX_TABLE_EXTRA_M = 0.02
 STEP_DEG = 15.0
 
 
-def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+def axis_angle(axis: ArrayLike, angle: float) -> ArrayF:
     """Rotation (3, 3) by ``angle`` radians about the unit ``axis`` (3,)."""
     k = np.asarray(axis, dtype=float)
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
-def tilted_towards(T_cam_gcp: np.ndarray, down: np.ndarray, angle: float) -> np.ndarray:
+def tilted_towards(T_cam_gcp: ArrayLike, down: ArrayF, angle: float) -> ArrayF:
     """``T_cam_gcp`` (4, 4) with its approach axis (Z) turned by ``angle`` rad towards ``down`` (3,), about
     the GCP (at most onto ``down``)."""
     T = np.array(T_cam_gcp, dtype=float)
     a = T[:3, 2]
     axis = np.cross(a, down)
-    norm = np.linalg.norm(axis)
+    norm = float(np.linalg.norm(axis))
     full = float(np.arctan2(norm, a @ down))
     if norm < 1e-9:  # already straight down, or straight up (any axis across works)
         if a @ down > 0:
@@ -44,11 +47,11 @@ def tilted_towards(T_cam_gcp: np.ndarray, down: np.ndarray, angle: float) -> np.
 
 
 def _good(res: AvppResult, max_extra: float) -> bool:
-    return res.collision_free and res.shift_m <= res.extra.get("points_shift_m", 0.0) + max_extra + 1e-5
+    return res.collision_free and res.shift_m <= res.points_shift_m + max_extra + 1e-5
 
 
-def avpp_on_table(hand, T_cam_gcp: np.ndarray, points: np.ndarray, half_sizes, config: AvppConfig,
-                  plane: tuple[np.ndarray, float], step_deg: float = STEP_DEG,
+def avpp_on_table(hand: HandLike, T_cam_gcp: ArrayLike, points: ArrayLike, half_sizes: float | ArrayLike,
+                  config: AvppConfig, plane: Plane, step_deg: float = STEP_DEG,
                   max_table_extra_m: float = MAX_TABLE_EXTRA_M) -> AvppResult:
     """AVPP of ``hand`` at ``T_cam_gcp`` (4, 4, camera frame) against ``points`` (n, 3) and ``plane``
     (``normal`` (3,) towards the camera side, ``offset``), turning the approach when needed (module doc).
@@ -56,8 +59,8 @@ def avpp_on_table(hand, T_cam_gcp: np.ndarray, points: np.ndarray, half_sizes, c
     Returns the first acceptable result; when no turn up to straight down is acceptable, the collision-free
     result with the smallest shift, else the untilted result (not collision-free: the caller refuses it).
     """
-    first = avpp(hand, T_cam_gcp, points, half_sizes=half_sizes, config=config, plane=plane)
-    first.extra["approach_tilt_deg"] = 0.0
+    first = replace(avpp(hand, T_cam_gcp, points, half_sizes=half_sizes, config=config, plane=plane),
+                    approach_tilt_deg=0.0)
     if _good(first, max_table_extra_m):
         return first
     down = -np.asarray(plane[0], dtype=float)
@@ -66,9 +69,9 @@ def avpp_on_table(hand, T_cam_gcp: np.ndarray, points: np.ndarray, half_sizes, c
     best = first if first.collision_free else None
     for deg in np.arange(step_deg, full + step_deg, step_deg):
         deg = min(float(deg), full)
-        res = avpp(hand, tilted_towards(T_cam_gcp, down, np.radians(deg)), points, half_sizes=half_sizes,
-                   config=config, plane=plane)
-        res.extra["approach_tilt_deg"] = round(deg, 2)
+        T_tilted = tilted_towards(T_cam_gcp, down, np.radians(deg))
+        res = replace(avpp(hand, T_tilted, points, half_sizes=half_sizes, config=config, plane=plane),
+                      approach_tilt_deg=round(deg, 2))
         if _good(res, max_table_extra_m):
             return res
         if res.collision_free and (best is None or res.shift_m < best.shift_m):

@@ -16,7 +16,10 @@ All functions accept a single pose or a batch with leading dimensions.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
+
+from shared.errors import InvalidInput
 
 RPY_CONVENTION = "xyz"  # scipy lower case = extrinsic (fixed-axis) X, then Y, then Z
 
@@ -30,6 +33,32 @@ def make_pose(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     T[..., :3, :3] = rotation
     T[..., :3, 3] = translation
     T[..., 3, 3] = 1.0
+    return T
+
+
+def not_rigid(T: ArrayLike, atol: float = 1e-6) -> NDArray[np.bool_]:
+    """(...,) bool: which of ``T`` (..., 4, 4) are not finite rigid transforms.
+
+    Rigid: every entry finite, ``R^T R = I`` (``np.allclose`` with ``atol``), ``det R >= 0`` (no
+    reflection) and a last row ``0 0 0 1`` (``np.allclose`` defaults).
+    """
+    T = np.asarray(T, dtype=float)
+    finite = np.isfinite(T).all(axis=(-2, -1))
+    T = np.where(finite[..., None, None], T, np.eye(4))
+    R = T[..., :3, :3]
+    orthonormal = np.isclose(np.swapaxes(R, -1, -2) @ R, np.eye(3), atol=atol).all(axis=(-2, -1))
+    last_row = np.isclose(T[..., 3, :], [0.0, 0.0, 0.0, 1.0]).all(axis=-1)
+    return ~(finite & orthonormal & (np.linalg.det(R) >= 0) & last_row)
+
+
+def as_rigid(T: ArrayLike, what: str = "pose", atol: float = 1e-6) -> NDArray[np.float64]:
+    """``T`` as a (4, 4) float rigid transform (:func:`not_rigid`), else ``InvalidInput`` about ``what``."""
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InvalidInput(f"{what} must be a finite 4 x 4 matrix, got shape {T.shape}")
+    if not_rigid(T, atol):
+        raise InvalidInput(f"{what} must be a rigid transform (orthonormal rotation, determinant +1, "
+                           "last row 0 0 0 1)")
     return T
 
 
@@ -121,7 +150,7 @@ def random_rotation(rng: np.random.Generator, size: int | None = None) -> np.nda
     return R[0] if size is None else R
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
+def look_at(eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) -> np.ndarray:
     """Pose ``T_world_cam`` (4, 4) of an optical frame at ``eye`` (3,) with +Z pointing at ``target`` (3,).
 
     Camera convention (x right, y down): +X is horizontal (perpendicular to ``up``) and +Y points

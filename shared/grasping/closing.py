@@ -13,11 +13,15 @@ object or at its limit (GraspIt's auto-grasp behaviour for coupled fingers).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from shared.grasping.config import EvalConfig
+from shared.hands.hand import Finger
+from shared.typed import ArrayF, ArrayLike, FclObject, HandLike, ObjectLike
 
 
 @dataclass(frozen=True)
@@ -32,18 +36,48 @@ class ClosingResult:
     """
 
     valid: bool
-    t: np.ndarray
-    touching: np.ndarray
-    q: np.ndarray
+    t: ArrayF
+    touching: NDArray[np.bool_]
+    q: ArrayF
     colliding_links: list[str] = field(default_factory=list)
 
 
-def _finger_collides(hand, obj_co, T, t_vec, links) -> bool:
-    return bool(hand.colliding_links(obj_co, T, hand.config_at(t_vec), links=links, first=True))
+def first_change(
+    changed: Callable[[float], bool], steps: Iterable[float], bisections: int, start: float = 0.0
+) -> tuple[float, float | None]:
+    """Coarse search then bisection for where the monotone test ``changed`` first turns True.
+
+    ``steps`` (increasing) are tried in order until ``changed`` holds; then ``bisections`` halvings of
+    the last interval. Returns ``(lo, hi)``: ``lo`` the last value found unchanged (``start`` if the first
+    step changed) and ``hi`` the first found changed, ``hi - lo`` at most ``step / 2^bisections``; ``hi``
+    is None (and ``lo`` the last step) when no step changed.
+    """
+    lo: float = start
+    hi: float | None = None
+    for x in steps:
+        if changed(x):
+            hi = x
+            break
+        lo = x
+    if hi is None:
+        return lo, None
+    for _ in range(bisections):
+        mid = 0.5 * (lo + hi)
+        if changed(mid):
+            hi = mid
+        else:
+            lo = mid
+    return lo, hi
+
+
+def unit_steps(n: int) -> list[float]:
+    """``1/n, 2/n, ..., 1``: the coarse steps of a closing fraction in [0, 1]."""
+    return [i / n for i in range(1, n + 1)]
 
 
 def close_hand(
-    obj, hand, T_obj_gcp: np.ndarray, config: EvalConfig | None = None, obj_co=None
+    obj: ObjectLike, hand: HandLike, T_obj_gcp: ArrayLike, config: EvalConfig | None = None,
+    obj_co: FclObject | None = None,
 ) -> ClosingResult:
     """Open-hand check, then close every finger until it touches ``obj`` or reaches its limit.
 
@@ -59,37 +93,11 @@ def close_hand(
         return ClosingResult(False, np.zeros(nf), np.zeros(nf, dtype=bool), q_open, hits)
     t_final = np.zeros(nf)
     touching = np.zeros(nf, dtype=bool)
-    distal: dict[int, np.ndarray] = {}
-    n = config.coarse_steps
+    distal: dict[int, ArrayF] = {}
     for k, finger in enumerate(hand.fingers):
-        links = list(finger.links)
-        t_vec = np.zeros(nf)
-        lo, hi = 0.0, None
-        for i in range(1, n + 1):
-            t_vec[k] = i / n
-            if _finger_collides(hand, obj_co, T, t_vec, links):
-                hi = i / n
-                break
-            lo = i / n
-        if hi is None:
-            t_final[k] = 1.0
-            continue
-        for _ in range(config.bisection_steps):
-            mid = 0.5 * (lo + hi)
-            t_vec[k] = mid
-            if _finger_collides(hand, obj_co, T, t_vec, links):
-                hi = mid
-            else:
-                lo = mid
-        t_final[k] = lo
-        touching[k] = True
-        t_vec[k] = hi
-        first = hand.colliding_links(obj_co, T, hand.config_at(t_vec), links=links)
-        if first:
-            t_vec[k] = lo
-            q_final = _close_beyond(hand, obj_co, T, finger, first[0], hand.config_at(t_vec), config)
-            if q_final is not None:
-                distal[k] = q_final
+        t_final[k], touching[k], q_k = _close_finger(hand, obj_co, T, k, finger, config)
+        if q_k is not None:
+            distal[k] = q_k
     q = hand.config_at(t_final)
     for k, q_k in distal.items():
         for name in hand.fingers[k].joints:
@@ -98,7 +106,31 @@ def close_hand(
     return ClosingResult(True, t_final, touching, q)
 
 
-def _descendants(hand, link: str) -> set[str]:
+def _close_finger(
+    hand: HandLike, obj_co: FclObject, T: ArrayF, k: int, finger: Finger, config: EvalConfig
+) -> tuple[float, bool, ArrayF | None]:
+    """Close finger ``k`` alone: its closing fraction, whether it touches, and the configuration after
+    closing the joints beyond a touching proximal link (None when its last link touched or it is free)."""
+    links = list(finger.links)
+    t_vec = np.zeros(hand.num_fingers)
+
+    def collides(t: float) -> bool:
+        t_vec[k] = t
+        return bool(hand.colliding_links(obj_co, T, hand.config_at(t_vec), links=links, first=True))
+
+    lo, hi = first_change(collides, unit_steps(config.coarse_steps), config.bisection_steps)
+    if hi is None:
+        return 1.0, False, None
+    t_vec[k] = hi
+    first = hand.colliding_links(obj_co, T, hand.config_at(t_vec), links=links)
+    q_final = None
+    if first:
+        t_vec[k] = lo
+        q_final = _close_beyond(hand, obj_co, T, finger, first[0], hand.config_at(t_vec), config)
+    return lo, True, q_final
+
+
+def _descendants(hand: HandLike, link: str) -> set[str]:
     children: dict[str, list[str]] = {}
     for j in hand.chain.joints:
         children.setdefault(j.parent, []).append(j.child)
@@ -110,7 +142,9 @@ def _descendants(hand, link: str) -> set[str]:
     return out
 
 
-def _close_beyond(hand, obj_co, T, finger, touched: str, q0: np.ndarray, config: EvalConfig):
+def _close_beyond(
+    hand: HandLike, obj_co: FclObject, T: ArrayF, finger: Finger, touched: str, q0: ArrayF, config: EvalConfig
+) -> ArrayF | None:
     """Close the joints of ``finger`` beyond link ``touched`` from ``q0``; the final q or None."""
     below = _descendants(hand, touched)
     by_name = {j.name: j for j in hand.chain.joints}
@@ -122,7 +156,7 @@ def _close_beyond(hand, obj_co, T, finger, touched: str, q0: np.ndarray, config:
     start = q0[idx]
     goal = np.array([c for _, c in joints], dtype=float)
 
-    def at(s: float) -> np.ndarray:
+    def at(s: float) -> ArrayF:
         q = q0.copy()
         q[idx] = start + s * (goal - start)
         return q
@@ -130,18 +164,5 @@ def _close_beyond(hand, obj_co, T, finger, touched: str, q0: np.ndarray, config:
     def hits(s: float) -> bool:
         return bool(hand.colliding_links(obj_co, T, at(s), links=links, first=True))
 
-    n = config.coarse_steps
-    lo, hi = 0.0, None
-    for i in range(1, n + 1):
-        if hits(i / n):
-            hi = i / n
-            break
-        lo = i / n
-    if hi is not None:
-        for _ in range(config.bisection_steps):
-            mid = 0.5 * (lo + hi)
-            if hits(mid):
-                hi = mid
-            else:
-                lo = mid
+    lo, _ = first_change(hits, unit_steps(config.coarse_steps), config.bisection_steps)
     return at(lo)

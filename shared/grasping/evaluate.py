@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from shared.errors import InvalidInput
+from shared.geometry.pose import as_rigid
 from shared.grasping.closing import close_hand
 from shared.grasping.config import EvalConfig
 from shared.grasping.contacts import Contacts, find_contacts
 from shared.grasping.quality import grasp_quality
+from shared.typed import ArrayF, ArrayLike, FclObject, HandLike, ObjectLike
 
 
 @dataclass(frozen=True)
@@ -29,29 +28,20 @@ class GraspEvaluation:
     quality: float
     quality_normalized: float
     contacts: Contacts
-    q: np.ndarray
-    t: np.ndarray
+    q: ArrayF
+    t: ArrayF
     torque_scale: float
     torque_scale_name: str
 
 
-def check_pose(T) -> np.ndarray:
-    """``T`` as a (4, 4) float rigid transform, else ``InvalidInput``."""
-    T = np.asarray(T, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise InvalidInput(f"a grasp pose must be a finite (4, 4) matrix, got shape {T.shape}")
-    R = T[:3, :3]
-    if (
-        not np.allclose(R.T @ R, np.eye(3), atol=1e-5)
-        or np.linalg.det(R) < 0
-        or not np.allclose(T[3], [0, 0, 0, 1])
-    ):
-        raise InvalidInput("a grasp pose must be a rigid transform (orthonormal rotation, last row 0 0 0 1)")
-    return T
+def check_pose(T: ArrayLike) -> ArrayF:
+    """``T`` as a (4, 4) float rigid transform, else ``InvalidInput`` (``shared.geometry.pose.as_rigid``)."""
+    return as_rigid(T, "a grasp pose", atol=1e-5)
 
 
 def evaluate_grasp(
-    obj, hand, T_obj_gcp, config: EvalConfig | None = None, obj_co=None, normalize: bool = True
+    obj: ObjectLike, hand: HandLike, T_obj_gcp: ArrayLike, config: EvalConfig | None = None,
+    obj_co: FclObject | None = None, normalize: bool = True,
 ) -> GraspEvaluation:
     """Close ``hand`` at GCP pose ``T_obj_gcp`` (4, 4, object frame, metres) on ``obj`` and score it."""
     config = config or EvalConfig()

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from shared.grasping.contacts import Contacts
+from shared.typed import ArrayF
 
 
 @dataclass(frozen=True)
@@ -15,7 +16,7 @@ class Grasp:
     """``pose``: ``T_obj_gcp`` (4, 4), metres; ``quality``: L1 epsilon (torque scale named in ``meta``);
     ``quality_normalized``: epsilon over the object wrench space's; ``contacts`` in the object frame."""
 
-    pose: np.ndarray
+    pose: ArrayF
     quality: float
     quality_normalized: float
     force_closure: bool
@@ -43,10 +44,3 @@ class Grasp:
             contacts=Contacts.from_list(data.get("contacts", [])),
             meta=dict(data.get("meta", {})),
         )
-
-
-def poses_of(grasps: list[Grasp]) -> np.ndarray:
-    """Stacked poses (n, 4, 4) of ``grasps`` (``(0, 4, 4)`` when empty)."""
-    if not grasps:
-        return np.zeros((0, 4, 4))
-    return np.stack([g.pose for g in grasps])

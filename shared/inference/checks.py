@@ -56,7 +56,7 @@ def check_grasp(T_cam_net: np.ndarray, avpp_result, points: np.ndarray, plane=No
         if far > NEAR_WARN_M:
             warnings.append(f"the network's grasp centre lies {far * 1e3:.0f} mm outside the observed object")
     if not avpp_result.collision_free:
-        reason = avpp_result.extra.get("reason") or "no collision-free shift found"
+        reason = avpp_result.reason or "no collision-free shift found"
         raise InvalidInput(f"no collision-free grasp: {reason}", code="no_collision_free_grasp")
     if pts.shape[0]:
         after = distance_to_box(T[:3, 3], lo, hi)

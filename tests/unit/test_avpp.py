@@ -82,7 +82,7 @@ def _scene(seed: int, deeper: float = 0.06):
 @pytest.mark.parametrize("seed", range(6))
 def test_exact_avpp_frees_the_open_hand(panda, seed):
     points, half, T = _scene(seed)
-    res = avpp(panda, T, points, method="exact", half_sizes=half)
+    res = avpp(panda, T, points, half_sizes=half, config=AvppConfig(method="exact"))
     assert res.method == "exact" and res.collision_free
     assert res.applied and res.shift_m > 0  # the GCP sits inside the object: it must back off
     np.testing.assert_allclose(res.T_cam_gcp, shifted_pose(T, res.shift_m))
@@ -98,9 +98,9 @@ def test_exact_avpp_frees_the_open_hand(panda, seed):
 @pytest.mark.parametrize("seed", range(4))
 def test_iterative_is_a_step_above_exact(panda, seed):
     points, half, T = _scene(seed)
-    exact = avpp(panda, T, points, method="exact", half_sizes=half)
+    exact = avpp(panda, T, points, half_sizes=half, config=AvppConfig(method="exact"))
     for step in (0.002, 0.005):
-        it = avpp(panda, T, points, method="iterative", step=step, half_sizes=half)
+        it = avpp(panda, T, points, half_sizes=half, config=AvppConfig(method="iterative", step=step))
         assert it.collision_free and it.applied
         assert it.shift_m == pytest.approx(it.iterations * step)
         assert exact.shift_m - 1e-9 <= it.shift_m
@@ -122,7 +122,7 @@ def test_free_pose_is_left_alone(panda):
     points, half, T = _scene(1)
     far = shifted_pose(T, 0.3)
     for method in ("exact", "iterative"):
-        res = avpp(panda, far, points, method=method, half_sizes=half)
+        res = avpp(panda, far, points, half_sizes=half, config=AvppConfig(method=method))
         assert not res.applied and res.shift_m == 0.0 and res.collision_free
         np.testing.assert_array_equal(res.T_cam_gcp, far)
 

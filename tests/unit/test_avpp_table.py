@@ -62,7 +62,7 @@ def test_approach_from_below_the_table_cannot_be_freed(panda):
     T = make_pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 0.61])
     res = avpp(panda, T, np.empty((0, 3)), plane=TABLE)
     assert not res.collision_free
-    assert "below the table" in res.extra["reason"]
+    assert "below the table" in res.reason
     it = avpp(panda, T, np.empty((0, 3)), config=AvppConfig(method="iterative"), plane=TABLE)
     assert not it.collision_free
 
@@ -84,8 +84,8 @@ def test_grazing_approach_is_turned_towards_the_table(panda):
     pts = np.c_[rng.uniform(-0.015, 0.015, (300, 2)), rng.uniform(0.57, 0.6, 300)]
     plain = avpp(panda, T, pts, half_sizes=0.001, plane=TABLE)
     turned = avpp_on_table(panda, T, pts, 0.001, AvppConfig(), TABLE)
-    assert turned.collision_free and turned.extra["approach_tilt_deg"] > 0
-    assert turned.shift_m <= turned.extra["points_shift_m"] + 0.02 + 1e-5
+    assert turned.collision_free and turned.approach_tilt_deg > 0
+    assert turned.shift_m <= turned.points_shift_m + 0.02 + 1e-5
     assert not plain.collision_free or plain.shift_m > turned.shift_m
     assert _lowest(panda, turned.T_cam_gcp, TABLE) >= 0
     np.testing.assert_allclose(turned.T_cam_gcp[:3, 3] + turned.shift_m * turned.T_cam_gcp[:3, 2], T[:3, 3],

@@ -6,23 +6,29 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from pydantic import ValidationError
 
 from shared.errors import InvalidInput, NotFound
 from shared.grasping.planners.antipodal import AntipodalConfig, AntipodalPlanner
 from shared.grasping.planners.approach import ApproachConfig, ApproachPlanner
-from shared.grasping.planners.base import Planner, PlanResult
+from shared.grasping.planners.base import Planner, PlannerBase, PlannerConfig, PlanResult
 
-PLANNERS = {"approach": (ApproachPlanner, ApproachConfig), "antipodal": (AntipodalPlanner, AntipodalConfig)}
+PLANNERS: dict[str, tuple[type[PlannerBase], type[PlannerConfig]]] = {
+    "approach": (ApproachPlanner, ApproachConfig),
+    "antipodal": (AntipodalPlanner, AntipodalConfig),
+}
 
-__all__ = ["PLANNERS", "Planner", "PlanResult", "get_planner", "list_planners", "planner_config"]
+__all__ = ["PLANNERS", "Planner", "PlannerConfig", "PlanResult", "get_planner", "list_planners",
+           "planner_config"]
 
 
 def list_planners() -> list[str]:
     return sorted(PLANNERS)
 
 
-def planner_config(name: str, config=None):
+def planner_config(name: str, config: PlannerConfig | dict[str, Any] | None = None) -> PlannerConfig:
     """The validated, frozen config model of planner ``name`` from a model, dict or None."""
     if name not in PLANNERS:
         raise NotFound(f"unknown planner {name!r} (known: {', '.join(list_planners())})")
@@ -40,7 +46,7 @@ def planner_config(name: str, config=None):
     raise InvalidInput(f"planner config must be a {model.__name__} or a dict, got {type(config).__name__}")
 
 
-def get_planner(name: str, config=None) -> Planner:
+def get_planner(name: str, config: PlannerConfig | dict[str, Any] | None = None) -> Planner:
     """Planner ``name`` ("approach" | "antipodal") with ``config`` (model, dict or None)."""
     cfg = planner_config(name, config)
     return PLANNERS[name][0](cfg)

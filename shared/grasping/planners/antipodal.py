@@ -6,40 +6,32 @@ lies inside both friction cones (half-angle ``atan(mu)``) and its length fits th
 (``max_aperture - 2 * margin``). The hand's closing axis (pad to pad) is aligned with the line, the
 GCP put at the midpoint, and ``approaches`` approach directions around the line (random phase) are
 tried; a colliding open hand retreats along -Z at most half a pad length. Each pose is closed and
-evaluated from scratch; force-closure, non-duplicate grasps are kept.
+evaluated from scratch by the loop of :mod:`.base` (force-closure grasps of epsilon >= ``min_quality``
+that are not near-duplicates are kept).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
+
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from shared.errors import InvalidInput
-from shared.grasping.config import EvalConfig
-from shared.grasping.evaluate import evaluate_grasp
-from shared.grasping.grasp import Grasp
-from shared.grasping.planners.approach import _grasp, _normalize
-from shared.grasping.planners.base import DuplicateFilter, PlannerBase, PlanResult, retreat_until_free
+from shared.grasping.planners.base import Candidate, PlannerBase, PlannerConfig
 from shared.grasping.quality import sample_surface
-from shared.grasping.raycast import cast_ray, mesh_query
+from shared.grasping.raycast import MeshQuery, cast_ray, mesh_query
+from shared.typed import ArrayF, HandLike, ObjectLike
 
 
-class AntipodalConfig(BaseModel):
+class AntipodalConfig(PlannerConfig):
     """Settings of the antipodal planner (metres, radians)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    evaluation: EvalConfig = EvalConfig()
-    min_quality: float = Field(0.0, ge=0)
     approaches: int = Field(4, ge=1, le=64)
     margin: float = Field(0.002, ge=0)
-    dedup_position: float = Field(0.005, ge=0)
-    dedup_angle: float = Field(np.deg2rad(10.0), ge=0)
-    max_attempts_per_grasp: int = Field(40, ge=1)
-    batch: int = Field(64, ge=1)
 
 
-def _hand_axes(hand) -> tuple[np.ndarray, np.ndarray]:
+def _hand_axes(hand: HandLike) -> tuple[ArrayF, ArrayF]:
     """Closing axis (pad 0 -> pad 1, unit, GCP frame) and the GCP approach axis Z."""
     pads = hand.pads()
     if len(pads) != 2 or pads[0].finger == pads[1].finger:
@@ -55,82 +47,89 @@ def _hand_axes(hand) -> tuple[np.ndarray, np.ndarray]:
     return axis / norm, np.array([0.0, 0.0, 1.0])
 
 
+def _pad_half(hand: HandLike) -> float:
+    """Half the largest pad side (metres): how far the open hand may back off."""
+    return 0.5 * float(max(p.size.max() for p in hand.pads()))
+
+
 class AntipodalPlanner(PlannerBase):
     name = "antipodal"
+    stat_names = ("pairs",)
+    config: AntipodalConfig
 
     def __init__(self, config: AntipodalConfig | None = None):
         super().__init__(config or AntipodalConfig())
 
-    def _run(self, obj, hand, count: int, rng: np.random.Generator, progress=None) -> PlanResult:
-        cfg: AntipodalConfig = self.config
-        c_g, z_g = _hand_axes(hand)
+    def _retreat(self, hand: HandLike) -> tuple[float, float]:
+        pad_half = _pad_half(hand)
+        return pad_half, pad_half / 4
+
+    def _batches(self, obj: ObjectLike, hand: HandLike, rng: np.random.Generator,
+                 stats: dict[str, int]) -> Iterator[Iterable[Candidate]]:
+        c_g, z_g = _hand_axes(hand)  # checked before planning starts
         B_hand = np.stack([c_g, z_g, np.cross(c_g, z_g)], axis=1)  # hand basis (columns), GCP frame
-        width_max = hand.max_aperture - 2 * cfg.margin
-        pad_half = 0.5 * float(max(p.size.max() for p in hand.pads()))
-        cos_cone = np.cos(np.arctan(cfg.evaluation.mu))
         query = mesh_query(obj.mesh)
-        obj_co = obj.collision_object()
-        dedup = DuplicateFilter(cfg.dedup_position, cfg.dedup_angle)
-        grasps: list[Grasp] = []
-        attempts = 0
-        stats = {"pairs": 0, "collision_free": 0, "force_closure": 0, "duplicates": 0}
-        max_attempts = count * cfg.max_attempts_per_grasp
-        while len(grasps) < count and attempts < max_attempts:
-            if progress is not None:
-                progress(len(grasps), count)
-            p1, n1 = sample_surface(obj.mesh, cfg.batch, rng)
-            dist = np.full(len(p1), np.inf)
-            face = np.full(len(p1), -1)
-            for i in range(len(p1)):  # one short ray per sample (their boxes differ)
-                dist[i], face[i] = cast_ray(
-                    query, p1[i] - 1e-5 * n1[i], -n1[i], width_max + 1e-5, facing="back"
-                )
-            for i in range(len(p1)):
-                if len(grasps) >= count or attempts >= max_attempts:
-                    break
-                if not np.isfinite(dist[i]):  # no exit point within the opening: a failed attempt
-                    attempts += 1
-                    continue
-                p2 = p1[i] - n1[i] * dist[i]
-                n2 = query.face_normals[face[i]]
-                line = p2 - p1[i]
-                width = np.linalg.norm(line)
-                if width < 1e-3:
-                    attempts += 1
-                    continue
-                a = line / width
-                # the line must lie in both friction cones: inward along -n1 at p1, along +n2 at p2
-                if -(a @ n1[i]) < cos_cone or (a @ n2) < cos_cone:
-                    attempts += 1
-                    continue
-                stats["pairs"] += 1
-                mid = 0.5 * (p1[i] + p2)
-                phase = rng.uniform(0, 2 * np.pi)
-                helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-                e1 = np.cross(a, helper)
-                e1 /= np.linalg.norm(e1)
-                e2 = np.cross(a, e1)
-                for k in range(cfg.approaches):
-                    if len(grasps) >= count or attempts >= max_attempts:
-                        break
-                    attempts += 1
-                    ang = phase + 2 * np.pi * k / cfg.approaches
-                    z_o = np.cos(ang) * e1 + np.sin(ang) * e2
-                    B_obj = np.stack([a, z_o, np.cross(a, z_o)], axis=1)
-                    T = np.eye(4)
-                    T[:3, :3] = B_obj @ B_hand.T
-                    T[:3, 3] = mid
-                    T = retreat_until_free(hand, obj_co, T, pad_half, step=pad_half / 4)
-                    if T is None:
-                        continue
-                    stats["collision_free"] += 1
-                    ev = evaluate_grasp(obj, hand, T, cfg.evaluation, obj_co, normalize=False)
-                    if not ev.force_closure:
-                        continue
-                    stats["force_closure"] += 1
-                    if ev.quality < cfg.min_quality or dedup.is_duplicate(T):
-                        stats["duplicates"] += 1
-                        continue
-                    dedup.add(T)
-                    grasps.append(_grasp(ev, T, self.name, {"width": round(float(width), 6)}))
-        return PlanResult(_normalize(obj, grasps, cfg.evaluation), attempts, 0.0, stats)
+
+        def batches() -> Iterator[Iterable[Candidate]]:
+            while True:
+                yield self._batch(obj, hand, query, B_hand, rng, stats)
+
+        return batches()
+
+    def _batch(self, obj: ObjectLike, hand: HandLike, query: MeshQuery, B_hand: ArrayF,
+               rng: np.random.Generator, stats: dict[str, int]) -> Iterator[Candidate]:
+        """``batch`` surface points; per antipodal pair ``approaches`` poses, else one failed attempt."""
+        cfg = self.config
+        width_max = hand.max_aperture - 2 * cfg.margin
+        cos_cone = np.cos(np.arctan(cfg.evaluation.mu))
+        p1, n1 = sample_surface(obj.mesh, cfg.batch, rng)
+        dist = np.full(len(p1), np.inf)
+        face = np.full(len(p1), -1)
+        for i in range(len(p1)):  # one short ray per sample (their boxes differ)
+            dist[i], face[i] = cast_ray(query, p1[i] - 1e-5 * n1[i], -n1[i], width_max + 1e-5, facing="back")
+        for i in range(len(p1)):
+            pair = _antipodal_pair(query, p1[i], n1[i], dist[i], face[i], cos_cone)
+            if pair is None:  # no exit point within the opening, or outside a friction cone
+                yield Candidate(None)
+                continue
+            stats["pairs"] += 1
+            mid, a, width = pair
+            yield from _poses_around(mid, a, B_hand, cfg.approaches, rng.uniform(0, 2 * np.pi),
+                                     {"width": round(width, 6)})
+
+
+def _antipodal_pair(query: MeshQuery, p1: ArrayF, n1: ArrayF, dist: float, face: int,
+                    cos_cone: float) -> tuple[ArrayF, ArrayF, float] | None:
+    """``(midpoint (3,), unit line p1 -> p2 (3,), width m)`` when the ray's exit ``p2`` makes an antipodal
+    pair with ``p1`` (normal ``n1``), else None."""
+    if not np.isfinite(dist):
+        return None
+    p2 = p1 - n1 * dist
+    n2 = query.face_normals[face]
+    line = p2 - p1
+    width = np.linalg.norm(line)
+    if width < 1e-3:
+        return None
+    a = line / width
+    # the line must lie in both friction cones: inward along -n1 at p1, along +n2 at p2
+    if -(a @ n1) < cos_cone or (a @ n2) < cos_cone:
+        return None
+    return 0.5 * (p1 + p2), a, float(width)
+
+
+def _poses_around(mid: ArrayF, a: ArrayF, B_hand: ArrayF, approaches: int, phase: float,
+                  meta: dict[str, float]) -> Iterator[Candidate]:
+    """``approaches`` GCP poses at ``mid`` closing along ``a``, approach directions evenly around ``a``
+    starting at ``phase`` radians."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(a, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(a, e1)
+    for k in range(approaches):
+        ang = phase + 2 * np.pi * k / approaches
+        z_o = np.cos(ang) * e1 + np.sin(ang) * e2
+        B_obj = np.stack([a, z_o, np.cross(a, z_o)], axis=1)
+        T = np.eye(4)
+        T[:3, :3] = B_obj @ B_hand.T
+        T[:3, 3] = mid
+        yield Candidate(T, meta)
