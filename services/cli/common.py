@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
-from typing import Any
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -41,3 +41,12 @@ def fail(message: str, code: int = 2) -> None:
     """Print ``message`` as an error and exit with ``code`` (2 = bad input)."""
     console.print(f"[bold red]error:[/] {message}", highlight=False)
     raise typer.Exit(code)
+
+
+#: ``--progress/--no-progress`` of the long commands (a bar on stderr)
+ProgressOption = Annotated[bool, typer.Option("--progress/--no-progress", help="Show the progress bar.")]
+
+
+def json_option(text: str = "Machine-readable output.") -> Any:
+    """The ``--json`` option with help ``text``; its variable is ``as_json`` in every command."""
+    return typer.Option("--json", help=text)

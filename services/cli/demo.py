@@ -16,11 +16,16 @@ import socket
 import threading
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from services.cli.common import console
+
+if TYPE_CHECKING:
+    from shared.hands import Hand
+    from shared.objects.catalogue import Catalogue
+    from shared.objects.model import ObjectModel
 
 DEMO_OBJECTS = "rnd-900,rnd-901,rnd-902,pb-duck"
 # in no shipped training set: the bundled regression network saw rnd-000..080, the bundled quality network
@@ -46,57 +51,24 @@ def _free_port() -> int:
 
 def run_demo(out: Path, samples_per_object: int, epochs: int, eval_samples: int, robust_n: int,
              serve: bool) -> None:
-    import numpy as np
-
-    from services.cli.progress import CountProgress, GenerationProgress
-    from shared.generation.local import generate_local
-    from shared.generation.spec import DatasetSpec
-    from shared.grasping.cache import planned_grasps
-    from shared.grasping.plot import plot_grasps
-    from shared.hands import list_hands, load_hand
-    from shared.hands.render import draw_hand_png
+    """The six steps of the module doc, each timed; pictures and the store land in ``out``."""
+    from shared.hands import load_hand
     from shared.objects.catalogue import Catalogue
-    from shared.store.preview import render_preview
-    from shared.store.reader import SampleStore
-    from shared.store.verify import verify_store
 
     out.mkdir(parents=True, exist_ok=True)
     catalogue = Catalogue()
 
     t0 = _step("1. objects and hands")
-    entries = catalogue.entries()
-    by_split: dict[str, int] = {}
-    for e in entries:
-        by_split[e.split] = by_split.get(e.split, 0) + 1
-    console.print(f"{len(entries)} catalogue objects by split: {by_split}")
-    for name in list_hands():
-        hand = load_hand(name)
-        png = draw_hand_png(hand, out / f"hand_{name}.png")
-        joints = len(hand.closing_joints)
-        console.print(f"hand {name}: {hand.num_fingers} fingers, {joints} closing joints -> {png}")
+    _show_objects_and_hands(catalogue, out)
     _done(t0)
 
     panda = load_hand("panda")
     t0 = _step("2. analytic grasp planning (pb-duck, panda, approach planner)")
-    duck = catalogue.load("pb-duck")
-    with CountProgress("planning pb-duck", "grasps", transient=True) as bar:
-        grasps = planned_grasps(duck, panda, planner="approach", count=50, seed=0, progress=bar)
-    plot_grasps(duck, grasps, out / "plan_duck.png", title="pb-duck: panda grasps", hand=panda)
-    q = np.array([g.quality_normalized for g in grasps])
-    console.print(f"{len(grasps)} force-closure grasps, normalised quality mean {q.mean():.3f} "
-                  f"-> {out / 'plan_duck.png'}")
+    _plan_duck(catalogue, panda, out)
     _done(t0)
 
     t0 = _step("3. sample store (render, select label, write shards)")
-    url = str(out / "store")
-    spec = DatasetSpec(objects=DEMO_OBJECTS, samples_per_object=samples_per_object, hand="panda",
-                       planner="approach", grasps_per_object=50, shard_size=64, seed=0)
-    with GenerationProgress() as bar:
-        summary = generate_local(spec, url, workers=2, progress=bar)
-    report = verify_store(url)
-    render_preview(SampleStore(url), out / "store_preview.png", count=12)
-    console.print(f"{summary['num_samples']} samples in {summary['num_shards']} shards, "
-                  f"verify ok={report.ok} -> {out / 'store_preview.png'}")
+    url = _make_store(out, samples_per_object)
     _done(t0)
 
     t0 = _step(f"4. training a lite network for {epochs} epochs")
@@ -117,6 +89,62 @@ def run_demo(out: Path, samples_per_object: int, epochs: int, eval_samples: int,
         _serve_and_query(out, catalogue.load(QUERY_OBJECT))
         _done(t0)
     console.print(f"[bold green]demo finished[/]; pictures in {out}")
+
+
+def _show_objects_and_hands(catalogue: Catalogue, out: Path) -> None:
+    """Step 1: the catalogue's objects by split, and a picture of every hand (``hand_NAME.png``)."""
+    from shared.hands import list_hands, load_hand
+    from shared.hands.render import draw_hand_png
+
+    entries = catalogue.entries()
+    by_split: dict[str, int] = {}
+    for e in entries:
+        by_split[e.split] = by_split.get(e.split, 0) + 1
+    console.print(f"{len(entries)} catalogue objects by split: {by_split}")
+    for name in list_hands():
+        hand = load_hand(name)
+        png = draw_hand_png(hand, out / f"hand_{name}.png")
+        joints = len(hand.closing_joints)
+        console.print(f"hand {name}: {hand.num_fingers} fingers, {joints} closing joints -> {png}")
+
+
+def _plan_duck(catalogue: Catalogue, panda: Hand, out: Path) -> None:
+    """Step 2: 50 force-closure grasps of pb-duck for the panda, drawn to ``plan_duck.png``."""
+    import numpy as np
+
+    from services.cli.progress import CountProgress
+    from shared.grasping.cache import planned_grasps
+    from shared.grasping.plot import plot_grasps
+
+    duck = catalogue.load("pb-duck")
+    with CountProgress("planning pb-duck", "grasps", transient=True) as bar:
+        grasps = planned_grasps(duck, panda, planner="approach", count=50, seed=0, progress=bar)
+    plot_grasps(duck, grasps, out / "plan_duck.png", title="pb-duck: panda grasps", hand=panda)
+    q = np.array([g.quality_normalized for g in grasps])
+    console.print(f"{len(grasps)} force-closure grasps, normalised quality mean {q.mean():.3f} "
+                  f"-> {out / 'plan_duck.png'}")
+
+
+def _make_store(out: Path, samples_per_object: int) -> str:
+    """Step 3: a sample store of :data:`DEMO_OBJECTS` in ``out/store`` (2 workers), verified and previewed
+    (``store_preview.png``). Returns its URL."""
+    from services.cli.progress import GenerationProgress
+    from shared.generation.local import generate_local
+    from shared.generation.spec import DatasetSpec
+    from shared.store.preview import render_preview
+    from shared.store.reader import SampleStore
+    from shared.store.verify import verify_store
+
+    url = str(out / "store")
+    spec = DatasetSpec(objects=DEMO_OBJECTS, samples_per_object=samples_per_object, hand="panda",
+                       planner="approach", grasps_per_object=50, shard_size=64, seed=0)
+    with GenerationProgress() as bar:
+        summary = generate_local(spec, url, workers=2, progress=bar)
+    report = verify_store(url)
+    render_preview(SampleStore(url), out / "store_preview.png", count=12)
+    console.print(f"{summary['num_samples']} samples in {summary['num_shards']} shards, "
+                  f"verify ok={report.ok} -> {out / 'store_preview.png'}")
+    return url
 
 
 def _compare_with_mean(catalogue, hand, store_url: str, result, eval_samples: int, robust_n: int) -> None:
@@ -160,9 +188,8 @@ def _verdict(run, specs, result, mean_row) -> str:
     return text
 
 
-def _serve_and_query(out: Path, obj) -> None:
-    import base64
-
+def _serve_and_query(out: Path, obj: ObjectModel) -> None:
+    """Step 6: render a view of ``obj`` (``query_depth.png``), start the API on a free port, POST it."""
     import httpx
     import numpy as np
     import uvicorn
@@ -185,36 +212,51 @@ def _serve_and_query(out: Path, obj) -> None:
     thread.start()
     try:
         base = f"http://127.0.0.1:{port}"
-        for _ in range(200):
-            try:
-                if httpx.get(f"{base}/readyz", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
+        _wait_ready(base)
         form = {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy}
         console.print(f"{png.name}: {camera.width} x {camera.height} px, intrinsics fx {camera.fx:.4f} "
                       f"fy {camera.fy:.4f} cx {camera.cx} cy {camera.cy} (the training camera; the same "
                       f"numbers work with depthgrasp predict {png.name} --fx ... --cy ...)", highlight=False)
         r = httpx.post(f"{base}/grasp", files={"depth": (png.name, png.read_bytes(), "image/png")},
                        data={k: str(v) for k, v in form.items()}, params={"visualize": "true"}, timeout=30)
-        body = r.json()
-        if r.status_code != 200:
-            console.print(f"[red]POST /grasp -> {r.status_code}: {body}[/]")
-            return
-        view = png.with_name(png.stem + "_view.png")  # 8-bit, colour-mapped, the grasp drawn (the server's)
-        view.write_bytes(base64.b64decode(body["visualization_png_base64"]))
-        console.print(f"{png.name} is 16-bit millimetres (dark in an image viewer); {view.name}: the same "
-                      "depth colour-mapped (near yellow, far blue) with the returned grasp drawn",
-                      highlight=False)
-        pose = body["pose"]
-        console.print(f"POST /grasp {png.name} -> {r.status_code}: "
-                      f"position {np.round(pose['position'], 3)} m, "
-                      f"rpy {np.round(pose['rpy'], 2)} rad; AVPP {body['avpp']}; "
-                      f"total {body['timings_ms'].get('total', float('nan')):.1f} ms")
+        _show_response(png, r.status_code, r.json())
     finally:
         server.should_exit = True
         thread.join(timeout=10)
+
+
+def _wait_ready(base: str) -> None:
+    """Poll ``base/readyz`` until it answers 200 (at most about 20 s; then the request says why)."""
+    import httpx
+
+    for _ in range(200):
+        try:
+            if httpx.get(f"{base}/readyz", timeout=1).status_code == 200:
+                break
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.1)
+
+
+def _show_response(png: Path, status: int, body: dict) -> None:
+    """Print the ``POST /grasp`` answer; save the server's drawing beside ``png`` (``*_view.png``)."""
+    import base64
+
+    import numpy as np
+
+    if status != 200:
+        console.print(f"[red]POST /grasp -> {status}: {body}[/]")
+        return
+    view = png.with_name(png.stem + "_view.png")  # 8-bit, colour-mapped, the grasp drawn (the server's)
+    view.write_bytes(base64.b64decode(body["visualization_png_base64"]))
+    console.print(f"{png.name} is 16-bit millimetres (dark in an image viewer); {view.name}: the same "
+                  "depth colour-mapped (near yellow, far blue) with the returned grasp drawn",
+                  highlight=False)
+    pose = body["pose"]
+    console.print(f"POST /grasp {png.name} -> {status}: "
+                  f"position {np.round(pose['position'], 3)} m, "
+                  f"rpy {np.round(pose['rpy'], 2)} rad; AVPP {body['avpp']}; "
+                  f"total {body['timings_ms'].get('total', float('nan')):.1f} ms")
 
 
 def demo(

@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from services.cli.common import emit_json
+from services.cli.common import ProgressOption, emit_json, json_option
 
 
 def evaluate(
@@ -34,8 +34,8 @@ def evaluate(
         "--report-views", min=0, help="Views per object in the report.")] = 4,
     out: Annotated[Path | None, typer.Option(
         "--out", help="Folder for tables, comparison, grasps, report.")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the mean rows as JSON.")] = False,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show the progress bar.")] = True,
+    as_json: Annotated[bool, json_option("Print the mean rows as JSON.")] = False,
+    progress: ProgressOption = True,
 ) -> None:
     """Render unseen objects once, run every method on the same views, score on the full object model."""
     from services.cli.progress import CountProgress

@@ -6,11 +6,14 @@ resumes (only missing shards are generated).
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from services.cli.common import console, emit_json
+from services.cli.common import ProgressOption, console, emit_json, json_option
+
+if TYPE_CHECKING:
+    from shared.generation.spec import DatasetSpec
 
 
 def generate(
@@ -40,15 +43,13 @@ def generate(
     overwrite: Annotated[bool, typer.Option(
         "--overwrite", help="Replace a sample store made from another spec "
                        "(only a depthgrasp store: any other folder is refused).")] = False,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the run summary as JSON.")] = False,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show the progress bar.")] = True,
+    as_json: Annotated[bool, json_option("Print the run summary as JSON.")] = False,
+    progress: ProgressOption = True,
     enqueue: Annotated[bool, typer.Option(
         "--enqueue", help="Submit through the broker to `depthgrasp worker`s "
                      "(DEPTHGRASP_BROKER_URL, or the embedded one) instead of the local pool.")] = False,
 ) -> None:
     """Generate (or resume) a dataset: plan grasps once per object, render, label, write shards."""
-    from services.cli.progress import GenerationProgress
-    from shared.generation.local import GenerationInterrupted, generate_local
     from shared.generation.spec import spec_from_options
 
     spec = spec_from_options(objects, samples_per_object, hand=hand, planner=planner,
@@ -56,14 +57,28 @@ def generate(
                              renderer=renderer, distance=distance, distance_range=distance_range,
                              k_best=k_best, noise=noise, table=table)
     if enqueue:
-        from services.cli.datasets import enqueue_and_follow
+        _enqueue(spec, out, as_json)
+    else:
+        _generate_here(spec, out, workers, overwrite, as_json, progress)
 
-        run = enqueue_and_follow(spec, out, as_json=as_json)
-        if as_json:
-            emit_json(run)
-        if run["status"] != "done":
-            raise typer.Exit(1)
-        return
+
+def _enqueue(spec: DatasetSpec, out: str, as_json: bool) -> None:
+    """``--enqueue``: the run goes through the broker to ``depthgrasp worker``s; exit 1 unless done."""
+    from services.cli.datasets import enqueue_and_follow
+
+    run = enqueue_and_follow(spec, out, as_json=as_json)
+    if as_json:
+        emit_json(run)
+    if run["status"] != "done":
+        raise typer.Exit(1)
+
+
+def _generate_here(spec: DatasetSpec, out: str, workers: int, overwrite: bool, as_json: bool,
+                   progress: bool) -> None:
+    """Generate with a local pool of ``workers`` processes; print the summary (SIGTERM: exit 128 + signal)."""
+    from services.cli.progress import GenerationProgress
+    from shared.generation.local import GenerationInterrupted, generate_local
+
     try:
         with GenerationProgress(enabled=progress and not as_json) as bar:
             summary = generate_local(spec, out, workers=workers, progress=bar, overwrite=overwrite)

@@ -7,14 +7,14 @@ from typing import Annotated
 
 import typer
 
-from services.cli.common import emit_json
+from services.cli.common import emit_json, json_option
 
 hands_app = typer.Typer(help="Hand models (end-effectors): list and draw them.", no_args_is_help=True)
 
 
 @hands_app.command("list")
 def list_cmd(
-    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
+    as_json: Annotated[bool, json_option("machine-readable output")] = False,
 ) -> None:
     """List the known hands: fingers, closing joints and the GCP (position + quaternion x-y-z-w)."""
     from shared.hands import list_hands, load_hand
@@ -57,7 +57,7 @@ def show_cmd(
     name: Annotated[str, typer.Argument(help="hand name (see `hands list`) or path to a hand YAML file")],
     png: Annotated[Path | None, typer.Option(
         "--png", help="write a picture of the open and closed hand here")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
+    as_json: Annotated[bool, json_option("machine-readable output")] = False,
 ) -> None:
     """Describe one hand; with --png draw it open and closed with its GCP axes."""
     from shared.hands import load_hand

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from services.cli.common import console, default_note, emit_json
+from services.cli.common import console, default_note, emit_json, json_option
 
 models_app = typer.Typer(help="Trained models: list, show, export.", no_args_is_help=True)
 
@@ -17,8 +17,7 @@ _ROOT_HELP = "Registry root (folder or s3:// URL)." + default_note("DEPTHGRASP_H
 @models_app.command("list")
 def list_models(
     root: Annotated[str | None, typer.Option("--root", help=_ROOT_HELP)] = None,
-    as_json: Annotated[bool, typer.Option(
-        "--json", help="Print the registered records as JSON (a list).")] = False,
+    as_json: Annotated[bool, json_option("Print the registered records as JSON (a list).")] = False,
     served: Annotated[bool, typer.Option(
         "--served/--no-served", help="Also load the model `depthgrasp serve` "
                                 "would use to name it (a few seconds: it loads torch).")] = True,

@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from services.cli.common import emit_json
+from services.cli.common import emit_json, json_option
 
 objects_app = typer.Typer(help="The object catalogue: built-in training objects and your own meshes.",
                           no_args_is_help=True)
@@ -37,8 +37,7 @@ def _stdout():
 def list_objects(
     set_: Annotated[str, typer.Option(
         "--set", help="Selection: id, name, glob, split, folder or comma list.")] = "all",
-    as_json: Annotated[bool, typer.Option(
-        "--json", help="Machine-readable output (a JSON list of entries).")] = False,
+    as_json: Annotated[bool, json_option("Machine-readable output (a JSON list of entries).")] = False,
 ) -> None:
     """List catalogue objects (no mesh is loaded)."""
     entries = _catalogue().select(set_)
@@ -111,7 +110,7 @@ def add_object(
     scale: Annotated[float, typer.Option(
         "--scale", help="Factor to metres, e.g. 0.001 for a millimetre mesh.")] = 1.0,
     split: Annotated[str, typer.Option("--split", help="Split label: train, test or your own.")] = "user",
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    as_json: Annotated[bool, json_option("Machine-readable output.")] = False,
 ) -> None:
     """Import a mesh into the catalogue (nothing is added when the import fails)."""
     import shared.objects.mesh_import  # noqa: F401  (imports trimesh outside the timed import)
@@ -130,7 +129,7 @@ def add_object(
 @objects_app.command("show")
 def show_object(
     object_id: Annotated[str, typer.Argument(metavar="ID", help="Object id or name.")],
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    as_json: Annotated[bool, json_option("Machine-readable output.")] = False,
 ) -> None:
     """Mass properties, extents, faces and watertightness of one object."""
     import shared.objects.mesh_import  # noqa: F401  (imports trimesh outside the timed load)
@@ -149,7 +148,7 @@ def show_object(
 @objects_app.command("remove")
 def remove_object(
     object_id: Annotated[str, typer.Argument(metavar="ID", help="Id or name of a user-added object.")],
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    as_json: Annotated[bool, json_option("Machine-readable output.")] = False,
 ) -> None:
     """Remove a user-added object (built-ins cannot be removed)."""
     entry = _catalogue().remove(object_id)

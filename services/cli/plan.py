@@ -13,7 +13,7 @@ from typing import Annotated
 
 import typer
 
-from services.cli.common import console
+from services.cli.common import ProgressOption, console
 
 
 def load_object(spec: str):
@@ -57,7 +57,7 @@ def plan(
     png: Annotated[Path | None, typer.Option(
         "--png", help="Write a picture of the grasps here (the hand "
                  "drawn at the best few, a dot and approach line at every grasp).")] = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show the progress bar.")] = True,
+    progress: ProgressOption = True,
 ) -> None:
     """Plan force-closure grasps of OBJECT (cached per object, hand, planner, count, seed)."""
     from services.cli.progress import CountProgress

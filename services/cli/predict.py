@@ -7,12 +7,12 @@ request's fields (the API's form reads the same model).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.markup import escape
 
-from services.cli.common import console, emit_json
+from services.cli.common import console, emit_json, json_option
 from shared.errors import InvalidInput, NotFound
 from shared.inference.options import GraspOptions
 
@@ -50,11 +50,10 @@ def predict(
     png: Annotated[Path | None, typer.Option(
         "--png",
         help="Write the depth image with the grasp drawn to this PNG (colour-mapped, 8-bit).")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the full result as JSON.")] = False,
+    as_json: Annotated[bool, json_option("Print the full result as JSON.")] = False,
 ) -> None:
     """Infer a grasp for the object in DEPTH; prints the pose in the camera optical frame."""
     from shared.inference.camera_file import parse_camera_file
-    from shared.inference.pipeline import resolve_hand
     from training.inference import predict_grasp, set_torch_threads
 
     if not depth.is_file():
@@ -75,18 +74,24 @@ def predict(
     body = result.to_dict()
     body["warnings"] = warnings + body["warnings"]
     if png is not None:
-        from shared.inference.visualize import grasp_overlay_png
-
-        png.parent.mkdir(parents=True, exist_ok=True)
-        image = grasp_overlay_png(result.depth, result.camera, result.T_cam_gcp, resolve_hand(result.hand),
-                                  plane=None if result.segmentation is None else result.segmentation.plane,
-                                  object_depth=result.object_depth)
-        png.write_bytes(image)
-        body["png"] = str(png)
+        body["png"] = str(_write_overlay(result, png))
     if as_json:
         emit_json(body)
         return
     _print(body, png)
+
+
+def _write_overlay(result: Any, png: Path) -> Path:
+    """``--png``: the depth image colour-mapped with the grasp (and the support plane) drawn."""
+    from shared.inference.pipeline import resolve_hand
+    from shared.inference.visualize import grasp_overlay_png
+
+    png.parent.mkdir(parents=True, exist_ok=True)
+    image = grasp_overlay_png(result.depth, result.camera, result.T_cam_gcp, resolve_hand(result.hand),
+                              plane=None if result.segmentation is None else result.segmentation.plane,
+                              object_depth=result.object_depth)
+    png.write_bytes(image)
+    return png
 
 
 def _print(body: dict, png: Path | None) -> None:

@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from services.cli.common import console, emit_json
+from services.cli.common import console, emit_json, json_option
 
 store_app = typer.Typer(help="Inspect sample stores: verify, info, preview.", no_args_is_help=True)
 
@@ -21,7 +21,7 @@ def verify(
     url: Annotated[str, typer.Argument(help="Store URL: a local directory or s3://bucket/prefix.")],
     expect: Annotated[int | None, typer.Option(
         "--expect", help="Fail unless exactly this many samples verify.")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable report.")] = False,
+    as_json: Annotated[bool, json_option("Machine-readable report.")] = False,
     repair: Annotated[bool, typer.Option(
         "--repair", help="Regenerate damaged and missing shards (a store "
                     "made by depthgrasp generate), then verify again.")] = False,
@@ -58,7 +58,7 @@ def verify(
 @store_app.command("info")
 def info(
     url: Annotated[str, typer.Argument(help="Store URL: a local directory or s3://bucket/prefix.")],
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable summary.")] = False,
+    as_json: Annotated[bool, json_option("Machine-readable summary.")] = False,
 ) -> None:
     """Print a summary: samples, shards, camera, hand, Phi, objects, arrays."""
     from shared.store.reader import SampleStore

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-from services.cli.common import console, default_note, emit_json
+from services.cli.common import ProgressOption, console, default_note, emit_json, json_option
 from training.config import TrainConfig
 
 
@@ -37,77 +37,69 @@ def _default(name: str) -> str:
     return default_note(TrainConfig.model_fields[name].default)
 
 
+def _field(flag: str, text: str, field: str | None = None) -> Any:
+    """The option ``flag`` of a TrainConfig field: ``text`` and the field's default (given here as None,
+    so that a --config file's value stands unless the option is given)."""
+    return typer.Option(flag, help=text + (_default(field) if field else ""))
+
+
 _WRAP_DEFAULT = TrainConfig.model_fields["wrap_angles"].default
 
 
 def train(
-    data: Annotated[str | None, typer.Option(
-        "--data", help="Sample store URL(s), comma separated (local or s3://); "
-                  "required here or in --config.")] = None,
-    arch: Annotated[str | None, typer.Option(
-        "--arch", help="Network: paper or lite." + _default("arch"))] = None,
-    epochs: Annotated[int | None, typer.Option(
-        "--epochs", help="Number of epochs." + _default("epochs"))] = None,
-    batch_size: Annotated[int | None, typer.Option(
-        "--batch-size", help="Batch size." + _default("batch_size"))] = None,
-    out: Annotated[str | None, typer.Option(
-        "--out", help="Model registry root (folder or s3:// URL)."
-                 + default_note("DEPTHGRASP_HOME/models"))] = None,
+    data: Annotated[str | None, _field(
+        "--data", "Sample store URL(s), comma separated (local or s3://); "
+        "required here or in --config.")] = None,
+    arch: Annotated[str | None, _field("--arch", "Network: paper or lite.", "arch")] = None,
+    epochs: Annotated[int | None, _field("--epochs", "Number of epochs.", "epochs")] = None,
+    batch_size: Annotated[int | None, _field("--batch-size", "Batch size.", "batch_size")] = None,
+    out: Annotated[str | None, _field(
+        "--out", "Model registry root (folder or s3:// URL)."
+        + default_note("DEPTHGRASP_HOME/models"))] = None,
     resume: Annotated[bool, typer.Option(
         "--resume", help="Continue --model-id (or the newest unfinished run).")] = False,
-    model_id: Annotated[str | None, typer.Option(
-        "--model-id", help="Id of the new run, or of the run to resume."
-                      + default_note("a generated id"))] = None,
-    device: Annotated[str | None, typer.Option(
-        "--device", help="auto, cpu or cuda." + _default("device"))] = None,
-    seed: Annotated[int | None, typer.Option(
-        "--seed", help="Seed of initialisation, shuffle and noise."
-                  + _default("seed"))] = None,
-    workers: Annotated[int | None, typer.Option(
-        "--workers", help="DataLoader worker processes." + _default("workers"))] = None,
-    threads: Annotated[int | None, typer.Option(
-        "--threads", help="torch CPU threads." + default_note("torch's choice"))] = None,
-    lr: Annotated[float | None, typer.Option("--lr", help="Adam learning rate." + _default("lr"))] = None,
-    rotation: Annotated[str | None, typer.Option(
-        "--rotation", help="rpy (paper) or 6d (Zhou et al. 2019, geodesic)."
-                      + _default("rotation"))] = None,
-    wrap_angles: Annotated[bool | None, typer.Option(
+    model_id: Annotated[str | None, _field(
+        "--model-id", "Id of the new run, or of the run to resume." + default_note("a generated id"))] = None,
+    device: Annotated[str | None, _field("--device", "auto, cpu or cuda.", "device")] = None,
+    seed: Annotated[int | None, _field(
+        "--seed", "Seed of initialisation, shuffle and noise.", "seed")] = None,
+    workers: Annotated[int | None, _field("--workers", "DataLoader worker processes.", "workers")] = None,
+    threads: Annotated[int | None, _field(
+        "--threads", "torch CPU threads." + default_note("torch's choice"))] = None,
+    lr: Annotated[float | None, _field("--lr", "Adam learning rate.", "lr")] = None,
+    rotation: Annotated[str | None, _field(
+        "--rotation", "rpy (paper) or 6d (Zhou et al. 2019, geodesic).", "rotation")] = None,
+    wrap_angles: Annotated[bool | None, _field(
         "--wrap-angles/--no-wrap-angles",
-        help="Wrap rpy differences."
-        + default_note("wrap-angles" if _WRAP_DEFAULT else "no-wrap-angles"))] = None,
-    val_fraction: Annotated[float | None, typer.Option(
-        "--val-fraction", help="Share of objects held out."
-                          + _default("val_fraction"))] = None,
-    noise: Annotated[bool | None, typer.Option(
-        "--noise/--no-noise", help="Sensor-noise augmentation of training."
-                              + default_note("no-noise"))] = None,
+        "Wrap rpy differences." + default_note("wrap-angles" if _WRAP_DEFAULT else "no-wrap-angles"))] = None,
+    val_fraction: Annotated[float | None, _field(
+        "--val-fraction", "Share of objects held out.", "val_fraction")] = None,
+    noise: Annotated[bool | None, _field(
+        "--noise/--no-noise", "Sensor-noise augmentation of training." + default_note("no-noise"))] = None,
     config: Annotated[Path | None, typer.Option(
         "--config", help="JSON or YAML file of TrainConfig fields (options given here override it).")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show the progress bar.")] = True,
+    as_json: Annotated[bool, json_option("Print the result as JSON.")] = False,
+    progress: ProgressOption = True,
 ) -> None:
     """Train a network, validate every epoch, checkpoint every epoch, register the model."""
-    from shared.errors import InvalidInput
-    from training.config import AugmentConfig
     from training.train import train as run_train
 
-    fields = _load_config_file(config) if config is not None else {}
-    given = {
-        "data": data,
-        "arch": arch,
-        "epochs": epochs,
-        "batch_size": batch_size,
-        "out": out,
-        "model_id": model_id,
-        "device": device,
-        "seed": seed,
-        "workers": workers,
-        "threads": threads,
-        "lr": lr,
-        "rotation": rotation,
-        "wrap_angles": wrap_angles,
-        "val_fraction": val_fraction,
-    }
+    given = {"data": data, "arch": arch, "epochs": epochs, "batch_size": batch_size, "out": out,
+             "model_id": model_id, "device": device, "seed": seed, "workers": workers, "threads": threads,
+             "lr": lr, "rotation": rotation, "wrap_angles": wrap_angles, "val_fraction": val_fraction}
+    cfg = _train_config(config, given, resume, noise)
+    with _ProgressView(progress and not as_json) as view:
+        result = run_train(cfg, progress=view.update)
+    _report(result, as_json)
+
+
+def _train_config(config_file: Path | None, given: dict[str, Any], resume: bool,
+                  noise: bool | None) -> TrainConfig:
+    """The run's config: the fields of ``config_file`` (if any), overridden by the options given."""
+    from shared.errors import InvalidInput
+    from training.config import AugmentConfig
+
+    fields = _load_config_file(config_file) if config_file is not None else {}
     fields.update({k: v for k, v in given.items() if v is not None})
     if resume:
         fields["resume"] = True
@@ -115,29 +107,24 @@ def train(
         fields["noise"] = AugmentConfig().model_dump() if noise else None
     if "data" not in fields:
         raise InvalidInput("--data is required (one or more sample store URLs, comma separated)")
-    cfg = TrainConfig.build(**fields)
-    show = progress and not as_json
-    with _ProgressView(show) as view:
-        result = run_train(cfg, progress=view.update)
+    return TrainConfig.build(**fields)
+
+
+def _report(result: Any, as_json: bool) -> None:
+    """Print the registered model (JSON: id, root, metrics, record; else a line and the validation)."""
     if as_json:
-        emit_json(
-            {
-                "model_id": result.model_id,
-                "root": result.root,
-                "metrics": result.metrics,
-                "record": result.record.model_dump(mode="json"),
-            }
+        emit_json({"model_id": result.model_id, "root": result.root, "metrics": result.metrics,
+                   "record": result.record.model_dump(mode="json")})
+        return
+    m = result.metrics
+    console.print(f"[green]done[/] model {result.model_id} in {result.root}", highlight=False)
+    if "val_pos_mm" in m:
+        console.print(
+            f"validation: position {m['val_pos_mm']:.1f} mm (mean grasp: "
+            f"{m.get('baseline_pos_mm', float('nan')):.1f} mm), rotation {m['val_rot_deg']:.1f} deg "
+            f"(mean grasp: {m.get('baseline_rot_deg', float('nan')):.1f} deg)",
+            highlight=False,
         )
-    else:
-        m = result.metrics
-        console.print(f"[green]done[/] model {result.model_id} in {result.root}", highlight=False)
-        if "val_pos_mm" in m:
-            console.print(
-                f"validation: position {m['val_pos_mm']:.1f} mm (mean grasp: "
-                f"{m.get('baseline_pos_mm', float('nan')):.1f} mm), rotation {m['val_rot_deg']:.1f} deg "
-                f"(mean grasp: {m.get('baseline_rot_deg', float('nan')):.1f} deg)",
-                highlight=False,
-            )
 
 
 class _ProgressView:
