@@ -1,6 +1,9 @@
 """Benchmark of the inference service (issue 6 targets).
 
     .venv/bin/python -m bench.bench_inference [--requests 300] [--concurrent 4] [--json out.json]
+        [--ref-root DIR]                   # interleave a second server running the code in DIR (old code)
+    .venv/bin/python -m bench.bench_inference --check-choices DIR [--views 80]   # same grasps as DIR?
+    .venv/bin/python -m bench.bench_inference --stages [--ref-root DIR]          # in-process stage split
 
 Starts a real uvicorn (``services.api.app:create_app``) in a subprocess and talks to it with a real
 HTTP client (httpx, keep-alive), as a robot would:
@@ -85,17 +88,21 @@ def _model_setup(home: Path) -> str:
 
 
 class Server:
-    def __init__(self, home: Path):
+    """uvicorn serving the code of ``root`` (default: this checkout; another: e.g. a worktree of old code)."""
+
+    def __init__(self, home: Path, root: Path = REPO):
         import httpx
 
         self.port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         env = dict(os.environ, DEPTHGRASP_HOME=str(home))
-        self.log = open(home / "uvicorn.log", "wb")
+        if root != REPO:
+            env["PYTHONPATH"] = str(root)
+        self.log = open(home / f"uvicorn-{self.port}.log", "wb")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "uvicorn", "services.api.app:create_app", "--factory",
              "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning", "--no-access-log"],
-            cwd=REPO, env=env, stdout=self.log, stderr=subprocess.STDOUT)
+            cwd=root, env=env, stdout=self.log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
@@ -137,6 +144,38 @@ def _run_sequential(url: str, png: bytes, form: dict, n: int, warmup: int = 20) 
                 for k, v in r.json()["timings_ms"].items():
                     stages.setdefault(k, []).append(v)
     return _percentiles(lat), {k: float(np.median(v)) for k, v in stages.items()}
+
+
+def _run_interleaved(urls: dict[str, str], png: bytes, form: dict, n: int, block: int = 10,
+                     warmup: int = 20) -> dict:
+    """``n`` sequential requests to each server of ``urls`` (label -> url), in alternating blocks of
+    ``block``, so that both see the same load; percentiles and median stage times per label."""
+    import httpx
+
+    lat: dict[str, list[float]] = {k: [] for k in urls}
+    stages: dict[str, dict[str, list[float]]] = {k: {} for k in urls}
+    clients = {k: httpx.Client(base_url=u, timeout=30) for k, u in urls.items()}
+    try:
+        for client in clients.values():
+            for _ in range(warmup):
+                client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
+        while any(len(v) < n for v in lat.values()):
+            for label, client in clients.items():
+                for _ in range(min(block, n - len(lat[label]))):
+                    t0 = time.perf_counter()
+                    r = client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
+                    dt = (time.perf_counter() - t0) * 1e3
+                    if r.status_code != 200:
+                        raise SystemExit(f"POST /grasp failed on {label}: {r.status_code} {r.text}")
+                    lat[label].append(dt)
+                    for k, v in r.json()["timings_ms"].items():
+                        stages[label].setdefault(k, []).append(v)
+    finally:
+        for client in clients.values():
+            client.close()
+    return {label: {**_percentiles(lat[label]),
+                    "stages_median_ms": {k: round(float(np.median(v)), 3) for k, v in stages[label].items()}}
+            for label in urls}
 
 
 def _run_concurrent(url: str, png: bytes, form: dict, clients: int, per_client: int) -> dict:
@@ -231,13 +270,206 @@ def _avpp_bench(obj, T_cam_obj, camera, depth, n: int) -> dict:
     return out
 
 
+# --- the choices check and the in-process stage split (issue 10: a faster default pipeline, same grasps) ---
+
+QUALITY_FILES = ("quality.pt", "quality.json")
+
+
+def render_choice_views(path: Path, count: int) -> Path:
+    """Write ``count`` deterministic depth views to ``path`` (.npz): object-only 200 x 200 views of
+    built-in random_urdfs (``rnd-010`` on) and of generated primitives, and 640 x 480 tabletop scenes
+    (plane fit and resampling); never YCB. Each entry: ``depth_i`` (H, W) m and ``camera_i`` (fx, fy,
+    cx, cy)."""
+    from shared.geometry.camera import CameraIntrinsics
+    from shared.objects.catalogue import Catalogue
+    from shared.rendering.poses import PoseSamplerConfig
+    from shared.rendering.pybullet_renderer import PyBulletRenderer
+    from shared.rendering.tabletop import VGA, render_tabletop
+    from shared.rendering.views import render_view
+    from training.quality.primitives import KINDS, primitive_mesh
+
+    train = PyBulletRenderer(CameraIntrinsics())
+    vga = PyBulletRenderer(VGA)
+    catalogue = Catalogue()
+    n_table = count // 5
+    n_prim = count // 5
+    n_rnd = count - n_table - n_prim
+    out: dict[str, np.ndarray] = {}
+    rng = np.random.default_rng(7)
+    for i in range(n_rnd):  # two views per object
+        obj = catalogue.load(f"rnd-{10 + i // 2:03d}")
+        depth, _ = render_view(obj, np.asarray(obj.mesh.convex_hull.vertices), train, PoseSamplerConfig(),
+                               np.random.default_rng([i, 1]))
+        out[f"depth_{len(out) // 2}"], out[f"camera_{len(out) // 2}"] = depth, _cam(train.camera)
+    for i in range(n_prim):
+        mesh = primitive_mesh(KINDS[i % len(KINDS)], rng)
+        prim = _MeshObject(mesh, f"prim-{i}")
+        depth, _ = render_view(prim, np.asarray(mesh.convex_hull.vertices), train, PoseSamplerConfig(),
+                               np.random.default_rng([i, 2]))
+        out[f"depth_{len(out) // 2}"], out[f"camera_{len(out) // 2}"] = depth, _cam(train.camera)
+    for i in range(n_table):
+        obj = catalogue.load(f"rnd-{40 + i:03d}") if i % 2 else primitive_mesh(KINDS[i % len(KINDS)], rng)
+        scene = render_tabletop(obj, vga, float(25 + 5 * (i % 5)), np.random.default_rng([i, 3]))
+        out[f"depth_{len(out) // 2}"], out[f"camera_{len(out) // 2}"] = scene.depth, _cam(VGA)
+    np.savez_compressed(path, **out)
+    return path
+
+
+class _MeshObject:
+    """A generated mesh as render_view wants it (``mesh``, ``mass.center_of_mass``, ``name``, ``id``)."""
+
+    def __init__(self, mesh, name: str):
+        from types import SimpleNamespace
+
+        self.mesh, self.name, self.id = mesh, name, name
+        self.mass = SimpleNamespace(center_of_mass=np.asarray(mesh.center_mass, dtype=float))
+
+
+def _cam(camera) -> np.ndarray:
+    return np.array([camera.fx, camera.fy, camera.cx, camera.cy])
+
+
+def dump_choices(views: Path, weights: Path, out: Path, repeats: int = 1) -> None:
+    """Run the ranked policy of ``weights`` (a folder with ``quality.pt`` + ``quality.json``) through the
+    pipeline on every view of ``views`` (:func:`render_choice_views`) with the code importable here (the
+    old code when started with ``PYTHONPATH`` = an old checkout); writes per view the choice (``T``, score,
+    seed), the pipeline's grasp (network frame and after AVPP) or its 422, and the stage times."""
+    import torch
+
+    from shared.errors import DepthgraspError
+    from shared.inference.options import GraspOptions
+    from shared.inference.pipeline import grasp_from_depth
+    from training.quality.policy import load_ranked_predictor
+
+    torch.set_num_threads(1)  # as the server (DEPTHGRASP_API_TORCH_THREADS default)
+    policy = load_ranked_predictor(weights, None)
+    data = np.load(views)
+    n = len([k for k in data.files if k.startswith("depth_")])
+    rows: list[dict] = [{} for _ in range(n)]
+    for _ in range(repeats):
+        for i in range(n):
+            fx, fy, cx, cy = (float(x) for x in data[f"camera_{i}"])
+            options = GraspOptions(fx=fx, fy=fy, cx=cx, cy=cy)
+            row = rows[i]
+            t0 = time.perf_counter()
+            try:
+                res = grasp_from_depth(data[f"depth_{i}"], options, policy)
+            except DepthgraspError as exc:
+                row.update(error=f"{exc.code}: {exc.message}")
+                continue
+            row.setdefault("total_ms", []).append((time.perf_counter() - t0) * 1e3)
+            for k, v in res.timings_ms.items():
+                row.setdefault(f"stage_{k}", []).append(v)
+            t0 = time.perf_counter()
+            choice = policy.choose(res.network_input)
+            row.setdefault("choose_ms", []).append((time.perf_counter() - t0) * 1e3)
+            row.update(T=np.asarray(choice.T).tolist(), score=float(choice.score), seed=int(choice.seed),
+                       network_pose=res.T_cam_gcp_network.tolist(), pose=res.T_cam_gcp.tolist(),
+                       shift=float(res.avpp.shift_m), warnings=list(res.warnings))
+    import shared
+
+    out.write_text(json.dumps({"code": str(Path(shared.__file__).resolve().parents[1]), "rows": rows}))
+
+
+def _run_dump(root: Path | None, views: Path, weights: Path, out: Path, repeats: int) -> dict:
+    """:func:`dump_choices` in a subprocess importing the code of ``root`` (None: this checkout)."""
+    env = dict(os.environ)
+    if root is not None:
+        env["PYTHONPATH"] = str(root)
+    subprocess.run([sys.executable, str(Path(__file__).resolve()), "--dump-choices", str(views),
+                    "--weights", str(weights), "--json", str(out), "--repeats", str(repeats)],
+                   cwd=str(root or REPO), env=env, check=True)
+    return json.loads(out.read_text())
+
+
+def _same(a: dict, b: dict, tol: float = 1e-9) -> bool:
+    if "error" in a or "error" in b:
+        return a.get("error") == b.get("error")
+    close = all(np.allclose(a[k], b[k], rtol=0, atol=tol) for k in ("T", "network_pose", "pose"))
+    scores = (a["score"] == b["score"]) or (np.isfinite(a["score"]) and abs(a["score"] - b["score"]) < 1e-4)
+    return close and scores and a["seed"] == b["seed"] and a["warnings"] == b["warnings"]
+
+
+def check_choices(ref_root: Path, views: int, repeats: int, work: Path) -> dict:
+    """Render the views once, run the old code (``ref_root``) and this checkout on them, alternately
+    ``repeats`` times for the timings, and compare the grasps view by view."""
+    work.mkdir(parents=True, exist_ok=True)
+    weights = work / "weights"
+    weights.mkdir(exist_ok=True)
+    from training.predictor import PRETRAINED_DIR
+
+    for name in QUALITY_FILES:  # one copy of the weights for both (the bundled ones may be retrained)
+        (weights / name).write_bytes((PRETRAINED_DIR / name).read_bytes())
+    path = work / f"views-{views}.npz"
+    if not path.is_file():
+        render_choice_views(path, views)
+    load_before = os.getloadavg()
+    runs: dict[str, list[dict]] = {"old": [], "new": []}
+    for rep in range(max(1, repeats)):
+        for label, root in (("old", ref_root), ("new", None)):
+            runs[label].append(_run_dump(root, path, weights, work / f"{label}-{rep}.json", 2))
+    if Path(runs["old"][0]["code"]) != ref_root or Path(runs["new"][0]["code"]) != REPO:
+        raise SystemExit(f"imported the wrong code: {runs['old'][0]['code']}, {runs['new'][0]['code']}")
+    old, new = runs["old"][0]["rows"], runs["new"][0]["rows"]
+    same = [_same(a, b) for a, b in zip(old, new, strict=True)]
+    return {"views": len(same), "identical": int(sum(same)),
+            "different": [i for i, ok in enumerate(same) if not ok],
+            "errors_422": int(sum("error" in r for r in new)),
+            "face_grasps": int(sum(r.get("seed") == -1 for r in new)),
+            "load_before": load_before, "load_after": os.getloadavg(),
+            "old_stage_ms": _stage_medians(runs["old"]), "new_stage_ms": _stage_medians(runs["new"])}
+
+
+def _stage_medians(runs: list[dict]) -> dict:
+    """Median over views of each view's best repeat (the least disturbed by other work), per stage."""
+    per: dict[str, list[float]] = {}
+    for i in range(len(runs[0]["rows"])):
+        keys = {k for run in runs for k in run["rows"][i] if k.endswith("_ms") or k.startswith("stage_")}
+        for k in sorted(keys):
+            values = [v for run in runs for v in run["rows"][i].get(k, [])]
+            if values:
+                per.setdefault(k, []).append(min(values))
+    out = {k: round(float(np.median(v)), 2) for k, v in sorted(per.items())}
+    for k in ("total_ms", "choose_ms"):
+        if k in per:
+            out[k.replace("_ms", "_p90_ms")] = round(float(np.percentile(per[k], 90)), 2)
+            out[k.replace("_ms", "_max_ms")] = round(float(np.max(per[k])), 2)
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--requests", type=int, default=300)
     ap.add_argument("--concurrent", type=int, default=4)
     ap.add_argument("--avpp-repeats", type=int, default=300)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--ref-root", type=Path, default=None,
+                    help="a checkout of older code (e.g. a git worktree): its server is timed interleaved "
+                         "with this one's (200 x 200 and 640 x 480, default policy); with --check-choices "
+                         "its grasps are compared with this checkout's")
+    ap.add_argument("--check-choices", action="store_true",
+                    help="compare the grasps of --ref-root and this checkout on --views rendered views "
+                         "(random_urdfs, generated primitives, tabletop scenes) and time their stages in "
+                         "process, alternately --repeats times")
+    ap.add_argument("--views", type=int, default=80)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--work", type=Path, default=None, help="views and dumps go here (default: a temp dir)")
+    ap.add_argument("--dump-choices", type=Path, default=None, help=argparse.SUPPRESS)  # internal
+    ap.add_argument("--weights", type=Path, default=None, help=argparse.SUPPRESS)  # internal
     args = ap.parse_args(argv)
+    if args.dump_choices is not None:
+        dump_choices(args.dump_choices, args.weights, args.json, args.repeats)
+        return {}
+    if args.check_choices:
+        if args.ref_root is None:
+            raise SystemExit("--check-choices needs --ref-root")
+        work = args.work or Path(tempfile.mkdtemp(prefix="dg-bench-choices-"))
+        os.environ.setdefault("DEPTHGRASP_HOME", str(work / "home"))
+        results = check_choices(args.ref_root.resolve(), args.views, args.repeats, work)
+        print(json.dumps(results, indent=2))
+        if args.json:
+            args.json.write_text(json.dumps(results, indent=2))
+        return results
 
     home = Path(tempfile.mkdtemp(prefix="dg-bench-inference-"))
     os.environ["DEPTHGRASP_HOME"] = str(home)
@@ -249,6 +481,8 @@ def main(argv: list[str] | None = None) -> dict:
     results: dict = {"model": model, "machine": f"{os.cpu_count()} CPUs, load {os.getloadavg()}",
                      "object": obj.name, "object_pixels_200": int((d200 > 0).sum()),
                      "object_pixels_640": int((d640 > 0).sum())}
+    if args.ref_root is not None:
+        return _main_interleaved(args, home, results, (cam200, png200), (cam640, png640))
     server = Server(home)
     try:
         results["grasp_200_1client"], results["stages_200_median_ms"] = _run_sequential(
@@ -263,6 +497,26 @@ def main(argv: list[str] | None = None) -> dict:
     finally:
         server.stop()
     results["avpp_alone_200"] = _avpp_bench(obj, T_cam_obj, cam200, d200, args.avpp_repeats)
+    results["load_after"] = os.getloadavg()
+    print(json.dumps(results, indent=2))
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2))
+    return results
+
+
+def _main_interleaved(args, home: Path, results: dict, view200, view640) -> dict:
+    """The default policy served by this checkout ("new") and by ``args.ref_root`` ("old"), timed in
+    alternating blocks of requests (the same load for both)."""
+    servers = {"new": Server(home), "old": Server(home, args.ref_root.resolve())}
+    try:
+        (cam200, png200), (cam640, png640) = view200, view640
+        urls = {k: s.url for k, s in servers.items()}
+        results["grasp_200_1client"] = _run_interleaved(urls, png200, _form(cam200), args.requests)
+        results["grasp_640x480_1client"] = _run_interleaved(urls, png640, _form(cam640),
+                                                            max(50, args.requests // 3))
+    finally:
+        for server in servers.values():
+            server.stop()
     results["load_after"] = os.getloadavg()
     print(json.dumps(results, indent=2))
     if args.json:

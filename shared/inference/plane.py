@@ -189,12 +189,17 @@ def find_support_plane(
     (module doc). ``rng`` defaults to ``numpy.random.default_rng(config.seed)``.
 
     The fit uses every ``stride``-th pixel of each row and column (at most about ``FIT_PIXELS`` of
-    them); the border test uses every border pixel of the full image.
+    them); the border test uses every border pixel of the full image. An image without a valid border
+    pixel (an object framed in the picture) can hold no support plane: None at once, nothing drawn from
+    ``rng``.
     """
     if not config.enabled:
         return None
-    rng = np.random.default_rng(config.seed) if rng is None else rng
     depth = np.asarray(depth, dtype=np.float32)
+    bv, bu = np.nonzero(_border(depth.shape) & (depth > 0))
+    if bv.size == 0:  # no valid border pixel: the border test below refuses any plane (an object-only view)
+        return None
+    rng = np.random.default_rng(config.seed) if rng is None else rng
     H, W = depth.shape
     stride = max(1, int(np.ceil(np.sqrt(H * W / FIT_PIXELS))))
     sub = depth[::stride, ::stride]
@@ -216,9 +221,6 @@ def find_support_plane(
     if area < config.min_area_m2:
         return None
     plane = Plane(normal, offset, "fitted", count * stride * stride, area)
-    bv, bu = np.nonzero(_border(depth.shape) & (depth > 0))
-    if bv.size == 0:
-        return None
     zb = depth[bv, bu].astype(np.float64)
     h_border = plane.height_pixels(bu, bv, zb, camera)
     if (np.abs(h_border) < _thresholds(zb, config)).sum() < config.min_border_fraction * bv.size:

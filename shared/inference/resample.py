@@ -105,6 +105,14 @@ def same_intrinsics(a: CameraIntrinsics, b: CameraIntrinsics, tol: float = 1e-6)
     )
 
 
+def _exactly_identity(camera: CameraIntrinsics, target: CameraIntrinsics, R: np.ndarray) -> bool:
+    """True when ``target`` has exactly ``camera``'s intrinsics and ``R`` is exactly the identity: then
+    :func:`warp_depth` keeps every finite positive pixel where it is, with its value, and zeroes the rest."""
+    same = (camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy) == (
+        target.width, target.height, target.fx, target.fy, target.cx, target.cy)
+    return same and bool(np.array_equal(R, np.eye(3)))
+
+
 def warp_depth(depth: np.ndarray, camera: CameraIntrinsics, target: CameraIntrinsics, R_cam_V: np.ndarray):
     """Render ``depth`` (H, W) metres of ``camera`` as seen by ``target`` rotated by ``R_cam_V``.
 
@@ -168,7 +176,10 @@ def resample_to_network(
             raise InvalidInput("depth image has no valid (non-zero) pixels: no object to grasp")
         centroid = points.mean(axis=0)
         R = partial_rotation_onto(centroid, SOFT_RECENTRE_DEG) if mode == "soft" else rotation_onto(centroid)
-    out = warp_depth(depth, camera, target, R)
+    if _exactly_identity(camera, target, R):  # warp_depth would map every pixel onto itself
+        out = np.where(np.isfinite(depth) & (depth > 0), depth, np.float32(0)).astype(np.float32)
+    else:
+        out = warp_depth(depth, camera, target, R)
     if not (out > 0).any():
         raise InvalidInput("the object falls outside the network's field of view after resampling")
     return Resampled(out, target, R, False)

@@ -47,6 +47,11 @@ class SilhouetteConfig:
     max_tilt_deg: float = 30.0
 
 
+#: scipy's Gaussian reaches ``int(4 sigma + 0.5)`` pixels (``truncate=4``); the outline is computed on the
+#: object's bounding box grown by that plus this margin (np.gradient's neighbours and its one-sided edges)
+_OUTLINE_MARGIN_PX = 3
+
+
 class SilhouetteScorer:
     """:class:`shared.policies.ranking.Scorer` from the outline of the object in the network input."""
 
@@ -54,22 +59,46 @@ class SilhouetteScorer:
         self.camera, self.config = camera, config
 
     def _outline(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Object mask (H, W) bool and outward outline normals (H, W, 2) ``(du, dv)`` (unit where defined)."""
+        """Object mask (H, W) bool and outward outline normals (H, W, 2) ``(du, dv)`` (unit where defined).
+
+        Computed on the object's bounding box grown by the filter's reach (and clipped to the image): the
+        smoothed mask and its gradient are exactly 0 farther out, and inside the box the filter sees the
+        same values (zeros, or the image edge where the box reaches it), so the result is the same as on
+        the whole image, bit for bit."""
         mask = depth > 0
-        smooth = ndimage.gaussian_filter(mask.astype(float), self.config.mask_sigma_px)
+        normals = np.zeros(mask.shape + (2,))
+        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        if not rows.size:
+            return mask, normals
+        pad = int(4.0 * self.config.mask_sigma_px + 0.5) + _OUTLINE_MARGIN_PX
+        h, w = mask.shape
+        v0, v1 = max(0, rows[0] - pad), min(h, rows[-1] + 1 + pad)
+        u0, u1 = max(0, cols[0] - pad), min(w, cols[-1] + 1 + pad)
+        smooth = ndimage.gaussian_filter(mask[v0:v1, u0:u1].astype(float), self.config.mask_sigma_px)
         gv, gu = np.gradient(smooth)
         g = -np.stack([gu, gv], axis=-1)
         norm = np.linalg.norm(g, axis=-1, keepdims=True)
-        normals = np.where(norm > 1e-6, g / np.maximum(norm, 1e-12), 0.0)
+        normals[v0:v1, u0:u1] = np.where(norm > 1e-6, g / np.maximum(norm, 1e-12), 0.0)
         return mask, normals
+
+    def bind(self, depth: np.ndarray):
+        """``poses (N, 4, 4) -> scores (N,)`` on ``depth`` (H, W) m, its outline computed once (a request
+        scores several sets of poses on one image)."""
+        depth = np.asarray(depth)
+        mask, normals = self._outline(depth)
+        return lambda poses: self._score(depth, mask, normals, poses)
 
     def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
         """Scores (N,) (degrees, higher is better) of GCP poses (N, 4, 4) on ``depth`` (H, W) m."""
+        return self.bind(depth)(poses)
+
+    def _score(self, depth: np.ndarray, mask: np.ndarray, normals: np.ndarray, poses: np.ndarray
+               ) -> np.ndarray:
         cfg, cam = self.config, self.camera
-        depth = np.asarray(depth)
-        mask, normals = self._outline(depth)
         h, w = mask.shape
         P = np.asarray(poses, dtype=float)
+        if not len(P):
+            return np.zeros(0)
         p, y_axis, z_axis = P[:, :3, 3], P[:, :3, 1], P[:, :3, 2]
         z = np.maximum(p[:, 2], 1e-3)
         uv0 = np.stack([cam.fx * p[:, 0] / z + cam.cx, cam.fy * p[:, 1] / z + cam.cy], axis=1)
@@ -84,12 +113,14 @@ class SilhouetteScorer:
         across = np.linspace(-1.0, 1.0, cfg.lines) if cfg.lines > 1 else np.zeros(1)
         offsets = (cfg.pad_half_width_m * cam.fx / z)[:, None] * across[None]  # (N, L)
         s = half[:, None] * steps[None]  # (N, S) pixels along the closing line
-        uv = (uv0[:, None, None] + s[:, None, :, None] * e[:, None, None]
-              + offsets[:, :, None, None] * perp[:, None, None])  # (N, L, S, 2)
-        ui = np.clip(np.rint(uv[..., 0]).astype(int), 0, w - 1)
-        vi = np.clip(np.rint(uv[..., 1]).astype(int), 0, h - 1)
-        in_image = (uv[..., 0] >= 0) & (uv[..., 0] <= w - 1) & (uv[..., 1] >= 0) & (uv[..., 1] <= h - 1)
-        inside = mask[vi, ui] & in_image
+        # pixel coordinates (N, L, S) of the samples, u and v computed apart (same arithmetic as one array)
+        u = (uv0[:, 0, None, None] + s[:, None, :] * e[:, 0, None, None]
+             + offsets[:, :, None] * perp[:, 0, None, None])
+        v = (uv0[:, 1, None, None] + s[:, None, :] * e[:, 1, None, None]
+             + offsets[:, :, None] * perp[:, 1, None, None])
+        ui = np.clip(np.rint(u).astype(int), 0, w - 1)
+        vi = np.clip(np.rint(v).astype(int), 0, h - 1)
+        inside = mask[vi, ui] & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
         return self._scores(depth, normals, inside, s, ui, vi, e, z, z_axis, half)
 
     def _scores(self, depth, normals, inside, s, ui, vi, e, z, z_axis, half) -> np.ndarray:
@@ -99,13 +130,15 @@ class SilhouetteScorer:
         any_in = inside.any(axis=(1, 2))
         flat = inside.reshape(n, lines * inside.shape[2])
         s_all = np.broadcast_to(s[:, None, :], inside.shape).reshape(n, -1)
-        s_plus = np.where(flat, s_all, -np.inf).max(axis=1)
-        s_minus = np.where(flat, s_all, np.inf).min(axis=1)
+        rows = np.arange(n)
+        masked = np.where(flat, s_all, -np.inf)
+        k_plus = np.argmax(masked, axis=1)
+        s_plus = masked[rows, k_plus]
+        masked = np.where(flat, s_all, np.inf)
+        k_minus = np.argmin(masked, axis=1)
+        s_minus = masked[rows, k_minus]
         clear = cfg.clearance_px
         fits = (s_plus < half - clear) & (s_minus > -half + clear)
-        k_plus = np.argmax(np.where(flat, s_all, -np.inf), axis=1)
-        k_minus = np.argmin(np.where(flat, s_all, np.inf), axis=1)
-        rows = np.arange(n)
         u_flat, v_flat = ui.reshape(n, -1), vi.reshape(n, -1)
         up, vp = u_flat[rows, k_plus], v_flat[rows, k_plus]
         um, vm = u_flat[rows, k_minus], v_flat[rows, k_minus]

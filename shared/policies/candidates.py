@@ -82,17 +82,30 @@ def random_params(n: int, rng: np.random.Generator, sampling: CandidateSampling 
     return np.column_stack([psi, tilt, azimuth, depth, lateral])
 
 
-def apply_params(T_seed: np.ndarray, params: np.ndarray) -> np.ndarray:
-    """Candidates (n, 4, 4) from one seed ``T_seed`` (4, 4) and parameters (n, 6) (``PARAM_FIELDS``)."""
+def param_rotations(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rotations (n, 3, 3) about the approach (``psi``) and of the tilt of parameters (n, 6)
+    (``PARAM_FIELDS``): they depend on the parameters only, so a fixed grid computes them once."""
+    params = np.atleast_2d(np.asarray(params, dtype=float))
+    psi, tilt, azimuth = params[:, 0], params[:, 1], params[:, 2]
+    R_psi = Rotation.from_euler("z", psi[:, None]).as_matrix().reshape(-1, 3, 3)
+    axis = np.column_stack([np.cos(azimuth), np.sin(azimuth), np.zeros_like(azimuth)])
+    R_tilt = Rotation.from_rotvec(axis * tilt[:, None]).as_matrix().reshape(-1, 3, 3)
+    return R_psi, R_tilt
+
+
+def apply_params(T_seed: np.ndarray, params: np.ndarray,
+                 rotations: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Candidates (n, 4, 4) from one seed ``T_seed`` (4, 4) and parameters (n, 6) (``PARAM_FIELDS``);
+    ``rotations``: :func:`param_rotations` of ``params`` when already computed."""
     T_seed = np.asarray(T_seed, dtype=float)
     params = np.atleast_2d(np.asarray(params, dtype=float))
     if T_seed.shape != (4, 4) or params.shape[1] != 6:
         raise InvalidInput(f"apply_params takes a (4, 4) seed and (n, 6) parameters, got {T_seed.shape}, "
                            f"{params.shape}")
-    psi, tilt, azimuth, depth = params[:, 0], params[:, 1], params[:, 2], params[:, 3]
-    R_psi = Rotation.from_euler("z", psi[:, None]).as_matrix().reshape(-1, 3, 3)
-    axis = np.column_stack([np.cos(azimuth), np.sin(azimuth), np.zeros_like(azimuth)])
-    R_tilt = Rotation.from_rotvec(axis * tilt[:, None]).as_matrix().reshape(-1, 3, 3)
+    R_psi, R_tilt = param_rotations(params) if rotations is None else rotations
+    if len(R_psi) != len(params) or len(R_tilt) != len(params):
+        raise InvalidInput(f"{len(R_psi)} rotations for {len(params)} candidate parameters")
+    depth = params[:, 3]
     R = np.einsum("ij,njk,nkl->nil", T_seed[:3, :3], R_psi, R_tilt)
     offset = (R[:, :, 2] * depth[:, None] + R[:, :, 0] * params[:, 4:5] + R[:, :, 1] * params[:, 5:6])
     out = np.tile(np.eye(4), (len(params), 1, 1))
@@ -101,7 +114,10 @@ def apply_params(T_seed: np.ndarray, params: np.ndarray) -> np.ndarray:
     return out
 
 
-def candidates_from_seeds(seeds: np.ndarray, params: np.ndarray) -> np.ndarray:
-    """Candidates (s * n, 4, 4): every seed (s, 4, 4) varied by every row of ``params`` (n, 6)."""
+def candidates_from_seeds(seeds: np.ndarray, params: np.ndarray,
+                          rotations: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Candidates (s * n, 4, 4): every seed (s, 4, 4) varied by every row of ``params`` (n, 6)
+    (``rotations``: their :func:`param_rotations`, when already computed)."""
     seeds = np.asarray(seeds, dtype=float).reshape(-1, 4, 4)
-    return np.concatenate([apply_params(T, params) for T in seeds], axis=0)
+    rotations = param_rotations(params) if rotations is None else rotations
+    return np.concatenate([apply_params(T, params, rotations) for T in seeds], axis=0)

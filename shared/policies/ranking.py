@@ -13,21 +13,38 @@ face grasp of :mod:`shared.policies.faces` instead, when the object has a face t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
 from shared.geometry.pose import make_pose, pos_rpy_to_pose, pose_to_pos_rpy
-from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params
+from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params, param_rotations
 from shared.policies.faces import FaceConfig, best_face_grasp
 from shared.policies.heuristic import heuristic_pose
 
 
 class Scorer(Protocol):
-    """Grasp-quality scores (N,) (higher is better) of poses (N, 4, 4) on one network input (h, w) m."""
+    """Grasp-quality scores (N,) (higher is better) of poses (N, 4, 4) on one network input (h, w) m.
+
+    A scorer may also have ``bind(depth) -> (poses -> scores)``, doing its per-image work once for the
+    several sets of poses a request scores on one image (:func:`bind_scorer`)."""
 
     def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray: ...
+
+
+BoundScorer = Callable[[np.ndarray], np.ndarray]
+
+
+def bind_scorer(scorer: Scorer, depth: np.ndarray) -> BoundScorer:
+    """``poses (N, 4, 4) -> scores (N,)`` of ``scorer`` on ``depth`` (h, w) m: its ``bind`` when it has
+    one (the same scores as ``score``, the image's work done once), else ``score`` on that image."""
+    bind = getattr(scorer, "bind", None)
+    if bind is not None:
+        return bind(depth)
+    return lambda poses: scorer.score(depth, poses)
 
 
 class WeightedScorer:
@@ -44,15 +61,24 @@ class WeightedScorer:
         self.scorers, self.weights = tuple(scorers), tuple(float(w) for w in weights)
 
     def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
-        poses = np.asarray(poses)
-        total = np.zeros(len(poses))
-        live = np.arange(len(poses))
-        for scorer, weight in zip(self.scorers, self.weights, strict=True):
-            if not live.size:
-                break
-            total[live] = total[live] + weight * np.asarray(scorer.score(depth, poses[live]), dtype=float)
-            live = live[np.isfinite(total[live])]
-        return total
+        return self.bind(depth)(poses)
+
+    def bind(self, depth: np.ndarray) -> BoundScorer:
+        """``poses -> scores`` on ``depth`` with every part bound to the image once (:func:`bind_scorer`)."""
+        parts = [bind_scorer(scorer, depth) for scorer in self.scorers]
+
+        def score(poses: np.ndarray) -> np.ndarray:
+            poses = np.asarray(poses)
+            total = np.zeros(len(poses))
+            live = np.arange(len(poses))
+            for part, weight in zip(parts, self.weights, strict=True):
+                if not live.size:
+                    break
+                total[live] = total[live] + weight * np.asarray(part(poses[live]), dtype=float)
+                live = live[np.isfinite(total[live])]
+            return total
+
+        return score
 
 
 class Seeder(Protocol):
@@ -82,12 +108,14 @@ class RankingConfig:
 @dataclass(frozen=True)
 class RankedChoice:
     """The chosen candidate ``T`` (4, 4) (before AVPP), its score after AVPP, the seed it came from
-    (``-1``: the face grasp, whose ``score`` is then the ranked choice's that it replaced)."""
+    (``-1``: the face grasp, whose ``score`` is then the ranked choice's that it replaced), and the
+    time of each step in milliseconds (``seeds``, ``score``, ``avpp``, ``rescore``, ``faces``)."""
 
     T: np.ndarray
     score: float
     seed: int
     num_candidates: int
+    timings_ms: dict[str, float] = field(default_factory=dict)
 
 
 class RankedPolicy:
@@ -99,6 +127,7 @@ class RankedPolicy:
         self.config, self.model_id, self.record = config, model_id, record
         self.image_size = int(camera.width)
         self._params = grid_params(config.grid)
+        self._rotations = param_rotations(self._params)  # fixed grid: its rotations are computed once
         self._copies = displacements(config.robust_copies, config.robust_sigma_m, config.robust_sigma_deg,
                                      np.random.default_rng(0))  # fixed offsets: the same for every request
 
@@ -113,31 +142,69 @@ class RankedPolicy:
         """Rank the candidates of ``depth`` (h, w) float32 m (Z-compensated network input)."""
         from shared.policies.labels import avpp_on_depth
 
-        cands = candidates_from_seeds(self.seeds(depth), self._params)
-        scores = np.asarray(self.scorer.score(depth, cands), dtype=float)
+        clock = _Clock()
+        cands = candidates_from_seeds(self.seeds(depth), self._params, self._rotations)
+        clock.lap("seeds")
+        score_poses = bind_scorer(self.scorer, depth)  # the image's work (outline, tensors) done once
+        scores = np.asarray(score_poses(cands), dtype=float)
         top = np.argsort(-scores)[: self.config.top_k]
+        clock.lap("score")
         shifted, _, free = avpp_on_depth(self.hand, cands[top], depth, self.camera)
-        after = self._final_scores(depth, shifted)
+        clock.lap("avpp")
+        after = self._final_scores(score_poses, shifted)
         after = np.where(free, after, -np.inf)
         best = int(top[int(np.argmax(after))]) if np.isfinite(after).any() else int(top[0])
         score = float(np.max(after))
+        clock.lap("rescore")
         if self.config.face_below is not None and not score >= self.config.face_below:
-            face = best_face_grasp(depth, self.camera, self.config.faces)
+            face = object_face_grasp(depth, self.camera, self.config.faces)
+            clock.lap("faces")
             if face is not None:
-                return RankedChoice(face, score, -1, len(cands))
-        return RankedChoice(cands[best], score, best // len(self._params), len(cands))
+                return RankedChoice(face, score, -1, len(cands), clock.laps)
+        return RankedChoice(cands[best], score, best // len(self._params), len(cands), clock.laps)
 
-    def _final_scores(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    def _final_scores(self, score_poses: BoundScorer, poses: np.ndarray) -> np.ndarray:
         """Scores (k,) of poses (k, 4, 4): the scorer's, or the mean probability over displaced copies."""
         if not len(self._copies):
-            return np.asarray(self.scorer.score(depth, poses), dtype=float)
+            return np.asarray(score_poses(poses), dtype=float)
         copies = np.einsum("kij,cjl->kcil", poses, self._copies).reshape(-1, 4, 4)
-        logits = np.asarray(self.scorer.score(depth, copies), dtype=float).reshape(len(poses), -1)
+        logits = np.asarray(score_poses(copies), dtype=float).reshape(len(poses), -1)
         return (1.0 / (1.0 + np.exp(-logits))).mean(axis=1)
 
     def predict(self, depth: np.ndarray) -> np.ndarray:
         """(6,) ``(x, y, z, roll, pitch, yaw)`` of the chosen candidate in the network frame."""
         return pose_to_pos_rpy(self.choose(np.asarray(depth, dtype=np.float32)).T)
+
+
+class _Clock:
+    """Milliseconds between successive :meth:`lap` calls, by name."""
+
+    def __init__(self) -> None:
+        self.laps: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.laps[name] = (now - self._t) * 1e3
+        self._t = now
+
+
+def object_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
+    """:func:`shared.policies.faces.best_face_grasp` of ``depth`` (h, w) m computed on the object's
+    bounding box grown by ``config.normal_step_px + 1`` pixels (clipped to the image) with the cropped
+    camera: the same pose (camera frame), bit for bit, for a fraction of the pixels. Normals need their
+    neighbours ``normal_step_px`` away and are undefined at the image border and next to invalid pixels,
+    so with that zero margin every normal and point, and their order, is as on the whole image."""
+    depth = np.asarray(depth)
+    valid = depth > 0
+    rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
+    if not rows.size:
+        return best_face_grasp(depth, camera, config)
+    pad = int(config.normal_step_px) + 1
+    h, w = valid.shape
+    v0, v1 = max(0, int(rows[0]) - pad), min(h, int(rows[-1]) + 1 + pad)
+    u0, u1 = max(0, int(cols[0]) - pad), min(w, int(cols[-1]) + 1 + pad)
+    return best_face_grasp(depth[v0:v1, u0:u1], camera.cropped(u0, v0, u1 - u0, v1 - v0), config)
 
 
 def displacements(n: int, sigma_m: float, sigma_deg: float, rng: np.random.Generator) -> np.ndarray:

@@ -123,14 +123,49 @@ class QualityNet(nn.Module):
         self.width = width
 
     def forward(self, crops: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
-        x = self.conv(crops).flatten(1)
-        return self.head(torch.cat([x, feats], dim=1))[:, 0]
+        x = self.conv(crops) if torch.is_grad_enabled() else _conv_inference(self.conv, crops)
+        return self.head(torch.cat([x.flatten(1), feats], dim=1))[:, 0]
 
     def score(self, depth: torch.Tensor, poses: torch.Tensor, intrinsics: tuple[float, float, float, float]
               ) -> torch.Tensor:
         """Logits (N,) of ``poses`` (N, 4, 4) on one ``depth`` (H, W) m."""
         crops, feats = grasp_crops(depth, poses, *intrinsics, crop=self.crop)
         return self(crops, feats)
+
+
+def _is_pool2(layer) -> bool:
+    """A plain 2 x 2 max-pool with stride 2 (what :func:`_pool2` computes)."""
+    def pair(x):
+        return (x, x) if isinstance(x, int) else tuple(x)
+
+    return (isinstance(layer, nn.MaxPool2d) and pair(layer.kernel_size) == (2, 2)
+            and pair(layer.stride or layer.kernel_size) == (2, 2) and pair(layer.padding) == (0, 0)
+            and pair(layer.dilation) == (1, 1) and not layer.ceil_mode)
+
+
+def _pool2(x: torch.Tensor) -> torch.Tensor:
+    """``max_pool2d(x, 2)`` of (N, C, H, W) as the maximum of its four strided quarters: the same values
+    (a maximum is exact), many times faster on the CPU for the small maps here than ATen's kernel."""
+    h, w = x.shape[-2] // 2 * 2, x.shape[-1] // 2 * 2
+    x = x[..., :h, :w]
+    return torch.maximum(torch.maximum(x[..., 0::2, 0::2], x[..., 0::2, 1::2]),
+                         torch.maximum(x[..., 1::2, 0::2], x[..., 1::2, 1::2]))
+
+
+def _conv_inference(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``layers(x)`` without autograd, bit for bit: 2 x 2 max-pools by :func:`_pool2`, and a ReLU
+    followed by such a pool computed after it (ReLU and max commute), on a quarter of the values."""
+    mods = list(layers)
+    i = 0
+    while i < len(mods):
+        layer, nxt = mods[i], mods[i + 1] if i + 1 < len(mods) else None
+        if isinstance(layer, nn.ReLU) and _is_pool2(nxt):
+            x, i = torch.relu(_pool2(x)), i + 2
+        elif _is_pool2(layer):
+            x, i = _pool2(x), i + 1
+        else:
+            x, i = layer(x), i + 1
+    return x
 
 
 def flip_jaws(poses: torch.Tensor) -> torch.Tensor:

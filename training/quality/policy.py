@@ -35,8 +35,17 @@ class TorchScorer:
         self._lock = threading.Lock()
 
     def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        return self.bind(depth)(poses)
+
+    def bind(self, depth: np.ndarray):
+        """``poses (N, 4, 4) -> logits (N,)`` on ``depth`` (H, W) m, the image converted once."""
         d = torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))
+        return lambda poses: self._score(d, poses)
+
+    def _score(self, d: torch.Tensor, poses: np.ndarray) -> np.ndarray:
         P = torch.from_numpy(np.asarray(poses, dtype=np.float32))
+        if not len(P):
+            return np.zeros(0, dtype=np.float32)
         with self._lock, torch.inference_mode():
             if not self.symmetric:
                 return self.net.score(d, P, self.intrinsics).numpy()
