@@ -17,7 +17,7 @@ from shared.errors import StoreError
 from shared.generation.planning import object_of, store_object_grasps
 from shared.generation.spec import DatasetSpec, shard_seed_sequence
 from shared.geometry.pose import pose_to_pos_rpy
-from shared.rendering.base import get_renderer
+from shared.rendering import get_renderer
 from shared.rendering.noise import apply_noise
 from shared.rendering.views import render_view
 from shared.samples.selection import grasps_in_camera, select_k_best

@@ -1,4 +1,5 @@
-"""The renderer interface and the camera-model maths shared by the backends."""
+"""The renderer interface and the camera-model maths shared by the backends (which import this module;
+:func:`shared.rendering.get_renderer`, the factory that imports them, lives in the package)."""
 
 from __future__ import annotations
 
@@ -29,20 +30,6 @@ class Renderer(Protocol):
         pointing towards the object side.
         """
         ...
-
-
-def get_renderer(name: str, camera: CameraIntrinsics | None = None) -> Renderer:
-    """The renderer backend ``name`` ("pybullet" or "raycast") for ``camera``."""
-    camera = camera or CameraIntrinsics()
-    if name == "pybullet":
-        from shared.rendering.pybullet_renderer import PyBulletRenderer
-
-        return PyBulletRenderer(camera)
-    if name == "raycast":
-        from shared.rendering.raycast_renderer import RaycastRenderer
-
-        return RaycastRenderer(camera)
-    raise InvalidInput(f"unknown renderer {name!r}; choose one of {', '.join(RENDERERS)}")
 
 
 def object_mesh_and_key(obj) -> tuple[trimesh.Trimesh, str]:

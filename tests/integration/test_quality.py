@@ -33,7 +33,7 @@ from training.quality.train import (
 @pytest.fixture(scope="module")
 def quality_data(tmp_path_factory):
     """Two tiny parts (a box and a cylinder, 3 views x 24 grid candidates each)."""
-    from shared.rendering.base import get_renderer
+    from shared.rendering import get_renderer
 
     root = tmp_path_factory.mktemp("quality")
     meshes = {"q-box": trimesh.creation.box((0.05, 0.03, 0.07)),

@@ -68,7 +68,7 @@ def test_no_face_in_an_empty_image_and_none_when_too_thick():
 def _box_view(tmp_path, panda_thin_axis_tilt_deg: float):
     """A 14 x 12 x 4 cm box 0.5 m away, its thin axis tilted from the optical axis; depth and T_cam_obj."""
     from shared.objects.mesh_import import import_mesh
-    from shared.rendering.base import get_renderer
+    from shared.rendering import get_renderer
 
     path = tmp_path / "plate.stl"
     trimesh.creation.box((0.14, 0.12, 0.04)).export(path)
@@ -98,7 +98,7 @@ def test_face_grasp_closes_across_a_wide_thin_box_and_holds(tmp_path, panda):
 
 def test_no_face_grasp_on_a_lumpy_ball_too_big_for_the_jaws(tmp_path):
     from shared.objects.mesh_import import import_mesh
-    from shared.rendering.base import get_renderer
+    from shared.rendering import get_renderer
 
     mesh = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
     d = mesh.vertices

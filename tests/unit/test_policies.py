@@ -133,7 +133,7 @@ def test_ranked_policy_picks_the_best_scored_candidate(panda):
 def test_labels_find_force_closure_on_a_box(tmp_path, panda):
     from shared.inference.pipeline import prepare_network_input
     from shared.policies.labels import label_candidates
-    from shared.rendering.base import get_renderer
+    from shared.rendering import get_renderer
     from shared.rendering.poses import PoseSamplerConfig
     from shared.rendering.views import render_view
 

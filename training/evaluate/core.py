@@ -38,7 +38,7 @@ from shared.geometry.pose import invert
 from shared.grasping.evaluate import evaluate_grasp
 from shared.grasping.robustness import robust_force_closure
 from shared.inference.pipeline import GraspOptions, grasp_from_depth
-from shared.rendering.base import get_renderer
+from shared.rendering import get_renderer
 from shared.rendering.poses import PoseSamplerConfig
 from shared.rendering.views import render_view
 

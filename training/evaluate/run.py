@@ -125,7 +125,7 @@ def _init_worker(specs: list[MethodSpec], hand_name: str, renderer: str,
     from shared.generation.local import exit_with_owner
     from shared.geometry.camera import CameraIntrinsics
     from shared.hands import load_hand
-    from shared.rendering.base import get_renderer
+    from shared.rendering import get_renderer
 
     try:  # one thread per worker process: the pool is the parallelism
         import torch
@@ -160,7 +160,7 @@ def run_evaluation(objects, hand, specs: list[MethodSpec], config: HarnessConfig
         model_ids = {s.label: s.label if s.kind == "baseline" else str(s.name or "default") for s in specs}
     else:
         from shared.geometry.camera import CameraIntrinsics
-        from shared.rendering.base import get_renderer
+        from shared.rendering import get_renderer
 
         predictors = predictors or build_predictors(specs, hand)
         labels = list(predictors)

@@ -170,7 +170,7 @@ def generate_part(config: QualityDataConfig, part: int, object_ids: list[str], o
     from shared.geometry.camera import CameraIntrinsics
     from shared.hands import load_hand
     from shared.objects.catalogue import Catalogue
-    from shared.rendering.base import get_renderer
+    from shared.rendering import get_renderer
 
     t0 = time.perf_counter()
     catalogue, hand = Catalogue(), load_hand(config.hand)
