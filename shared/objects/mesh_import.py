@@ -232,8 +232,32 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
     triangle soup, texture seams) are pooled, cleaned together and split again.
     """
     counts = {"vertices_merged": 0, "degenerate_faces_removed": 0, "duplicate_faces_removed": 0}
-    vertices = np.asarray(vertices, dtype=float)
-    faces = np.asarray(faces, dtype=np.int64)
+    bodies = _clean_bodies(np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64), counts)
+    if not bodies:
+        raise MeshError(f"{label}: every face is degenerate, no surface left")
+    report: dict[str, Any] = dict(counts)
+    report["bodies"] = len(bodies)
+    report["bodies_with_holes_filled"] = _fill_holes(bodies)
+    bodies, report["cavities"] = _orient_bodies(bodies)
+    closed, open_, fragments = _drop_debris(bodies)
+    if not closed and not open_:
+        raise MeshError(f"{label}: nothing but tiny fragments")
+    report["bodies_unioned"] = 0
+    if len(closed) > 1:
+        report["bodies_unioned"] = len(closed)
+        closed = [_union(closed, label)]
+    report["fragments_removed"] = int(fragments)
+    parts = closed + open_
+    mesh = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts)
+    mesh.remove_unreferenced_vertices()
+    report["faces"] = int(len(mesh.faces))
+    report["vertices"] = int(len(mesh.vertices))
+    return mesh, report
+
+
+def _clean_bodies(vertices: np.ndarray, faces: np.ndarray, counts: dict[str, int]) -> list[trimesh.Trimesh]:
+    """The bodies of raw triangles: each raw component cleaned on its own, the open ones pooled,
+    cleaned together and split again (``counts`` gathers what the cleaning removed)."""
     bodies: list[trimesh.Trimesh] = []
     pool: list[np.ndarray] = []  # faces of raw components that are not closed on their own
     for group in _raw_components(vertices, faces):
@@ -258,21 +282,26 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
         pooled = _clean_body(_submesh(vertices, np.concatenate(pool)), counts)
         if len(pooled.faces):
             bodies += split_bodies(pooled)
-    if not bodies:
-        raise MeshError(f"{label}: every face is degenerate, no surface left")
-    report: dict[str, Any] = dict(counts)
+    return bodies
+
+
+def _fill_holes(bodies: list[trimesh.Trimesh]) -> int:
+    """Fill the holes of every open body in place; returns how many became closed."""
     holes_filled = 0
     for body in bodies:
         if not body.is_watertight:
             trimesh.repair.fill_holes(body)
             holes_filled += int(body.is_watertight)
-    report["bodies"] = len(bodies)
-    report["bodies_with_holes_filled"] = holes_filled
-    bodies, report["cavities"] = _orient_bodies(bodies)
+    return holes_filled
 
-    # Debris: an open body with a tiny share of the surface area, or any body whose size is a tiny
-    # fraction of the object's. Small closed bodies are otherwise kept: the random_urdfs and V-HACD
-    # objects are made of closed pieces that overlap, touch or float apart, all part of the object.
+
+def _drop_debris(bodies: list[trimesh.Trimesh]) -> tuple[list[trimesh.Trimesh], list[trimesh.Trimesh], int]:
+    """The closed (solid) and open bodies that are not debris, and the number of debris bodies.
+
+    Debris: an open body with a tiny share of the surface area, or any body whose size is a tiny
+    fraction of the object's. Small closed bodies are otherwise kept: the random_urdfs and V-HACD
+    objects are made of closed pieces that overlap, touch or float apart, all part of the object.
+    """
     total_area = float(sum(b.area for b in bodies))
     size = float(np.ptp(np.vstack([b.bounds for b in bodies]), axis=0).max())
 
@@ -285,26 +314,18 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
     n_before = len(closed) + len(open_)
     open_ = [b for b in open_ if b.area >= FRAGMENT_AREA_FRACTION * total_area and not speck(b)]
     closed = [b for b in closed if not speck(b)]
-    fragments = n_before - len(closed) - len(open_)
-    if not closed and not open_:
-        raise MeshError(f"{label}: nothing but tiny fragments")
-    report["bodies_unioned"] = 0
-    if len(closed) > 1:
-        try:
-            union = trimesh.boolean.union(closed, engine="manifold")
-        except Exception as exc:
-            raise MeshError(f"{label}: the union of its {len(closed)} closed bodies failed: {exc}") from None
-        if union is None or len(union.faces) == 0:
-            raise MeshError(f"{label}: the union of its {len(closed)} closed bodies is empty")
-        report["bodies_unioned"] = len(closed)
-        closed = [union]
-    report["fragments_removed"] = int(fragments)
-    parts = closed + open_
-    mesh = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts)
-    mesh.remove_unreferenced_vertices()
-    report["faces"] = int(len(mesh.faces))
-    report["vertices"] = int(len(mesh.vertices))
-    return mesh, report
+    return closed, open_, n_before - len(closed) - len(open_)
+
+
+def _union(closed: list[trimesh.Trimesh], label: str) -> trimesh.Trimesh:
+    """The boolean union (manifold3d) of overlapping closed bodies; MeshError when it fails or is empty."""
+    try:
+        union = trimesh.boolean.union(closed, engine="manifold")
+    except Exception as exc:
+        raise MeshError(f"{label}: the union of its {len(closed)} closed bodies failed: {exc}") from None
+    if union is None or len(union.faces) == 0:
+        raise MeshError(f"{label}: the union of its {len(closed)} closed bodies is empty")
+    return union
 
 
 def _orient_bodies(bodies: list[trimesh.Trimesh]) -> tuple[list[trimesh.Trimesh], int]:
