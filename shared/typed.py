@@ -143,6 +143,8 @@ class HandLike(Protocol):
 
     def link_meshes(self) -> dict[str, trimesh.Trimesh]: ...
 
+    def mesh(self, T_world_gcp: ArrayF | None = None, q: Any = None) -> trimesh.Trimesh: ...
+
 
 @runtime_checkable
 class PredictorLike(Protocol):

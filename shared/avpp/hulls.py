@@ -11,11 +11,13 @@ from __future__ import annotations
 import threading
 import weakref
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from shared.errors import InvalidInput
+from shared.typed import HandLike
 
 
 @dataclass(frozen=True)
@@ -54,11 +56,11 @@ def hull_halfspaces(vertices: np.ndarray, decimals: int = 9) -> Halfspaces:
     return Halfspaces(eq[:, :3].copy(), -eq[:, 3].copy(), vertices[hull.vertices].copy())
 
 
-_cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_cache: weakref.WeakKeyDictionary[Any, list[tuple[str, Halfspaces]]] = weakref.WeakKeyDictionary()
 _lock = threading.Lock()
 
 
-def hand_hulls(hand) -> list[tuple[str, Halfspaces]]:
+def hand_hulls(hand: HandLike) -> list[tuple[str, Halfspaces]]:
     """``(link name, convex hull in the link frame)`` of each collision shape of ``hand``; cached per hand.
 
     Uses the hand's individual collision shapes when it exposes them (``hand.shapes`` with

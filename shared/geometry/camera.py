@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any, Literal, overload
 
 import numpy as np
+from numpy.typing import NDArray
 
 from shared.errors import InvalidInput
 
@@ -78,7 +80,19 @@ class CameraIntrinsics:
             v[:, None], (self.height, self.width)
         )
 
-    def backproject(self, depth: np.ndarray, return_pixels: bool = False):
+    @overload
+    def backproject(
+        self, depth: np.ndarray, return_pixels: Literal[False] = False
+    ) -> NDArray[np.float64]: ...
+
+    @overload
+    def backproject(
+        self, depth: np.ndarray, return_pixels: Literal[True]
+    ) -> tuple[NDArray[np.float64], NDArray[Any]]: ...
+
+    def backproject(
+        self, depth: np.ndarray, return_pixels: bool = False
+    ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[Any]]:
         """Valid pixels of ``depth`` (H, W) metres -> points (n, 3) in the optical frame.
 
         With ``return_pixels`` also returns (n, 2) int ``(u, v)``. Pixels with depth

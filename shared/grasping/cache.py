@@ -20,16 +20,25 @@ import hashlib
 import json
 import os
 import re
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from shared.grasping.grasp import Grasp
-from shared.grasping.planners import get_planner, planner_config
+from shared.grasping.planners import PlannerConfig, get_planner, planner_config
+from shared.grasping.planners.base import ProgressFn
+from shared.typed import ObjectLike
+
+if TYPE_CHECKING:
+    from shared.hands.hand import Hand
+
+#: a planner config as the cache functions take it: the model, a dict of its fields, or None (defaults)
+ConfigArg = PlannerConfig | dict[str, Any] | None
 
 CACHE_VERSION = 2
 
 
-def _mesh_digest(obj) -> str:
+def _mesh_digest(obj: ObjectLike) -> str:
     h = hashlib.sha1()
     h.update(np.ascontiguousarray(obj.mesh.vertices, dtype=np.float64).tobytes())
     h.update(np.ascontiguousarray(obj.mesh.faces, dtype=np.int64).tobytes())
@@ -46,7 +55,9 @@ def default_cache_url() -> str:
     return str(subdir("cache", "grasps"))
 
 
-def cache_name(obj, hand, planner: str, count: int, seed: int, config=None) -> str:
+def cache_name(
+    obj: ObjectLike, hand: Hand, planner: str, count: int, seed: int, config: ConfigArg = None
+) -> str:
     """The cache file name of this (object, hand, planner config, count, seed): the key, as before."""
     cfg = planner_config(planner, config)
     key = {
@@ -68,15 +79,16 @@ def cache_name(obj, hand, planner: str, count: int, seed: int, config=None) -> s
 class PlanCache:
     """A folder of cached plans addressed by URL (local path or ``s3://``); one filesystem per process."""
 
-    def __init__(self, url: str | None = None):
+    def __init__(self, url: str | None = None) -> None:
         from shared.store.location import StoreLocation
 
         self.location = StoreLocation.parse(url or default_cache_url())
         self.url = self.location.url
-        self._fs = None
+        self._fs: Any = None
 
     @property
-    def fs(self):
+    def fs(self) -> Any:
+        """The fsspec filesystem of the cache folder (opened on first use)."""
         if self._fs is None:
             self._fs = self.location.filesystem()
         return self._fs
@@ -84,7 +96,7 @@ class PlanCache:
     def path(self, name: str) -> str:
         return self.location.join(name)
 
-    def read(self, name: str) -> dict | None:
+    def read(self, name: str) -> dict[str, Any] | None:
         """The cached payload ``name``, or None when absent or damaged (a damaged file is replanned)."""
         try:
             data = json.loads(self.fs.cat_file(self.path(name)))
@@ -92,7 +104,7 @@ class PlanCache:
             return None
         return data if isinstance(data, dict) and isinstance(data.get("grasps"), list) else None
 
-    def write(self, name: str, payload: dict) -> None:
+    def write(self, name: str, payload: dict[str, Any]) -> None:
         text = json.dumps(payload).encode()
         path = self.path(name)
         if self.location.kind == "local":
@@ -105,24 +117,25 @@ class PlanCache:
             self.fs.pipe_file(path, text)
 
 
-def cache_path(obj, hand, planner: str, count: int, seed: int, config=None, cache_url: str | None = None):
+def cache_path(obj: ObjectLike, hand: Hand, planner: str, count: int, seed: int, config: ConfigArg = None,
+               cache_url: str | None = None) -> str:
     """Where the grasps of this (object, hand, planner config, count, seed) are cached (a path string)."""
     return PlanCache(cache_url).path(cache_name(obj, hand, planner, count, seed, config))
 
 
-def _grasp_record(g: Grasp) -> dict:
+def _grasp_record(g: Grasp) -> dict[str, Any]:
     record = g.to_dict()
     record["pose"] = np.asarray(g.pose, dtype=np.float64).tolist()  # full precision: exact round trip
     return record
 
 
-def _grasps_from(data: dict) -> list[Grasp]:
+def _grasps_from(data: dict[str, Any]) -> list[Grasp]:
     return [Grasp.from_dict(g) for g in data["grasps"]]
 
 
 def planned_grasps(
-    obj, hand, planner: str = "approach", count: int = 250, seed: int = 0, config=None,
-    cache_url: str | None = None, progress=None,
+    obj: ObjectLike, hand: Hand, planner: str = "approach", count: int = 250, seed: int = 0,
+    config: ConfigArg = None, cache_url: str | None = None, progress: ProgressFn | None = None,
 ) -> list[Grasp]:
     """Force-closure grasps of ``obj`` for ``hand`` (planned once, then read from the cache at ``cache_url``).
 
@@ -166,9 +179,9 @@ def plan_object(
     planner: str = "approach",
     count: int = 250,
     seed: int = 0,
-    config=None,
+    config: ConfigArg = None,
     cache_url: str | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """Plan (or read from the cache) the grasps of catalogue object ``object_id`` for hand ``hand``.
 
     The entry point of the ``depthgrasp.plan_object`` task; returns a JSON-ready summary

@@ -57,7 +57,7 @@ class AntipodalPlanner(PlannerBase):
     stat_names = ("pairs",)
     config: AntipodalConfig
 
-    def __init__(self, config: AntipodalConfig | None = None):
+    def __init__(self, config: AntipodalConfig | None = None) -> None:
         super().__init__(config or AntipodalConfig())
 
     def _retreat(self, hand: HandLike) -> tuple[float, float]:

@@ -68,7 +68,7 @@ class ApproachPlanner(PlannerBase):
     name = "approach"
     config: ApproachConfig
 
-    def __init__(self, config: ApproachConfig | None = None):
+    def __init__(self, config: ApproachConfig | None = None) -> None:
         super().__init__(config or ApproachConfig())
 
     def _retreat(self, hand: HandLike) -> tuple[float, float]:

@@ -86,7 +86,7 @@ class PlannerBase:
     #: the planner's own counters in ``PlanResult.stats`` (incremented by ``_batches``)
     stat_names: tuple[str, ...] = ()
 
-    def __init__(self, config: PlannerConfig):
+    def __init__(self, config: PlannerConfig) -> None:
         self.config = config
 
     def run(self, obj: ObjectLike, hand: HandLike, count: int, rng: np.random.Generator,
@@ -277,7 +277,7 @@ def retreat_until_free(
 class DuplicateFilter:
     """Rejects poses within ``position`` metres and ``angle`` radians of an accepted one."""
 
-    def __init__(self, position: float, angle: float):
+    def __init__(self, position: float, angle: float) -> None:
         self.position = position
         self.angle = angle
         self._poses: list[ArrayF] = []
