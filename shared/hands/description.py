@@ -237,69 +237,13 @@ class HandDescription(_Frozen):
     @model_validator(mode="after")
     def _check_tree(self) -> HandDescription:
         links = [link.name for link in self.links]
-        if len(set(links)) != len(links):
-            raise ValueError("link names must be unique")
-        if self.root not in links:
-            raise ValueError(f"root link {self.root!r} is not among the links")
         joints = {j.name: j for j in self.joints}
-        if len(joints) != len(self.joints):
-            raise ValueError("joint names must be unique")
-        children = [j.child for j in self.joints]
-        if len(set(children)) != len(children):
-            raise ValueError("a link can be the child of only one joint")
-        for j in self.joints:
-            for end in (j.parent, j.child):
-                if end not in links:
-                    raise ValueError(f"joint {j.name!r} refers to unknown link {end!r}")
-            if j.child == self.root:
-                raise ValueError(f"joint {j.name!r}: the root link cannot be a child")
-            if j.mimic is not None:
-                master = joints.get(j.mimic.joint)
-                if master is None or master.type == "fixed" or master.mimic is not None:
-                    raise ValueError(
-                        f"joint {j.name!r} mimics {j.mimic.joint!r}, which is not an actuated joint"
-                    )
-        # every link reachable from the root (no cycles, no orphans)
-        reached, frontier = {self.root}, [self.root]
-        while frontier:
-            parent = frontier.pop()
-            for j in self.joints:
-                if j.parent == parent and j.child not in reached:
-                    reached.add(j.child)
-                    frontier.append(j.child)
-        if reached != set(links):
-            raise ValueError(f"links not connected to the root: {sorted(set(links) - reached)}")
+        _check_links_and_joints(self, links, joints)
+        _check_connected(self, set(links))
         if self.gcp.link not in links:
             raise ValueError(f"gcp link {self.gcp.link!r} is not among the links")
-        if not self.fingers:
-            raise ValueError("a hand needs at least one finger")
-        closing: list[str] = []
-        for f in self.fingers:
-            for name in f.joints:
-                j = joints.get(name)
-                if j is None or j.type == "fixed" or j.mimic is not None:
-                    raise ValueError(f"finger {f.name!r}: closing joint {name!r} must be an actuated joint")
-                closing.append(name)
-            for value, kind in ((f.open, "open"), (f.closed, "closed")):
-                for name, q in zip(f.joints, value, strict=True):
-                    lo, hi = joints[name].limits
-                    if not (lo - 1e-9 <= q <= hi + 1e-9):
-                        raise ValueError(
-                            f"finger {f.name!r}: {kind} value {q} of {name!r} outside its limits"
-                        )
-            for link in f.links:
-                if link not in links:
-                    raise ValueError(f"finger {f.name!r} refers to unknown link {link!r}")
-        if len(set(closing)) != len(closing):
-            raise ValueError("a joint can close only one finger")
-        if len({f.name for f in self.fingers}) != len(self.fingers):
-            raise ValueError("finger names must be unique")
-        for name, value in self.preshape.items():
-            j = joints.get(name)
-            if j is None or j.type == "fixed" or j.mimic is not None or name in closing:
-                raise ValueError(f"preshape joint {name!r} must be an actuated joint that does not close")
-            if not (j.limits[0] - 1e-9 <= value <= j.limits[1] + 1e-9):
-                raise ValueError(f"preshape value {value} of {name!r} outside its limits")
+        closing = _check_fingers(self, set(links), joints)
+        _check_preshape(self, joints, closing)
         contact = {c for f in self.fingers for c in f.contact_links}
         for pad in self.pads:
             if pad.link not in contact:
@@ -310,6 +254,82 @@ class HandDescription(_Frozen):
         """Serialise to YAML text that :func:`parse_hand_yaml` reads back to an equal description."""
         data = self.model_dump(mode="json")
         return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
+
+
+def _actuated(joint: JointSpec | None) -> bool:
+    """A joint that moves on its own: present, not fixed, not mimicking another."""
+    return joint is not None and joint.type != "fixed" and joint.mimic is None
+
+
+def _check_links_and_joints(d: HandDescription, links: list[str], joints: dict[str, JointSpec]) -> None:
+    """Unique link and joint names, the root among the links, each link the child of one joint at most,
+    joints between known links (never into the root), mimics of actuated joints."""
+    if len(set(links)) != len(links):
+        raise ValueError("link names must be unique")
+    if d.root not in links:
+        raise ValueError(f"root link {d.root!r} is not among the links")
+    if len(joints) != len(d.joints):
+        raise ValueError("joint names must be unique")
+    children = [j.child for j in d.joints]
+    if len(set(children)) != len(children):
+        raise ValueError("a link can be the child of only one joint")
+    for j in d.joints:
+        for end in (j.parent, j.child):
+            if end not in links:
+                raise ValueError(f"joint {j.name!r} refers to unknown link {end!r}")
+        if j.child == d.root:
+            raise ValueError(f"joint {j.name!r}: the root link cannot be a child")
+        if j.mimic is not None and not _actuated(joints.get(j.mimic.joint)):
+            raise ValueError(f"joint {j.name!r} mimics {j.mimic.joint!r}, which is not an actuated joint")
+
+
+def _check_connected(d: HandDescription, links: set[str]) -> None:
+    """Every link reachable from the root (no cycles, no orphans)."""
+    reached, frontier = {d.root}, [d.root]
+    while frontier:
+        parent = frontier.pop()
+        for j in d.joints:
+            if j.parent == parent and j.child not in reached:
+                reached.add(j.child)
+                frontier.append(j.child)
+    if reached != links:
+        raise ValueError(f"links not connected to the root: {sorted(links - reached)}")
+
+
+def _check_fingers(d: HandDescription, links: set[str], joints: dict[str, JointSpec]) -> list[str]:
+    """At least one finger, uniquely named, each closing actuated joints of its own within their limits and
+    naming known links. Returns the closing joints."""
+    if not d.fingers:
+        raise ValueError("a hand needs at least one finger")
+    closing: list[str] = []
+    for f in d.fingers:
+        for name in f.joints:
+            if not _actuated(joints.get(name)):
+                raise ValueError(f"finger {f.name!r}: closing joint {name!r} must be an actuated joint")
+            closing.append(name)
+        for value, kind in ((f.open, "open"), (f.closed, "closed")):
+            for name, q in zip(f.joints, value, strict=True):
+                lo, hi = joints[name].limits
+                if not (lo - 1e-9 <= q <= hi + 1e-9):
+                    raise ValueError(f"finger {f.name!r}: {kind} value {q} of {name!r} outside its limits")
+        for link in f.links:
+            if link not in links:
+                raise ValueError(f"finger {f.name!r} refers to unknown link {link!r}")
+    if len(set(closing)) != len(closing):
+        raise ValueError("a joint can close only one finger")
+    if len({f.name for f in d.fingers}) != len(d.fingers):
+        raise ValueError("finger names must be unique")
+    return closing
+
+
+def _check_preshape(d: HandDescription, joints: dict[str, JointSpec], closing: list[str]) -> None:
+    """Preshape joints: actuated, closing no finger, values within their limits."""
+    for name, value in d.preshape.items():
+        j = joints.get(name)
+        if j is None or not _actuated(j) or name in closing:
+            raise ValueError(f"preshape joint {name!r} must be an actuated joint that does not close")
+        if not (j.limits[0] - 1e-9 <= value <= j.limits[1] + 1e-9):
+            raise ValueError(f"preshape value {value} of {name!r} outside its limits")
 
 
 def parse_hand_yaml(text: str, source: str = "<string>") -> HandDescription:
