@@ -83,6 +83,12 @@ def _positive(v: float) -> float:
     return v
 
 
+def _positive_vec(v: Vec3) -> Vec3:
+    for x in v:
+        _positive(x)
+    return v
+
+
 class BoxShape(_Frozen):
     type: Literal["box"] = "box"
     size: Vec3
@@ -91,9 +97,7 @@ class BoxShape(_Frozen):
     @field_validator("size")
     @classmethod
     def _pos(cls, v: Vec3) -> Vec3:
-        for x in v:
-            _positive(x)
-        return v
+        return _positive_vec(v)
 
 
 class SphereShape(_Frozen):
@@ -107,28 +111,26 @@ class SphereShape(_Frozen):
         return _positive(v)
 
 
-class CylinderShape(_Frozen):
+class _RadiusLength(_Frozen):
+    """A shape of a ``radius`` and a ``length`` (m) along its z axis: the cylinder and the capsule."""
+
+    type: str
+    radius: float
+    length: float
+    origin: Origin = Origin()
+
+    @field_validator("radius", "length")
+    @classmethod
+    def _pos(cls, v: float) -> float:
+        return _positive(v)
+
+
+class CylinderShape(_RadiusLength):
     type: Literal["cylinder"] = "cylinder"
-    radius: float
-    length: float
-    origin: Origin = Origin()
-
-    @field_validator("radius", "length")
-    @classmethod
-    def _pos(cls, v: float) -> float:
-        return _positive(v)
 
 
-class CapsuleShape(_Frozen):
+class CapsuleShape(_RadiusLength):
     type: Literal["capsule"] = "capsule"
-    radius: float
-    length: float
-    origin: Origin = Origin()
-
-    @field_validator("radius", "length")
-    @classmethod
-    def _pos(cls, v: float) -> float:
-        return _positive(v)
 
 
 class MeshShape(_Frozen):
@@ -140,9 +142,7 @@ class MeshShape(_Frozen):
     @field_validator("scale")
     @classmethod
     def _pos(cls, v: Vec3) -> Vec3:
-        for x in v:
-            _positive(x)
-        return v
+        return _positive_vec(v)
 
 
 Shape = Annotated[

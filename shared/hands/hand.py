@@ -329,26 +329,12 @@ class Hand:
         boxes = [self._shape_box(poses, i, radius) for i in selected]
         lo = np.min([b[0] for b in boxes], axis=0)
         hi = np.max([b[1] for b in boxes], axis=0)
-        idx = np.flatnonzero(
-            (P[0] >= lo[0])
-            & (P[0] <= hi[0])
-            & (P[1] >= lo[1])
-            & (P[1] <= hi[1])
-            & (P[2] >= lo[2])
-            & (P[2] <= hi[2])
-        )
+        idx = _in_box(P, lo, hi)
         if idx.size == 0:
             return False if first else inside
         P = P[:, idx]
         for i, (blo, bhi) in zip(selected, boxes, strict=True):
-            near = np.flatnonzero(
-                (P[0] >= blo[0])
-                & (P[0] <= bhi[0])
-                & (P[1] >= blo[1])
-                & (P[1] <= bhi[1])
-                & (P[2] >= blo[2])
-                & (P[2] <= bhi[2])
-            )
+            near = _in_box(P, blo, bhi)
             if near.size == 0:
                 continue
             R, t = poses[i, :3, :3], poses[i, :3, 3]
@@ -472,3 +458,10 @@ class Hand:
 
     def __repr__(self) -> str:
         return f"Hand({self.name!r}, fingers={self.num_fingers}, joints={self.joint_names})"
+
+
+def _in_box(P: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Indices of the columns of ``P`` (3, n) inside the axis-aligned box ``lo`` (3,) .. ``hi`` (3,)
+    (bounds included); row-wise comparisons on contiguous rows, numpy's fast path."""
+    return np.flatnonzero((P[0] >= lo[0]) & (P[0] <= hi[0]) & (P[1] >= lo[1]) & (P[1] <= hi[1])
+                          & (P[2] >= lo[2]) & (P[2] <= hi[2]))
