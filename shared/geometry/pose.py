@@ -36,27 +36,33 @@ def make_pose(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     return T
 
 
-def not_rigid(T: ArrayLike, atol: float = 1e-6) -> NDArray[np.bool_]:
+def not_rigid(
+    T: ArrayLike, atol: float = 1e-6, rtol: float = 1e-5, row_atol: float = 1e-8
+) -> NDArray[np.bool_]:
     """(...,) bool: which of ``T`` (..., 4, 4) are not finite rigid transforms.
 
-    Rigid: every entry finite, ``R^T R = I`` (``np.allclose`` with ``atol``), ``det R >= 0`` (no
-    reflection) and a last row ``0 0 0 1`` (``np.allclose`` defaults).
+    Rigid: every entry finite, ``R^T R = I`` within ``atol`` + ``rtol`` (``np.isclose``), ``det R >= 0``
+    (no reflection) and a last row ``0 0 0 1`` within ``row_atol`` + ``rtol``. The defaults are
+    ``np.allclose``'s (``atol=1e-6`` on the rotation); ``rtol=0, row_atol=0`` makes the rotation test
+    a plain max-abs-error bound and the last row exact.
     """
     T = np.asarray(T, dtype=float)
     finite = np.isfinite(T).all(axis=(-2, -1))
     T = np.where(finite[..., None, None], T, np.eye(4))
     R = T[..., :3, :3]
-    orthonormal = np.isclose(np.swapaxes(R, -1, -2) @ R, np.eye(3), atol=atol).all(axis=(-2, -1))
-    last_row = np.isclose(T[..., 3, :], [0.0, 0.0, 0.0, 1.0]).all(axis=-1)
+    RtR = np.swapaxes(R, -1, -2) @ R
+    orthonormal = np.isclose(RtR, np.eye(3), rtol=rtol, atol=atol).all(axis=(-2, -1))
+    last_row = np.isclose(T[..., 3, :], [0.0, 0.0, 0.0, 1.0], rtol=rtol, atol=row_atol).all(axis=-1)
     return ~(finite & orthonormal & (np.linalg.det(R) >= 0) & last_row)
 
 
-def as_rigid(T: ArrayLike, what: str = "pose", atol: float = 1e-6) -> NDArray[np.float64]:
+def as_rigid(T: ArrayLike, what: str = "pose", atol: float = 1e-6, rtol: float = 1e-5,
+             row_atol: float = 1e-8) -> NDArray[np.float64]:
     """``T`` as a (4, 4) float rigid transform (:func:`not_rigid`), else ``InvalidInput`` about ``what``."""
     T = np.asarray(T, dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise InvalidInput(f"{what} must be a finite 4 x 4 matrix, got shape {T.shape}")
-    if not_rigid(T, atol):
+    if not_rigid(T, atol, rtol, row_atol):
         raise InvalidInput(f"{what} must be a rigid transform (orthonormal rotation, determinant +1, "
                            "last row 0 0 0 1)")
     return T

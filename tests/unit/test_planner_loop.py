@@ -124,3 +124,14 @@ def test_low_quality_grasps_are_not_counted_as_duplicates(panda, box, planner):
     assert result.stats["force_closure"] > 0
     assert result.stats["low_quality"] == result.stats["force_closure"]
     assert result.stats["duplicates"] == 0
+
+
+def test_rigid_check_strict_mode_matches_a_max_abs_bound():
+    rng = np.random.default_rng(0)
+    T = np.tile(np.eye(4), (200, 1, 1))
+    T[:, :3, :3] += rng.normal(scale=1e-4, size=(200, 3, 3))
+    T[::7, 3, 2] = 1e-12
+    err = np.abs(np.einsum("nji,njk->nik", T[:, :3, :3], T[:, :3, :3]) - np.eye(3)).max(axis=(1, 2))
+    expected = (err > 2e-4) | (np.abs(T[:, 3] - [0, 0, 0, 1]).max(axis=1) > 0)
+    assert 0 < expected.sum() < 200
+    assert (not_rigid(T, 2e-4, rtol=0.0, row_atol=0.0) == expected).all()
