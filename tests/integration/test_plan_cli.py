@@ -3,24 +3,12 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pytest
 import trimesh
 
-from services.cli.main import main
-
-
-def _run(monkeypatch, capsys, *args) -> tuple[int, str, str]:
-    monkeypatch.setattr(sys, "argv", ["depthgrasp", *args])
-    try:
-        main()
-        code = 0
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
+from tests.cli_support import run_cli
 
 
 @pytest.fixture()
@@ -33,22 +21,8 @@ def can_file(tmp_path):
 @pytest.mark.slow  # the 300-point object wrench space hull (~5 s) and the PNG
 def test_plan_writes_json_and_png(monkeypatch, capsys, tmp_path, can_file):
     out, png = tmp_path / "grasps.json", tmp_path / "grasps.png"
-    code, _, err = _run(
-        monkeypatch,
-        capsys,
-        "plan",
-        str(can_file),
-        "--planner",
-        "antipodal",
-        "--count",
-        "6",
-        "--seed",
-        "1",
-        "--out",
-        str(out),
-        "--png",
-        str(png),
-    )
+    plan = ("plan", str(can_file), "--planner", "antipodal", "--count", "6", "--seed", "1")
+    code, _, err = run_cli(monkeypatch, capsys, *plan, "--out", str(out), "--png", str(png))
     assert code == 0, err
     data = json.loads(out.read_text())
     assert data["hand"] == "panda" and data["object"]
@@ -61,20 +35,7 @@ def test_plan_writes_json_and_png(monkeypatch, capsys, tmp_path, can_file):
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # second run reads the cache: same grasps
     out2 = tmp_path / "again.json"
-    code, _, _ = _run(
-        monkeypatch,
-        capsys,
-        "plan",
-        str(can_file),
-        "--planner",
-        "antipodal",
-        "--count",
-        "6",
-        "--seed",
-        "1",
-        "--out",
-        str(out2),
-    )
+    code, _, _ = run_cli(monkeypatch, capsys, *plan, "--out", str(out2))
     assert code == 0
     assert json.loads(out2.read_text())["grasps"] == data["grasps"]
 
@@ -88,12 +49,12 @@ def test_plan_writes_json_and_png(monkeypatch, capsys, tmp_path, can_file):
     ],
 )
 def test_plan_bad_input_exits_2(monkeypatch, capsys, can_file, args, message):
-    code, out, err = _run(monkeypatch, capsys, "plan", str(can_file), *args)
+    code, out, err = run_cli(monkeypatch, capsys, "plan", str(can_file), *args)
     assert code == 2
     assert message in (out + err)
 
 
 def test_plan_missing_object_exits_2(monkeypatch, capsys, tmp_path):
-    code, out, err = _run(monkeypatch, capsys, "plan", "no-such-object-anywhere")
+    code, out, err = run_cli(monkeypatch, capsys, "plan", "no-such-object-anywhere")
     assert code == 2
     assert "error" in (out + err)
