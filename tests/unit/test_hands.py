@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from shared.errors import InvalidInput, NotFound
 from shared.geometry.pose import invert, make_pose, pos_rpy_to_pose, random_rotation
 from shared.hands import Hand, list_hands, load_hand
+from tests.unit.fcl_support import mesh_object
 
 
 @pytest.fixture(scope="module")
@@ -25,12 +26,7 @@ def three() -> Hand:
 
 
 def _box_object(extents, T=np.eye(4)) -> fcl.CollisionObject:
-    mesh = trimesh.creation.box(extents=extents)
-    model = fcl.BVHModel()
-    model.beginModel(len(mesh.vertices), len(mesh.faces))
-    model.addSubModel(mesh.vertices, mesh.faces.astype(np.int32))
-    model.endModel()
-    return fcl.CollisionObject(model, fcl.Transform(T[:3, :3], T[:3, 3]))
+    return mesh_object(trimesh.creation.box(extents=extents), T)
 
 
 def test_builtin_hands_are_listed_and_load():
@@ -291,11 +287,7 @@ def test_three_finger_spread(three):
 def test_three_finger_closes_onto_a_cylinder(three):
     """An upright cylinder at the GCP: open hand free, closed hand grips it, no finger hits it at t=0."""
     cyl = trimesh.creation.cylinder(radius=0.03, height=0.08, sections=32)
-    model = fcl.BVHModel()
-    model.beginModel(len(cyl.vertices), len(cyl.faces))
-    model.addSubModel(cyl.vertices, cyl.faces.astype(np.int32))
-    model.endModel()
-    obj = fcl.CollisionObject(model, fcl.Transform())
+    obj = mesh_object(cyl)
     assert not three.collides(obj, np.eye(4))
     assert set(three.colliding_links(obj, np.eye(4), three.closed_config())) >= {"f1_proximal", "f3_proximal"}
     assert three.collides_with_points(cyl.sample(2000, seed=0), 0.0, np.eye(4), three.closed_config())

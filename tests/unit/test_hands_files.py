@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import textwrap
 
-import fcl
 import numpy as np
 import pytest
 import trimesh
@@ -13,6 +12,7 @@ import yaml
 from shared.errors import InvalidInput, NotFound
 from shared.hands import list_hands, load_hand, parse_hand_yaml
 from shared.hands.registry import DATA_DIR
+from tests.unit.fcl_support import mesh_object
 
 USER_HAND = textwrap.dedent(
     """
@@ -81,12 +81,7 @@ def test_user_written_hand_loads_and_works(tmp_path, isolated_home):
     np.testing.assert_allclose(poses["jaw_a"][:3, 3], [-0.035, 0, -0.035])
     np.testing.assert_allclose(poses["jaw_b"][:3, 3], [0.035, 0, -0.035])  # mimic joint follows
     # a 5 cm wide block between the jaws (6 cm apart): free when open, squeezed when closed
-    block = trimesh.creation.box(extents=(0.05, 0.01, 0.01))
-    model = fcl.BVHModel()
-    model.beginModel(len(block.vertices), len(block.faces))
-    model.addSubModel(block.vertices, block.faces.astype(np.int32))
-    model.endModel()
-    obj = fcl.CollisionObject(model, fcl.Transform())
+    obj = mesh_object(trimesh.creation.box(extents=(0.05, 0.01, 0.01)))
     assert not hand.collides(obj, np.eye(4))
     assert hand.colliding_links(obj, np.eye(4), hand.closed_config()) == ["jaw_a", "jaw_b"]
     # dropped into HOME/hands it is listed and loadable by name
