@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from shared.fileio import atomic_write_bytes
 from shared.grasping.grasp import Grasp
 from shared.grasping.planners import PlannerConfig, get_planner, planner_config
 from shared.grasping.planners.base import ProgressFn
@@ -109,10 +110,7 @@ class PlanCache:
         path = self.path(name)
         if self.location.kind == "local":
             os.makedirs(self.location.root, exist_ok=True)
-            tmp = f"{path}.tmp{os.getpid()}"
-            with open(tmp, "wb") as fh:
-                fh.write(text)
-            os.replace(tmp, path)
+            atomic_write_bytes(path, text)
         else:
             self.fs.pipe_file(path, text)
 

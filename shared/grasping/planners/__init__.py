@@ -10,7 +10,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from shared.errors import InvalidInput, NotFound
+from shared.errors import InvalidInput, NotFound, invalid_input
 from shared.grasping.planners.antipodal import AntipodalConfig, AntipodalPlanner
 from shared.grasping.planners.approach import ApproachConfig, ApproachPlanner
 from shared.grasping.planners.base import Planner, PlannerBase, PlannerConfig, PlanResult
@@ -41,8 +41,7 @@ def planner_config(name: str, config: PlannerConfig | dict[str, Any] | None = No
         try:
             return model.model_validate(config)
         except ValidationError as exc:
-            msg = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()[:5])
-            raise InvalidInput(f"invalid {name} planner config: {msg}") from None
+            raise invalid_input(exc, f"invalid {name} planner config: ", limit=5) from None
     raise InvalidInput(f"planner config must be a {model.__name__} or a dict, got {type(config).__name__}")
 
 
