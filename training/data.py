@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -325,7 +326,7 @@ def make_loader(
     prefetch_factor: int = 4,
 ) -> DataLoader:
     """A DataLoader over ``dataset``; workers use the forkserver context (fsspec is not fork-safe)."""
-    kw = {}
+    kw: dict[str, Any] = {}
     if workers > 0:
         import multiprocessing as mp
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 from training.config import TrainConfig
 from training.registry import CHECKPOINT, ModelRegistry, new_model_id
 from training.train import Progress, train
@@ -18,7 +20,7 @@ def run_training_job(fields: dict, progress: Progress | None = None, job_id: str
         arch = fields.get("arch", "lite")
         fields["model_id"] = f"{arch}-task-{job_id}" if job_id else new_model_id(arch)
     config = TrainConfig.build(**fields)
-    if not config.resume and ModelRegistry(config.out).exists(config.model_id, CHECKPOINT):
+    if not config.resume and ModelRegistry(config.out).exists(cast(str, config.model_id), CHECKPOINT):
         config = config.model_copy(update={"resume": True})  # redelivered after a worker died
     result = train(config, progress=progress)
     return {"model_id": result.model_id, "root": result.root, "metrics": result.metrics}

@@ -141,6 +141,8 @@ class LiteNet(nn.Module):
     linear 6 (or 9 with ``rotation="6d"``).
     """
 
+    coords: torch.Tensor  # (1, 2, H, W) buffer: pixel x and y in [-1, 1]
+
     def __init__(
         self,
         rotation: str = "rpy",

@@ -54,7 +54,9 @@ OUR_COLUMN = {
 def paper_mean() -> tuple[float, float, float, float]:
     """The unweighted mean of the paper's 19 rows (valid %, average FC %, quality, AVPP %)."""
     rows = list(PAPER_TABLE_I.values())
-    return tuple(round(sum(r[i] for r in rows) / len(rows), 3 if i == 2 else 1) for i in range(4))
+    valid, avg_fc, quality, avpp = (round(sum(r[i] for r in rows) / len(rows), 3 if i == 2 else 1)
+                                    for i in range(4))
+    return valid, avg_fc, quality, avpp
 
 
 def counterparts(object_name: str) -> tuple[str, ...]:

@@ -107,8 +107,9 @@ def draw_grasps(depth: np.ndarray, grasps: list[tuple[str, np.ndarray]], hand, c
     allpts = np.concatenate([np.zeros((0, 2))] + drawn)
     u0, v0, size = crop_window(depth, allpts)
     k = out_px / size
-    img = Image.fromarray(depth_rgb(depth)).transform((out_px, out_px), Image.EXTENT,
-                                                      (u0, v0, u0 + size, v0 + size), Image.NEAREST)
+    img = Image.fromarray(depth_rgb(depth)).transform((out_px, out_px), Image.Transform.EXTENT,
+                                                      (u0, v0, u0 + size, v0 + size),
+                                                      Image.Resampling.NEAREST)
     draw = ImageDraw.Draw(img)
 
     def px(p) -> tuple[float, float]:

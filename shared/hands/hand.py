@@ -26,6 +26,7 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import trimesh
@@ -368,7 +369,7 @@ class Hand:
                     m.apply_transform(s.T_link_shape)
                     parts.append(m)
             if parts:
-                out[link] = trimesh.util.concatenate(parts)
+                out[link] = cast(trimesh.Trimesh, trimesh.util.concatenate(parts))
         return out
 
     def mesh(self, T_world_gcp: np.ndarray | None = None, q=None) -> trimesh.Trimesh:
@@ -380,7 +381,7 @@ class Hand:
             m = s.mesh.copy()
             m.apply_transform(T)
             parts.append(m)
-        return trimesh.util.concatenate(parts)
+        return cast(trimesh.Trimesh, trimesh.util.concatenate(parts))
 
     def pads(self, q=None, T_world_gcp: np.ndarray | None = None) -> list[Pad]:
         """Contact pads (see :class:`Pad`) in the world frame (GCP frame when ``T_world_gcp`` is None)."""

@@ -134,4 +134,5 @@ def _link_colours(hand: Hand) -> dict[str, tuple]:
 
 def _hex_to_rgb(value: str) -> tuple[float, float, float]:
     value = value.lstrip("#")
-    return tuple(int(value[i : i + 2], 16) / 255 for i in (0, 2, 4))
+    r, g, b = (int(value[i : i + 2], 16) / 255 for i in (0, 2, 4))
+    return r, g, b

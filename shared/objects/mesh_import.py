@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import trimesh
@@ -138,7 +138,8 @@ def _load_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray]:
     check_mesh_file(path)
     suffix = path.suffix.lower().lstrip(".")
     try:
-        loaded = trimesh.load(str(path), file_type=suffix, force="mesh", process=False, skip_materials=True)
+        loaded: Any = trimesh.load(str(path), file_type=suffix, force="mesh", process=False,
+                                   skip_materials=True)
     except Exception as exc:  # trimesh raises many types on garbage input
         raise MeshError(f"cannot read {path.name} as {suffix.upper()}: {exc or type(exc).__name__}") from None
     if isinstance(loaded, trimesh.Scene):  # force="mesh" gives an empty Scene for no geometry
@@ -157,14 +158,16 @@ def _load_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray]:
 def _urdf_part(geom: UrdfGeometry) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (n, 3) in the URDF link frame and faces (m, 3) of one URDF geometry element."""
     if geom.kind == "mesh":
-        if geom.path.suffix.lower() not in MESH_SUFFIXES:
-            raise MeshError(f"URDF mesh {geom.path.name}: unsupported format (use OBJ, STL or PLY)")
-        if geom.path.stat().st_size == 0:
-            raise MeshError(f"URDF mesh {geom.path.name} is empty (0 bytes)")
-        vertices, faces = _load_mesh_file(geom.path)
+        path = cast(Path, geom.path)  # read_urdf_geometry gives every mesh element its file
+        if path.suffix.lower() not in MESH_SUFFIXES:
+            raise MeshError(f"URDF mesh {path.name}: unsupported format (use OBJ, STL or PLY)")
+        if path.stat().st_size == 0:
+            raise MeshError(f"URDF mesh {path.name} is empty (0 bytes)")
+        vertices, faces = _load_mesh_file(path)
         vertices = vertices * geom.scale
     else:
-        dims = {"box": geom.size, "sphere": [geom.radius], "cylinder": [geom.radius, geom.length]}[geom.kind]
+        dims: Any = {"box": geom.size, "sphere": [geom.radius],
+                     "cylinder": [geom.radius, geom.length]}[geom.kind]
         if not np.all(np.isfinite(dims)) or np.any(np.asarray(dims) <= 0):
             raise MeshError(f"URDF <{geom.kind}> needs positive dimensions, got {list(dims)}")
         if geom.kind == "box":
@@ -248,7 +251,7 @@ def clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> 
         closed = [_union(closed, label)]
     report["fragments_removed"] = int(fragments)
     parts = closed + open_
-    mesh = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts)
+    mesh = parts[0] if len(parts) == 1 else cast(trimesh.Trimesh, trimesh.util.concatenate(parts))
     mesh.remove_unreferenced_vertices()
     report["faces"] = int(len(mesh.faces))
     report["vertices"] = int(len(mesh.vertices))
@@ -356,7 +359,8 @@ def _orient_bodies(bodies: list[trimesh.Trimesh]) -> tuple[list[trimesh.Trimesh]
     for body in rest:
         trimesh.repair.fix_normals(body)
     joined = [
-        trimesh.util.concatenate([b, *outer_of[i]]) if i in outer_of else b for i, b in enumerate(positive)
+        cast(trimesh.Trimesh, trimesh.util.concatenate([b, *outer_of[i]])) if i in outer_of else b
+        for i, b in enumerate(positive)
     ]
     return joined + rest, sum(len(v) for v in outer_of.values())
 

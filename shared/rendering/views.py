@@ -25,7 +25,8 @@ def render_view(obj, hull: np.ndarray, renderer, pose: PoseSamplerConfig, rng: n
             T_cam_obj = sample_object_pose(hull, center, cam, pose, rng)
         except InvalidInput as exc:
             raise InvalidInput(f"object {obj.name!r} ({obj.id}): {exc.message}") from None
-        T_table = table_pose(transform_points(T_cam_obj, hull), table) if with_table else None
+        T_table = (table_pose(transform_points(T_cam_obj, hull), table)
+                   if table is not None and with_table else None)
         depth = renderer.render(obj, T_cam_obj, T_table)
         obj_pixels = int(np.count_nonzero(renderer.render(obj, T_cam_obj) if with_table else depth))
         if obj_pixels >= pose.min_pixels:
