@@ -7,9 +7,11 @@ For every YCB mesh (``--objects``: comma list of substrings or globs) it plans `
 with the ``antipodal`` planner (fresh temporary DEPTHGRASP_HOME), then times, in the same process and
 interleaved, :func:`robust_force_closure_reference` (every copy closed on its own) and
 :func:`robust_force_closure` (copies closed in one batch) on the same displaced copies (same rng
-seed), and checks that their fractions agree. ``--quality`` also computes the epsilon (qhull per
-force-closure copy); the default is the FC-only path that the Table I harness uses. ``--profile``
-prints a cProfile summary of the batched path on the last object.
+seed), and checks that their fractions agree. Seconds are wall time; the cpu columns are this
+process's CPU time (``time.process_time``), less inflated when other work shares the cores.
+``--quality`` also computes the epsilon (qhull per force-closure copy); the default is the FC-only
+path that the Table I harness uses. ``--profile`` prints a cProfile summary of the batched path on the
+last object.
 """
 
 from __future__ import annotations
@@ -47,12 +49,16 @@ def bench_object(path: Path, hand, grasps: int, n: int, quality: bool) -> dict:
 
     obj = import_mesh(path)
     planned = get_planner("antipodal").run(obj, hand, grasps, np.random.default_rng(0)).grasps
-    old_s, new_s, agree, fc = [], [], 0, []
+    old_s, new_s, old_cpu, new_cpu, agree, fc = [], [], [], [], 0, []
     for i, g in enumerate(planned):
-        for fn, acc in ((robust_force_closure_reference, old_s), (robust_force_closure, new_s)):
-            t0 = time.perf_counter()
+        for fn, acc, cpu in (
+            (robust_force_closure_reference, old_s, old_cpu),
+            (robust_force_closure, new_s, new_cpu),
+        ):
+            t0, c0 = time.perf_counter(), time.process_time()
             r = fn(obj, hand, g.pose, n=n, rng=np.random.default_rng(i), quality=quality)
             acc.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             fc.append((r.fraction_fc, r.fraction_valid, r.fraction_fc_of_valid))
         agree += fc[-1] == fc[-2]
     return {
@@ -60,6 +66,8 @@ def bench_object(path: Path, hand, grasps: int, n: int, quality: bool) -> dict:
         "grasps": len(planned),
         "old_s": float(np.mean(old_s)) if old_s else float("nan"),
         "new_s": float(np.mean(new_s)) if new_s else float("nan"),
+        "old_cpu": float(np.mean(old_cpu)) if old_cpu else float("nan"),
+        "new_cpu": float(np.mean(new_cpu)) if new_cpu else float("nan"),
         "agree": f"{agree}/{len(planned)}",
         "fc_of_valid": float(np.mean([f[2] for f in fc[1::2]])) if fc else float("nan"),
         "obj": obj,
@@ -90,14 +98,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# n={a.n} quality={a.quality} grasps/object={a.grasps} load average {load:.2f} at start")
     print(
         f"{'object':24s} {'grasps':>6s} {'ref s/grasp':>11s} {'new s/grasp':>11s} {'speed-up':>8s} "
-        f"{'agree':>6s} {'fc/valid':>8s}"
+        f"{'agree':>6s} {'fc/valid':>8s} {'ref cpu s':>9s} {'new cpu s':>9s}"
     )
     row = None
     for path in _select(a.ycb, a.objects):
         row = bench_object(path, hand, a.grasps, a.n, a.quality)
         print(
             f"{row['object']:24s} {row['grasps']:6d} {row['old_s']:11.3f} {row['new_s']:11.3f} "
-            f"{row['old_s'] / row['new_s']:8.2f} {row['agree']:>6s} {row['fc_of_valid']:8.3f}",
+            f"{row['old_s'] / row['new_s']:8.2f} {row['agree']:>6s} {row['fc_of_valid']:8.3f} "
+            f"{row['old_cpu']:9.3f} {row['new_cpu']:9.3f}",
             flush=True,
         )
     if a.profile and row is not None and row["pose"] is not None:

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from shared.grasping.boxcull import copy_box_pairs
+
 _CACHE: dict[int, tuple[trimesh.Trimesh, MeshQuery]] = {}
 _CACHE_SIZE = 64
 
@@ -65,7 +67,8 @@ class MeshQuery:
 
     ``v0, e1, e2`` (F, 3): first vertex and the two edge vectors; ``lo, hi`` (F, 3): face boxes;
     ``face_normals`` (F, 3) unit outward; ``vertices`` (V, 3) and ``vertex_normals`` (V, 3);
-    ``face_index`` / ``vertex_index``: grids for box queries.
+    ``face_index`` / ``vertex_index``: grids for box queries; ``centre`` (F, 3) face centroids and
+    ``radius`` (F,) the largest centroid-corner distance.
     """
 
     v0: np.ndarray
@@ -78,6 +81,8 @@ class MeshQuery:
     vertex_normals: np.ndarray
     face_index: CellIndex
     vertex_index: CellIndex
+    centre: np.ndarray
+    radius: np.ndarray
 
     @classmethod
     def from_mesh(cls, mesh: trimesh.Trimesh) -> MeshQuery:
@@ -85,6 +90,7 @@ class MeshQuery:
         lo, hi = tri.min(axis=1), tri.max(axis=1)
         centre = 0.5 * (lo + hi)
         vertices = np.asarray(mesh.vertices, dtype=float)
+        centroid = tri.mean(axis=1)
         return cls(
             v0=tri[:, 0].copy(),
             e1=tri[:, 1] - tri[:, 0],
@@ -96,6 +102,8 @@ class MeshQuery:
             vertex_normals=np.asarray(mesh.vertex_normals, dtype=float),
             face_index=CellIndex(centre, float((0.5 * (hi - lo)).max())),
             vertex_index=CellIndex(vertices, 0.0),
+            centre=centroid,
+            radius=np.linalg.norm(tri - centroid[:, None], axis=2).max(axis=1),
         )
 
     def faces_in_box(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -263,16 +271,6 @@ def _union_candidates(index: CellIndex, lo: np.ndarray, hi: np.ndarray) -> np.nd
     return np.sort(index.candidates(lo.min(axis=0), hi.max(axis=0)))
 
 
-def _box_meets(flo, fhi, lo, hi) -> tuple[np.ndarray, np.ndarray]:
-    """(group (P,), item (P,)) pairs whose boxes ``flo, fhi`` (K, 3) meet group boxes ``lo, hi``
-    (G, 3): dense over (G, K) on the first axis only, then the other two axes on the survivors."""
-    gi, ki = np.nonzero((fhi[None, :, 0] >= lo[:, None, 0]) & (flo[None, :, 0] <= hi[:, None, 0]))
-    for k in (1, 2):
-        ok = (fhi[ki, k] >= lo[gi, k]) & (flo[ki, k] <= hi[gi, k])
-        gi, ki = gi[ok], ki[ok]
-    return gi, ki
-
-
 def cast_ray_groups(
     query: MeshQuery, origins: np.ndarray, directions: np.ndarray, max_distance: float, facing: str = "front"
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -282,8 +280,9 @@ def cast_ray_groups(
     (G, R) metres (``inf``: no hit) and ``face`` (G, R) (-1: no hit), equal bit for bit to
     ``cast_rays(query, origins[g], directions[g], max_distance, facing)`` for every group: every
     (ray, triangle) pair is computed by the same :func:`ray_triangle_distance`, and exact ties go to
-    the lowest face index in both. Faces are culled per group by the box of its segments, then per
-    ray by the face's extent across and along the ray direction (conservative by 1e-7 m).
+    the lowest face index in both. Faces are culled per group by their centroid: within the face's
+    radius of the box of the group's segments in the ray basis (:func:`copy_box_pairs`), then by the
+    face's extent along and across the ray direction, then per ray (all conservative by 1e-7 m).
     """
     o = np.asarray(origins, dtype=float)
     d = np.asarray(directions, dtype=float)
@@ -298,10 +297,6 @@ def cast_ray_groups(
     cand = _union_candidates(query.face_index, lo, hi)
     if cand.size == 0:
         return dist, face
-    gi, fi = _box_meets(query.lo[cand], query.hi[cand], lo, hi)
-    if gi.size == 0:
-        return dist, face
-    fi = cand[fi]
     # across/along the ray: basis (a, b, d) per group; face extents vs ray coordinates
     a = np.cross(d, np.eye(3)[np.argmin(np.abs(d), axis=1)])
     a /= np.linalg.norm(a, axis=1, keepdims=True)
@@ -310,6 +305,12 @@ def cast_ray_groups(
     olo, ohi = o_l.min(axis=1), o_l.max(axis=1)
     ohi[:, 2] += max_distance
     tol = 1e-7
+    # faces whose centroid lies within its radius of the group's ray box (in the group basis)
+    gi, ki, _ = copy_box_pairs(query.centre[cand], basis, np.zeros((G, 3)), olo - tol, ohi + tol,
+                               query.radius[cand] + tol)
+    if gi.size == 0:
+        return dist, face
+    fi = cand[ki]
     v0 = query.v0[fi]
     tri = np.stack([v0, v0 + query.e1[fi], v0 + query.e2[fi]], axis=1)  # (P, 3 corners, 3)
     hd = np.einsum("pkj,pj->pk", tri, d[gi])  # along the rays first: the thinnest extent
@@ -360,8 +361,6 @@ def points_in_boxes_frame(
     cand = _union_candidates(query.vertex_index, centre - ext, centre + ext)
     if cand.size == 0:
         return np.zeros(0, dtype=int), cand, np.zeros((0, 3))
-    V = query.vertices[cand]
-    gi, ki = _box_meets(V, V, centre - ext, centre + ext)
-    local = to_frame(V[ki], R[gi], t[gi])
-    inside = np.all((local >= lo) & (local <= hi), axis=1)
-    return gi[inside], cand[ki[inside]], local[inside]
+    gi, ki, local = copy_box_pairs(query.vertices[cand], np.swapaxes(R, 1, 2), t, lo, hi)
+    order = np.lexsort((ki, gi))  # cand is sorted: group, then vertex order
+    return gi[order], cand[ki[order]], local[order]

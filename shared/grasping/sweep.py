@@ -13,7 +13,10 @@ along it, metres) the finger moves by ``s = t * |delta|`` along ``h``, so
   ``s = h_triangle(a_v, b_v) - h_v``.
 
 The smallest ``s >= 0`` over both is a real contact; edge-edge contacts are not enumerated, so the
-prediction can be late (never early). :mod:`shared.grasping.batch_closing` therefore confirms every
+prediction can be late (never early). The pairs are culled without a dense (points x copies) test
+(:func:`shared.grasping.boxcull.copy_box_pairs`): a few points of the flat front first bound each
+copy's travel (every event is a real contact), the object vertices are then taken only in the boxes
+the front triangles sweep up to that travel, and the object faces only along each front vertex's path. :mod:`shared.grasping.batch_closing` therefore confirms every
 prediction with the same fcl collision tests as :func:`shared.grasping.closing.close_hand`.
 
 Frames: object frame = world; poses ``T_obj_gcp`` (C, 4, 4) of C copies.
@@ -25,7 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shared.grasping.boxcull import copy_box_pairs
+
 _EPS = 1e-12
+_TOL = 1e-9  # metres: box tests are widened by this, so they never drop a pair the exact test keeps
 
 
 @dataclass(frozen=True)
@@ -106,11 +112,14 @@ def _barycentric_2d(tri: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.nd
 @dataclass(frozen=True)
 class _ShapeFrame:
     """A finger shape in its motion frame: vertices ``V`` (n, 3), front triangles ``front`` (f, 3, 3),
-    front vertices ``front_v`` (j, 3), rotation ``Q`` (shape -> motion frame), travel ``L`` metres."""
+    front vertices ``front_v`` (j, 3), ``probes`` (k, 3) (the centroids of the flat front triangles, see
+    :func:`_front_groups`: points of the front surface), rotation ``Q`` (shape ->
+    motion frame), travel ``L`` metres."""
 
     V: np.ndarray
     front: np.ndarray
     front_v: np.ndarray
+    probes: np.ndarray
     Q: np.ndarray
     R0: np.ndarray
     t0: np.ndarray
@@ -128,7 +137,11 @@ def _shape_frame(finger: LinearFinger, j: int) -> _ShapeFrame:
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     is_front = n[:, 2] > 1e-9 * np.linalg.norm(n, axis=1)
     front_v = V[np.unique(faces[is_front])]
-    return _ShapeFrame(V, tri[is_front], front_v, Q, R0, t0, L)
+    front = tri[is_front]
+    h = front[:, :, 2]
+    flat = h.max(axis=1) - h.min(axis=1) <= 0.25 * (h.max() - h.min()) if len(front) else np.zeros(0, bool)
+    probes = front[flat].mean(axis=1)
+    return _ShapeFrame(V, front, front_v, probes, Q, R0, t0, L)
 
 
 def _copy_transforms(sf: _ShapeFrame, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -149,25 +162,6 @@ def _box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.stack(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij"), -1).reshape(-1, 3)
 
 
-def _box_pairs(points: np.ndarray, M, o, lo, hi, pad=0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(copy, point) pairs whose object-frame ``points`` (V, 3) lie in that copy's motion box
-    ``[lo - pad, hi + pad]`` (``pad`` scalar or (V,)): ``(ci (P,), pi (P,), coordinates (P, 3))``.
-
-    Dense over (V, C): one matrix product per motion axis for all copies, then one ``nonzero``.
-    """
-    pad = np.broadcast_to(np.asarray(pad, dtype=float), (len(points),))[:, None]
-    keep = None
-    coords = []
-    for k in (1, 0, 2):  # b first: the narrowest extent rejects most
-        Yk = points @ M[:, k, :].T - np.einsum("ci,ci->c", M[:, k, :], o)  # (V, C)
-        ok = (Yk >= lo[k] - pad) & (Yk <= hi[k] + pad)
-        keep = ok if keep is None else keep & ok
-        coords.append(Yk)
-    pi, ci = np.nonzero(keep)
-    Y = np.stack([coords[1][pi, ci], coords[0][pi, ci], coords[2][pi, ci]], axis=1)
-    return ci, pi, Y
-
-
 def _union_box(M, o, lo, hi) -> tuple[np.ndarray, np.ndarray]:
     """Object-frame box (lo (3,), hi (3,)) around every copy's motion box ``[lo, hi]``."""
     world = np.einsum("cji,kj->cki", M, _box_corners(lo, hi)) + o[:, None, :]  # M^T y + o
@@ -180,51 +174,102 @@ def _to_motion(M, o, ci, points) -> np.ndarray:
     return np.einsum("pij,p...j->p...i", M[ci], d)
 
 
-def _vertex_events(sf: _ShapeFrame, ci: np.ndarray, p: np.ndarray, best: np.ndarray) -> None:
-    """Object vertices ``p`` (P, 3) (motion frame of copies ``ci``) meeting front finger triangles;
-    the smallest travel per copy goes into ``best`` (C,)."""
-    if ci.size == 0 or len(sf.front) == 0:
+def _front_groups(sf: _ShapeFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Front triangles split into ``flat`` ones (h extent at most a quarter of the whole front's), which
+    share one box per copy, and the others (slanted side slivers), which get a box each."""
+    h = sf.front[:, :, 2]
+    ext = h.max(axis=1) - h.min(axis=1)
+    flat = ext <= 0.25 * (h.max() - h.min())
+    return np.flatnonzero(flat), np.flatnonzero(~flat)
+
+
+def _swept_tri_boxes(tri: np.ndarray, L: float) -> tuple[np.ndarray, np.ndarray]:
+    """Motion-frame boxes (lo, hi) (..., 3) swept by triangles ``tri`` (..., 3, 3) over a travel ``L``."""
+    lo, hi = tri.min(axis=-2), tri.max(axis=-2)
+    hi[..., 2] += L
+    return lo, hi
+
+
+def _vertex_pairs(sf: _ShapeFrame, points, M, o, travel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(copy, front triangle, motion coordinates) of the object ``points`` (object frame) in the box a
+    front triangle sweeps over a travel of ``travel`` (C,) metres (conservative by ``_TOL``)."""
+    flat, rest = _front_groups(sf)
+    C = len(M)
+    cis, tis, Ys = [], [], []
+    if flat.size:
+        lo, hi = _swept_tri_boxes(sf.front[flat].reshape(-1, 3), 0.0)
+        hi = np.tile(hi, (C, 1))
+        hi[:, 2] += travel
+        ci, _, Y = copy_box_pairs(points, M, o, lo, hi, _TOL)
+        tri2 = sf.front[flat, :, :2]
+        tlo, thi = tri2.min(axis=1) - _TOL, tri2.max(axis=1) + _TOL  # (F, 2)
+        a, b = Y[:, None, 0], Y[:, None, 1]
+        pi, k = np.nonzero((a >= tlo[:, 0]) & (a <= thi[:, 0]) & (b >= tlo[:, 1]) & (b <= thi[:, 1]))
+        cis.append(ci[pi])
+        tis.append(flat[k])
+        Ys.append(Y[pi])
+    if rest.size:
+        F = len(rest)
+        lo, hi = _swept_tri_boxes(sf.front[rest], 0.0)  # (F, 3)
+        hi = np.tile(hi, (C, 1))
+        hi[:, 2] += np.repeat(travel, F)
+        M_, o_ = np.repeat(M, F, axis=0), np.repeat(o, F, axis=0)
+        bi, _, Y = copy_box_pairs(points, M_, o_, np.tile(lo, (C, 1)), hi, _TOL)
+        cis.append(bi // F)
+        tis.append(rest[bi % F])
+        Ys.append(Y)
+    return np.concatenate(cis), np.concatenate(tis), np.concatenate(Ys)
+
+
+def _vertex_events(sf: _ShapeFrame, points, M, o, best: np.ndarray) -> None:
+    """Object vertices ``points`` (object frame) meeting front finger triangles; the smallest travel per
+    copy goes into ``best`` (C,) (only travels up to ``min(best, L)`` are looked for)."""
+    if len(points) == 0 or len(sf.front) == 0:
         return
-    tri2 = sf.front[:, :, :2]
-    tlo, thi = tri2.min(axis=1), tri2.max(axis=1)  # (F, 2)
-    a, b = p[:, None, 0], p[:, None, 1]
-    cand = (
-        (a >= tlo[:, 0] - 1e-12)
-        & (a <= thi[:, 0] + 1e-12)
-        & (b >= tlo[:, 1] - 1e-12)
-        & (b <= thi[:, 1] + 1e-12)
-    )
-    pi, ti = np.nonzero(cand)
-    if pi.size == 0:
+    ci, ti, p = _vertex_pairs(sf, points, M, o, np.minimum(best, sf.L))
+    if ci.size == 0:
         return
     t = sf.front[ti]
-    u, v, inside = _barycentric_2d(t[:, :, :2], p[pi, :2])
+    u, v, inside = _barycentric_2d(t[:, :, :2], p[:, :2])
     h = t[:, 0, 2] + u * (t[:, 1, 2] - t[:, 0, 2]) + v * (t[:, 2, 2] - t[:, 0, 2])
-    s = p[pi, 2] - h
+    s = p[:, 2] - h
     s = np.where(inside & (s >= 0), s, np.inf)
-    np.minimum.at(best, ci[pi], s)
+    np.minimum.at(best, ci, s)
 
 
-def _face_events(sf, tri_obj, M, o, ci, best) -> None:
-    """Front finger vertices meeting object triangles ``tri_obj`` (P, 3, 3) (object frame) of copies
-    ``ci`` (P,); the smallest travel per copy goes into ``best``."""
-    if ci.size == 0 or len(sf.front_v) == 0:
+def _radius_classes(radius: np.ndarray) -> list[np.ndarray]:
+    """Face indices split at twice the median bounding radius (a few large faces would widen every box)."""
+    cut = 2.0 * float(np.median(radius)) if len(radius) else 0.0
+    return [sel for sel in (np.flatnonzero(radius <= cut), np.flatnonzero(radius > cut)) if sel.size]
+
+
+def _face_events(sf: _ShapeFrame, fv, tri, centre, radius, M, o, best: np.ndarray) -> None:
+    """Points ``fv`` (J, 3) of the finger's front surface (motion frame) meeting object triangles
+    ``tri`` (F, 3, 3) (object frame; centroids ``centre`` (F, 3), bounding radii ``radius`` (F,)); the
+    smallest travel per copy goes into ``best`` (C,). Every such meeting is a real contact, so ``best``
+    stays an upper bound of the first.
+
+    A point ``v`` meets a triangle at travel ``s`` in ``[0, min(best, L)]`` only if the triangle's
+    centroid lies within its radius of the segment from ``v`` to ``v + s h``: one thin box per (copy,
+    point), so only the faces along each point's path are tested."""
+    J, C = len(fv), len(M)
+    if J == 0 or len(tri) == 0:
         return
-    tri = _to_motion(M, o, ci, tri_obj)  # (P, 3, 3)
-    lo2, hi2 = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
-    fv = sf.front_v
-    hit = np.all(
-        (fv[None, :, :2] >= lo2[:, None] - 1e-12) & (fv[None, :, :2] <= hi2[:, None] + 1e-12), axis=2
-    )
-    pi, ji = np.nonzero(hit)
-    if pi.size == 0:
-        return
-    t = tri[pi]
-    u, v, inside = _barycentric_2d(t[:, :, :2], fv[ji, :2])
-    h = t[:, 0, 2] + u * (t[:, 1, 2] - t[:, 0, 2]) + v * (t[:, 2, 2] - t[:, 0, 2])
-    s = h - fv[ji, 2]
-    s = np.where(inside & (s >= 0), s, np.inf)
-    np.minimum.at(best, ci[pi], s)
+    lo = np.tile(fv, (C, 1))
+    hi = lo.copy()
+    hi[:, 2] += np.repeat(np.minimum(best, sf.L), J)
+    MJ, oJ = np.repeat(M, J, axis=0), np.repeat(o, J, axis=0)
+    for sel in _radius_classes(radius):
+        bi, pi, _ = copy_box_pairs(centre[sel], MJ, oJ, lo, hi, radius[sel] + _TOL)
+        if bi.size == 0:
+            continue
+        ci, ji = bi // J, bi % J
+        t = _to_motion(M, o, ci, tri[sel[pi]])  # (P, 3, 3)
+        u, v, inside = _barycentric_2d(t[:, :, :2], fv[ji, :2])
+        h = t[:, 0, 2] + u * (t[:, 1, 2] - t[:, 0, 2]) + v * (t[:, 2, 2] - t[:, 0, 2])
+        s = h - fv[ji, 2]
+        s = np.where(inside & (s >= 0), s, np.inf)
+        np.minimum.at(best, ci, s)
 
 
 def _face_spheres(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -249,14 +294,11 @@ def predict_first_contact(query, mesh, finger: LinearFinger, T: np.ndarray) -> n
         if len(sf.front):
             lo[2] = sf.front[:, :, 2].min()
         ulo, uhi = _union_box(M, o, lo, hi)
-        vidx = query.vertex_index.candidates(ulo, uhi)
         best = np.full(C, np.inf)
-        ci, _, Y = _box_pairs(query.vertices[vidx], M, o, lo, hi)
-        _vertex_events(sf, ci, Y, best)
-        h_cap = sf.front_v[:, 2].max() if len(sf.front_v) else hi[2]
         fidx = query.faces_in_box(ulo - r_max, uhi + r_max)
-        ci, fi, Y = _box_pairs(centre[fidx], M, o, lo, hi, radius[fidx])
-        keep = Y[:, 2] - radius[fidx[fi]] <= np.minimum(h_cap + best, hi[2])[ci] + 1e-12
-        _face_events(sf, tri[fidx[fi[keep]]], M, o, ci[keep], best)
+        faces = (tri[fidx], centre[fidx], radius[fidx])
+        _face_events(sf, sf.probes, *faces, M, o, best)  # a few points first: they bound the travel
+        _vertex_events(sf, query.vertices[query.vertex_index.candidates(ulo, uhi)], M, o, best)
+        _face_events(sf, sf.front_v, *faces, M, o, best)
         best_all = np.minimum(best_all, best / sf.L)
     return best_all

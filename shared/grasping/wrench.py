@@ -136,10 +136,20 @@ def in_hull(wrenches: np.ndarray, point: np.ndarray, tol: float = 1e-10) -> bool
     microseconds for 64 wrenches): the residual is 0 exactly when ``point`` is a convex combination.
     """
     w = np.asarray(wrenches, dtype=float)
+    return _in_hull_system(w, tol)(np.asarray(point, dtype=float))
+
+
+def _in_hull_system(w: np.ndarray, tol: float):
+    """:func:`in_hull` of the wrenches ``w`` (k, 6) as a function of the point, the NNLS matrix and the
+    residual bound built once (the same arithmetic as one call per point)."""
     A = np.vstack([w.T, np.ones(len(w))])
-    b = np.append(np.asarray(point, dtype=float), 1.0)
-    _, residual = nnls(A, b)
-    return residual <= tol * (1.0 + float(np.abs(w).max()))
+    bound = tol * (1.0 + float(np.abs(w).max()))
+
+    def inside(point: np.ndarray) -> bool:
+        _, residual = nnls(A, np.append(point, 1.0))
+        return bool(residual <= bound)
+
+    return inside
 
 
 def strictly_contains_origin(wrenches: np.ndarray, margin: float = 1e-7) -> bool:
@@ -152,7 +162,8 @@ def strictly_contains_origin(wrenches: np.ndarray, margin: float = 1e-7) -> bool
     w = np.asarray(wrenches, dtype=float)
     if w.ndim != 2 or w.shape[1] != 6 or len(w) < 7:
         return False
-    return all(in_hull(w, margin * v) for v in _SIMPLEX)
+    inside = _in_hull_system(w, 1e-10)
+    return all(inside(margin * v) for v in _SIMPLEX)
 
 
 def hull_epsilon(wrenches: np.ndarray) -> float:

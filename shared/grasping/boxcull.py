@@ -1,0 +1,149 @@
+"""Which points lie in which of many nearly aligned oriented boxes: a column grid instead of a dense test.
+
+The displaced copies of one grasp (:mod:`shared.grasping.robustness`) put a finger's swept box at ``C``
+poses that differ by millimetres and a few degrees. Copy ``c``'s box is ``lo_c <= M_c (p - o_c) <= hi_c``
+(``M_c`` (3, 3) rotation rows, ``o_c`` (3,) origin, object frame, metres). Testing every (point, copy)
+pair costs ``V x C``, while a box holds a few percent of the points. :func:`copy_box_pairs` instead
+
+1. expresses the points in copy 0's box frame (``y = M_0 (p - o_0)``) and sorts them into columns of a
+   2-D grid over ``y``'s first two axes, by ``y_2`` inside a column;
+2. visits, per copy, the columns under its box's bounding box in that frame, and bounds ``y_2`` inside
+   each column by interval arithmetic on the box's three slabs (``y_c = A_c y + b_c``, the cell's
+   ``y_0, y_1`` ranges), a conservative interval (margin ``_MARGIN``);
+3. takes each column's points in that ``y_2`` interval by ``searchsorted`` and tests those candidate
+   pairs exactly, with the same elementwise arithmetic whatever the batch.
+
+So the result is exactly the set of pairs a dense test with the same arithmetic finds (the tests compare).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_MARGIN = 1e-9  # metres: the interval bounds are widened by this (rounding of the frame changes)
+_MAX_COLUMNS = 1 << 16
+
+
+def motion_coordinates(points: np.ndarray, M: np.ndarray, o: np.ndarray) -> np.ndarray:
+    """``M (p - o)`` (P, 3) of points (P, 3) with per-pair rotations ``M`` (P, 3, 3) and origins (P, 3),
+    written out elementwise so a pair gets the same bits in any batch."""
+    d = points - o
+    return d[:, 0:1] * M[:, :, 0] + d[:, 1:2] * M[:, :, 1] + d[:, 2:3] * M[:, :, 2]
+
+
+class _Columns:
+    """Points (V, 3) of frame ``y`` sorted into columns of cell size ``s`` over axes 0, 1 (then by y_2)."""
+
+    def __init__(self, y: np.ndarray, s: float):
+        self.s = s
+        self.g0 = y[:, :2].min(axis=0)
+        self.shape = np.floor((y[:, :2].max(axis=0) - self.g0) / s).astype(int) + 1
+        ij = np.minimum(np.floor((y[:, :2] - self.g0) / s).astype(int), self.shape - 1)
+        col = ij[:, 0] * self.shape[1] + ij[:, 1]
+        self.zmin = float(y[:, 2].min())
+        self.width = float(y[:, 2].max()) - self.zmin + 1.0  # > the z span: keys of columns never overlap
+        self.order = np.lexsort((y[:, 2], col))
+        self.key = col[self.order] * self.width + (y[self.order, 2] - self.zmin)
+
+    def runs(self, col: np.ndarray, zlo: np.ndarray, zhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Start and end (sorted positions) of the points of columns ``col`` with ``zlo <= y_2 <= zhi``."""
+        span = self.width - 1.0
+        base = col * self.width
+        lo = base + np.clip(zlo - self.zmin, 0.0, span)
+        hi = base + np.clip(zhi - self.zmin, 0.0, span)
+        return np.searchsorted(self.key, lo, "left"), np.searchsorted(self.key, hi, "right")
+
+
+def _cell_size(ext: np.ndarray, y: np.ndarray) -> float:
+    """Cell size for boxes whose bounding boxes in frame ``y`` have full cross extents ``ext`` (B, 2):
+    a third of their mean narrower extent, but at least enough for about 16 columns per box, and grown
+    until the grid has few enough columns."""
+    s = max(float(ext.min(axis=1).mean()) / 3.0, float(np.sqrt((ext[:, 0] * ext[:, 1]).mean() / 16.0)), 1e-4)
+    span = y[:, :2].max(axis=0) - y[:, :2].min(axis=0)
+    while np.prod(np.floor(span / s) + 1) > _MAX_COLUMNS:
+        s *= 2.0
+    return s
+
+
+def _frame_boxes(A, b, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """Centre and half extents (B, 3) in frame ``y`` of the boxes ``lo <= A y + b <= hi``."""
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    centre = np.einsum("cki,ck->ci", A, mid - b)  # A^T (mid - b)
+    return centre, np.einsum("cki,ck->ci", np.abs(A), half) + _MARGIN
+
+
+def _slab_coefficients(cols: _Columns, A, b, lo, hi, centre, ext) -> np.ndarray:
+    """Per box (B, 4, 4): rows (the bounding box's z range, then the three slabs) of ``(di, dj, zl, zh)``
+    such that every point of column ``(i, j)`` inside the box has ``zl + di i + dj j <= y_2 <= zh + di i
+    + dj j`` (interval arithmetic over the cell; a slab nearly parallel to ``y_2`` is left out)."""
+    s = cols.s
+    K = np.zeros((len(A), 4, 4))
+    K[:, 0, 2], K[:, 0, 3] = centre[:, 2] - ext[:, 2], centre[:, 2] + ext[:, 2]
+    A0, A1, a = A[:, :, 0], A[:, :, 1], A[:, :, 2]  # (B, 3): slab k is A[k] . y + b[k]
+    base = A0 * cols.g0[0] + A1 * cols.g0[1]
+    lower = lo - b - _MARGIN - s * (np.maximum(A0, 0) + np.maximum(A1, 0)) - base  # - A0 s i - A1 s j
+    upper = hi - b + _MARGIN - s * (np.minimum(A0, 0) + np.minimum(A1, 0)) - base
+    tilted = np.abs(a) > 1e-6
+    inv = np.where(tilted, 1.0 / np.where(tilted, a, 1.0), 0.0)
+    z1, z2 = lower * inv, upper * inv
+    K[:, 1:, 0] = -A0 * s * inv
+    K[:, 1:, 1] = -A1 * s * inv
+    K[:, 1:, 2] = np.where(tilted, np.minimum(z1, z2) - _MARGIN, -np.inf)
+    K[:, 1:, 3] = np.where(tilted, np.maximum(z1, z2) + _MARGIN, np.inf)
+    return K
+
+
+def _copy_columns(cols: _Columns, A, b, lo, hi, centre, ext) -> tuple[np.ndarray, ...]:
+    """(copy, column, zlo, zhi) of every column under each copy's box (in copy 0's frame ``y``; the
+    boxes' centres and half extents there from :func:`_frame_boxes`)."""
+    a0 = np.maximum(np.floor((centre[:, :2] - ext[:, :2] - cols.g0) / cols.s).astype(int), 0)
+    a1 = np.minimum(np.floor((centre[:, :2] + ext[:, :2] - cols.g0) / cols.s).astype(int), cols.shape - 1)
+    n = np.maximum(a1 - a0 + 1, 0)
+    count = n[:, 0] * n[:, 1]
+    ci = np.repeat(np.arange(len(A)), count)
+    k = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+    nj = np.maximum(n[:, 1], 1)[ci]
+    i = a0[ci, 0] + k // nj
+    j = a0[ci, 1] + k % nj
+    coef = _slab_coefficients(cols, A, b, lo, hi, centre, ext)[ci]  # (E, 4, 4)
+    lin = coef[:, :, 0] * i[:, None] + coef[:, :, 1] * j[:, None]
+    zlo = (coef[:, :, 2] + lin).max(axis=1)
+    zhi = (coef[:, :, 3] + lin).min(axis=1)
+    keep = zlo <= zhi
+    return ci[keep], (i * cols.shape[1] + j)[keep], zlo[keep], zhi[keep]
+
+
+def copy_box_pairs(
+    points: np.ndarray, M: np.ndarray, o: np.ndarray, lo: np.ndarray, hi: np.ndarray, pad=0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(copy, point) pairs with ``lo_c - pad_p <= M_c (p - o_c) <= hi_c + pad_p`` on all three axes.
+
+    ``points`` (V, 3) object frame; ``M`` (C, 3, 3), ``o`` (C, 3) copy frames; ``lo, hi`` (3,) or (C, 3)
+    metres; ``pad`` scalar or (V,). Returns ``(ci (P,), pi (P,), coordinates (P, 3))`` ordered by copy,
+    the coordinates from :func:`motion_coordinates`.
+    """
+    points = np.asarray(points, dtype=float)
+    C, V = len(M), len(points)
+    lo = np.broadcast_to(np.asarray(lo, dtype=float), (C, 3))
+    hi = np.broadcast_to(np.asarray(hi, dtype=float), (C, 3))
+    padv = np.broadcast_to(np.asarray(pad, dtype=float), (V,))
+    empty = np.zeros(0, dtype=int)
+    if C == 0 or V == 0:
+        return empty, empty, np.zeros((0, 3))
+    pmax = float(padv.max())
+    y = motion_coordinates(points, np.broadcast_to(M[0], (V, 3, 3)), np.broadcast_to(o[0], (V, 3)))
+    lo_p, hi_p = lo - pmax, hi + pmax
+    A = M @ M[0].T  # y_c = A_c y + b_c
+    b = np.einsum("cij,cj->ci", M, o[0] - o)
+    centre, ext = _frame_boxes(A, b, lo_p, hi_p)
+    cols = _Columns(y, _cell_size(2.0 * ext[:, :2], y))
+    cc, col, zlo, zhi = _copy_columns(cols, A, b, lo_p, hi_p, centre, ext)
+    start, end = cols.runs(col, zlo, zhi)
+    count = np.maximum(end - start, 0)
+    ci = np.repeat(cc, count)
+    pos = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count - start, count)
+    pi = cols.order[pos]
+    Y = motion_coordinates(points[pi], M[ci], o[ci])
+    p = padv[pi, None]
+    ok = np.all((Y >= lo[ci] - p) & (Y <= hi[ci] + p), axis=1)
+    return ci[ok], pi[ok], Y[ok]
