@@ -9,8 +9,10 @@ retry, fails the run with the error and the task's name (:class:`RunTask.on_fail
 from __future__ import annotations
 
 import logging
+import time
 
 from celery import Task
+from celery.signals import task_received
 
 from shared.contract import (
     TASK_FINALIZE_RUN,
@@ -54,6 +56,11 @@ class RunTask(Task):
     acks_late = True
     time_limit = _S.task_time_limit_s
 
+    def on_retry(self, exc, task_id, args, kwargs, einfo):
+        """The retry waits its backoff (at most ``retry_backoff_max``): its lease is held meanwhile."""
+        if args and isinstance(args[0], dict):
+            _lease(self.name, args[0], until=time.time() + self.retry_backoff_max + _S.lease_s)
+
     def on_failure(self, exc, task_id, args, kwargs, einfo):
         payload = args[0] if args and isinstance(args[0], dict) else {}
         run_id = payload.get("run_id")
@@ -88,3 +95,20 @@ def finalize_run_task(payload: dict) -> dict:
     from shared.generation.runs import finalize_run
 
     return finalize_run(run_store(), parse_payload(RunPayload, payload).run_id, _S.lease_s)
+
+
+def _lease(task: str, payload: dict, until: float | None = None) -> None:
+    from shared.generation.runs import lease_taken
+
+    try:
+        lease_taken(run_store(), task, payload, until)
+    except Exception as exc:  # the run store is unreachable: the coordinator's stale timeout still holds
+        log.warning("could not record the lease of %s: %s", task, exc)
+
+
+@task_received.connect
+def _lease_on_receipt(sender=None, request=None, **_) -> None:
+    """The worker took a task off the queue: a run's task holds its lease from now (not from its body)."""
+    if request is None or request.eta or not request.args or not isinstance(request.args[0], dict):
+        return
+    _lease(request.name, request.args[0])

@@ -7,6 +7,7 @@ idempotent (a completed shard is a no-op, planned grasps are cached), so
 
 from __future__ import annotations
 
+import shared.generation.shard  # noqa: F401  (the render stack loads with the worker, not in its first task)
 from shared.contract import (
     QUEUE_GENERATE,
     QUEUE_PLAN,

@@ -158,6 +158,33 @@ def task_lease(runs: RunStore, run_id: str, what: str, lease_s: float = LEASE_S)
         thread.join(timeout=5)
 
 
+def lease_name(task: str, payload: dict) -> tuple[str, str] | None:
+    """``(run id, lease name)`` of a run task: ``start``, ``plan:I``, ``shard:I``, ``finalize``; else None."""
+    run_id = payload.get("run_id") if isinstance(payload, dict) else None
+    if not isinstance(run_id, str):
+        return None
+    try:
+        what = {START: lambda: "start", FINALIZE: lambda: "finalize",
+                PLAN: lambda: f"plan:{int(payload['object_index'])}",
+                RENDER: lambda: f"shard:{int(payload['shard_index'])}"}[task]()
+    except (KeyError, TypeError, ValueError):
+        return None
+    return run_id, what
+
+
+def lease_taken(runs: RunStore, task: str, payload: dict, until: float | None = None) -> None:
+    """A worker took a run's task: its lease starts now (a worker killed after taking the task off the queue
+    and before its body ran is caught too); ``until`` (epoch s): renewed up to then instead (a retry that
+    waits its backoff)."""
+    named = lease_name(task, payload)
+    if named is not None:
+        run_id, what = named
+        if until is None:
+            runs.set_time(run_id, f"start:{what}", time.time())
+        else:
+            runs.set_time(run_id, f"beat:{what}", until)
+
+
 def _attrs(record: RunRecord) -> dict:
     import zarr
 
@@ -208,15 +235,14 @@ def plan_run_object(runs: RunStore, run_id: str, object_index: int, send: Send,
     record = runs.require(run_id)
     if (skip := _skip(runs, run_id)) is not None:
         return skip
-    already = object_index in runs.members(run_id, PLANNED)  # a redelivery, or planned by a shard task
-    if not already and (starts := runs.incr(run_id, f"starts:plan:{object_index}")) > max_deliveries:
-        fail_run(runs, run_id, PLAN, f"planning object {object_index} was started {starts} times without "
-                 f"completing (limit {max_deliveries}): its worker keeps dying", object_index)
-        return {"skipped": True, "reason": "redelivery limit"}
-    if already:
-        return _plan(runs, record, object_index, send, already)
-    runs.set_time(run_id, "active", time.time())
-    with task_lease(runs, run_id, f"plan:{object_index}", lease_s):
+    with task_lease(runs, run_id, f"plan:{object_index}", lease_s):  # from the start: a kill anywhere
+        already = object_index in runs.members(run_id, PLANNED)  # a redelivery, or planned by a shard task
+        if not already and (starts := runs.incr(run_id, f"starts:plan:{object_index}")) > max_deliveries:
+            fail_run(runs, run_id, PLAN, f"planning object {object_index} was started {starts} times "
+                     f"without completing (limit {max_deliveries}): its worker keeps dying", object_index)
+            return {"skipped": True, "reason": "redelivery limit"}
+        if not already:
+            runs.set_time(run_id, "active", time.time())
         return _plan(runs, record, object_index, send, already)
 
 
@@ -250,13 +276,19 @@ def render_run_shard(runs: RunStore, run_id: str, shard_index: int, send: Send,
 
     A shard started more than ``max_deliveries`` times (its worker keeps dying) fails the run.
     """
-    from shared.generation.shard import generate_shard
-
     record = runs.require(run_id)
     if (skip := _skip(runs, run_id)) is not None:
         return skip
     if shard_index in runs.members(run_id, SHARDS):
         return {"run_id": run_id, "shard_index": shard_index, "skipped": True, "reason": "complete"}
+    with task_lease(runs, run_id, f"shard:{shard_index}", lease_s):  # before the imports: a kill anywhere
+        return _render(runs, record, shard_index, send, max_deliveries)
+
+
+def _render(runs: RunStore, record: RunRecord, shard_index: int, send: Send, max_deliveries: int) -> dict:
+    from shared.generation.shard import generate_shard
+
+    run_id = record.id
     if _shard_written(record, shard_index):  # complete in a given (resumed) store: it counts as done
         _shard_done(runs, record, shard_index, send)
         return {"run_id": run_id, "shard_index": shard_index, "skipped": True, "reason": "complete"}
@@ -268,8 +300,7 @@ def render_run_shard(runs: RunStore, run_id: str, shard_index: int, send: Send,
     now = time.time()
     runs.set_time(run_id, "rendering", now, only_if_missing=True)
     runs.set_time(run_id, "active", now)
-    with task_lease(runs, run_id, f"shard:{shard_index}", lease_s):
-        result = generate_shard(record.store, shard_index).to_dict()
+    result = generate_shard(record.store, shard_index).to_dict()
     _shard_done(runs, record, shard_index, send)
     return result
 

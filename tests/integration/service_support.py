@@ -28,7 +28,7 @@ def tiny_body(objects: str, samples: int, shard_size: int, **kw) -> dict:
 def service_env(home: Path, broker: str | None, **extra: str) -> dict:
     """The environment of every process of one test service (no inherited DEPTHGRASP_* settings)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("DEPTHGRASP_")}
-    env.update({"DEPTHGRASP_HOME": str(home), "DEPTHGRASP_STALE_AFTER_S": "6",
+    env.update({"DEPTHGRASP_HOME": str(home), "DEPTHGRASP_STALE_AFTER_S": "6", "DEPTHGRASP_LEASE_S": "4",
                 "DEPTHGRASP_RECONCILE_INTERVAL_S": "1", "DEPTHGRASP_API_COORDINATOR_INTERVAL_S": "1",
                 "DEPTHGRASP_VISIBILITY_TIMEOUT_S": "60", "DEPTHGRASP_API_LOAD_MODEL_ON_STARTUP": "false"})
     if broker:
@@ -56,7 +56,15 @@ class Worker:
         received = set(re.findall(r"Task depthgrasp\.generate_shard\[([0-9a-f-]+)\] received", text))
         finished = set(re.findall(r"Task depthgrasp\.generate_shard\[([0-9a-f-]+)\] (?:succeeded|raised)",
                                   text))
+        finished |= set(re.findall(r"Discarding revoked task: depthgrasp\.generate_shard\[([0-9a-f-]+)\]",
+                                   text))
         return bool(received - finished)
+
+    def received(self, task: str = "generate_shard") -> int:
+        return len(re.findall(rf"Task depthgrasp\.{task}\[[0-9a-f-]+\] received", self.text()))
+
+    def revoked(self) -> int:
+        return len(re.findall(r"Discarding revoked task", self.text()))
 
     def shards_done(self) -> int:
         return len(re.findall(r"Task depthgrasp\.generate_shard\[[0-9a-f-]+\] succeeded", self.text()))

@@ -1,13 +1,16 @@
 """The generation service end to end: ``POST /datasets`` on a live ``depthgrasp serve`` with real worker
 subprocesses, on the real Redis at 127.0.0.1:6379 (database 11) and on the embedded default (no Redis).
 
-Fault tests: one of two workers SIGKILLed in the middle of a render task (the run still completes with
-exactly the requested samples and verifies); a task that always fails ends the run failed with its error.
+Fault tests: one of two workers SIGKILLed in the middle of a render task, on Redis and on the embedded
+broker (the run still completes with exactly the requested samples and verifies, within seconds: the dead
+task's lease expires, not the 600 s stale timeout); a task that always fails ends the run failed with its
+error; cancel revokes the pending tasks and none of them renders.
 """
 
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import pytest
@@ -44,7 +47,9 @@ def redis_service(home, tmp_path):
     import redis
 
     redis.Redis.from_url(REDIS_DB).flushdb()
-    env = service_env(home, REDIS_DB, DEPTHGRASP_STORE_ROOT=str(tmp_path / "stores"))
+    # neither the stale timeout nor Redis' visibility timeout comes into play here: a dead task's lease does
+    env = service_env(home, REDIS_DB, DEPTHGRASP_STORE_ROOT=str(tmp_path / "stores"),
+                      DEPTHGRASP_STALE_AFTER_S="600", DEPTHGRASP_VISIBILITY_TIMEOUT_S="600")
     workers = [Worker(env, tmp_path / f"worker{i}.log") for i in range(2)]
     server = Server(env, tmp_path / "serve.log", workers=0)
     yield server, workers
@@ -87,14 +92,65 @@ def test_sigkill_a_worker_mid_render_and_the_run_still_completes(redis_service):
     server, workers = redis_service
     # 6 shards of 16 samples: long enough to catch a worker inside one
     run_id = _post(server, tiny_body("svcbox,svccyl", 48, 16, seed=2))
-    victim = wait_for(lambda: next((w for w in workers if w.running_shard_task()), None),
-                      lambda w: w is not None, 120, "a worker inside a render task", step_s=0.05)
-    victim.kill()
+    killed = _kill_one_mid_render(server, workers, run_id)
     run = wait_for(lambda: _run(server, run_id), lambda r: r["status"] in TERMINAL, 240, "the run")
     assert run["status"] == "done", (run.get("errors"), run.get("progress"))
+    assert time.monotonic() - killed < 120  # the lease (4 s), not the 600 s stale / visibility timeouts
     assert run["progress"]["samples_written"] == 96
     report = verify_store(run["store"], expect_samples=96)
     assert report.ok and report.verified_samples == 96, report
+
+
+def _kill_one_mid_render(server, workers, run_id):
+    victim = wait_for(lambda: next((w for w in workers if w.running_shard_task()), None),
+                      lambda w: w is not None, 120, "a worker inside a render task", step_s=0.05)
+    victim.kill()
+    return time.monotonic()
+
+
+@pytest.mark.slow
+def test_embedded_sigkill_a_worker_mid_render_and_its_lease_resends_the_shard(home, tmp_path):
+    env = service_env(home, None, DEPTHGRASP_STALE_AFTER_S="600")
+    workers = [Worker(env, tmp_path / f"worker{i}.log") for i in range(2)]
+    server = Server(env, tmp_path / "serve.log", workers=0)
+    try:
+        run_id = _post(server, tiny_body("svcbox,svccyl", 48, 16, seed=3))
+        killed = _kill_one_mid_render(server, workers, run_id)
+        run = wait_for(lambda: _run(server, run_id), lambda r: r["status"] in TERMINAL, 120, "the run")
+        assert run["status"] == "done", (run.get("errors"), run.get("progress"))
+        assert time.monotonic() - killed < 120  # the lease (4 s), not the stale timeout (600 s)
+        report = verify_store(run["store"], expect_samples=96)
+        assert report.ok and report.verified_samples == 96, report
+    finally:
+        server.stop()
+        for w in workers:
+            w.stop()
+
+
+@pytest.mark.redis
+@pytest.mark.slow
+def test_cancel_revokes_the_pending_tasks_and_none_of_them_renders(redis_service):
+    from shared.store.location import StoreLocation
+    from shared.store.writer import completed_shards
+
+    server, workers = redis_service
+    body = tiny_body("svcbox,svccyl", 160, 16, seed=5)
+    del body["camera"]  # 200 x 200: 20 shards that each take a while
+    run_id = _post(server, body)
+    wait_for(lambda: sum(w.shards_done() for w in workers), lambda n: n >= 1, 180, "a first shard",
+             step_s=0.05)
+    r = server.client.post(f"/datasets/{run_id}/cancel")
+    assert r.status_code == 200 and r.json()["status"] == "cancelled"
+    started = sum(w.received() for w in workers)  # every task that may have begun before the cancel
+    # the workers drain their queue: revoked tasks are discarded, any other returns at once
+    for _ in range(2):
+        wait_for(lambda: any(w.running_shard_task() for w in workers), lambda busy: not busy, 60, "idle")
+        time.sleep(3)
+    run = _run(server, run_id)
+    assert run["status"] == "cancelled"
+    done = completed_shards(StoreLocation.parse(run["store"]), 20)
+    assert len(done) <= started < 20, (done, started)
+    assert sum(w.revoked() for w in workers) >= 1, [w.text()[-1500:] for w in workers]
 
 
 @pytest.mark.redis
