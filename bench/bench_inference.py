@@ -2,8 +2,9 @@
 
     .venv/bin/python -m bench.bench_inference [--requests 300] [--concurrent 4] [--json out.json]
         [--ref-root DIR]                   # interleave a second server running the code in DIR (old code)
-    .venv/bin/python -m bench.bench_inference --check-choices DIR [--views 80]   # same grasps as DIR?
-    .venv/bin/python -m bench.bench_inference --stages [--ref-root DIR]          # in-process stage split
+
+(``bench/bench_choices.py`` checks that another checkout's code picks the same grasps and times the stages
+in process.)
 
 Starts a real uvicorn (``services.api.app:create_app``) in a subprocess and talks to it with a real
 HTTP client (httpx, keep-alive), as a robot would:
@@ -232,7 +233,7 @@ def _timed_stats(fn, n: int) -> dict:
 
 def _avpp_bench(obj, T_cam_obj, camera, depth, n: int) -> dict:
     """AVPP alone on the 200 x 200 image (primitives from depth included in the time)."""
-    from shared.avpp import avpp, depth_primitives
+    from shared.avpp import AvppConfig, avpp, depth_primitives
     from shared.geometry.pose import make_pose
     from shared.hands import load_hand
 
@@ -252,7 +253,7 @@ def _avpp_bench(obj, T_cam_obj, camera, depth, n: int) -> dict:
         for method in ("exact", "iterative"):
             def run(T=T, method=method, d=depth):
                 pts, half = depth_primitives(d, camera)
-                return avpp(hand, T, pts, method=method, half_sizes=half)
+                return avpp(hand, T, pts, half_sizes=half, config=AvppConfig(method=method))
 
             res = run()
             stats = _timed_stats(run, n)
@@ -261,179 +262,13 @@ def _avpp_bench(obj, T_cam_obj, camera, depth, n: int) -> dict:
 
     def run_full():
         pts, half = depth_primitives(full, camera)
-        return avpp(hand, cases["collides (GCP 5 cm beyond the COM)"], pts, method="exact", half_sizes=half)
+        return avpp(hand, cases["collides (GCP 5 cm beyond the COM)"], pts, half_sizes=half,
+                    config=AvppConfig(method="exact"))
 
     res = run_full()
     stats = _timed_stats(run_full, n)
     stats.update(points=int((full > 0).sum()), shift_m=res.shift_m, iterations=0)
     out["worst case: all 40,000 pixels valid (wall 15 cm behind), collides, exact"] = stats
-    return out
-
-
-# --- the choices check and the in-process stage split (issue 10: a faster default pipeline, same grasps) ---
-
-QUALITY_FILES = ("quality.pt", "quality.json")
-
-
-def render_choice_views(path: Path, count: int) -> Path:
-    """Write ``count`` deterministic depth views to ``path`` (.npz): object-only 200 x 200 views of
-    built-in random_urdfs (``rnd-010`` on) and of generated primitives, and 640 x 480 tabletop scenes
-    (plane fit and resampling); never YCB. Each entry: ``depth_i`` (H, W) m and ``camera_i`` (fx, fy,
-    cx, cy)."""
-    from shared.geometry.camera import CameraIntrinsics
-    from shared.objects.catalogue import Catalogue
-    from shared.rendering.poses import PoseSamplerConfig
-    from shared.rendering.pybullet_renderer import PyBulletRenderer
-    from shared.rendering.tabletop import VGA, render_tabletop
-    from shared.rendering.views import render_view
-    from training.quality.primitives import KINDS, primitive_mesh
-
-    train = PyBulletRenderer(CameraIntrinsics())
-    vga = PyBulletRenderer(VGA)
-    catalogue = Catalogue()
-    n_table = count // 5
-    n_prim = count // 5
-    n_rnd = count - n_table - n_prim
-    out: dict[str, np.ndarray] = {}
-    rng = np.random.default_rng(7)
-    for i in range(n_rnd):  # two views per object
-        obj = catalogue.load(f"rnd-{10 + i // 2:03d}")
-        depth, _ = render_view(obj, np.asarray(obj.mesh.convex_hull.vertices), train, PoseSamplerConfig(),
-                               np.random.default_rng([i, 1]))
-        out[f"depth_{len(out) // 2}"], out[f"camera_{len(out) // 2}"] = depth, _cam(train.camera)
-    for i in range(n_prim):
-        mesh = primitive_mesh(KINDS[i % len(KINDS)], rng)
-        prim = _MeshObject(mesh, f"prim-{i}")
-        depth, _ = render_view(prim, np.asarray(mesh.convex_hull.vertices), train, PoseSamplerConfig(),
-                               np.random.default_rng([i, 2]))
-        out[f"depth_{len(out) // 2}"], out[f"camera_{len(out) // 2}"] = depth, _cam(train.camera)
-    for i in range(n_table):
-        obj = catalogue.load(f"rnd-{40 + i:03d}") if i % 2 else primitive_mesh(KINDS[i % len(KINDS)], rng)
-        scene = render_tabletop(obj, vga, float(25 + 5 * (i % 5)), np.random.default_rng([i, 3]))
-        out[f"depth_{len(out) // 2}"], out[f"camera_{len(out) // 2}"] = scene.depth, _cam(VGA)
-    np.savez_compressed(path, **out)
-    return path
-
-
-class _MeshObject:
-    """A generated mesh as render_view wants it (``mesh``, ``mass.center_of_mass``, ``name``, ``id``)."""
-
-    def __init__(self, mesh, name: str):
-        from types import SimpleNamespace
-
-        self.mesh, self.name, self.id = mesh, name, name
-        self.mass = SimpleNamespace(center_of_mass=np.asarray(mesh.center_mass, dtype=float))
-
-
-def _cam(camera) -> np.ndarray:
-    return np.array([camera.fx, camera.fy, camera.cx, camera.cy])
-
-
-def dump_choices(views: Path, weights: Path, out: Path, repeats: int = 1) -> None:
-    """Run the ranked policy of ``weights`` (a folder with ``quality.pt`` + ``quality.json``) through the
-    pipeline on every view of ``views`` (:func:`render_choice_views`) with the code importable here (the
-    old code when started with ``PYTHONPATH`` = an old checkout); writes per view the choice (``T``, score,
-    seed), the pipeline's grasp (network frame and after AVPP) or its 422, and the stage times."""
-    import torch
-
-    from shared.errors import DepthgraspError
-    from shared.inference.options import GraspOptions
-    from shared.inference.pipeline import grasp_from_depth
-    from training.quality.policy import load_ranked_predictor
-
-    torch.set_num_threads(1)  # as the server (DEPTHGRASP_API_TORCH_THREADS default)
-    policy = load_ranked_predictor(weights, None)
-    data = np.load(views)
-    n = len([k for k in data.files if k.startswith("depth_")])
-    rows: list[dict] = [{} for _ in range(n)]
-    for _ in range(repeats):
-        for i in range(n):
-            fx, fy, cx, cy = (float(x) for x in data[f"camera_{i}"])
-            options = GraspOptions(fx=fx, fy=fy, cx=cx, cy=cy)
-            row = rows[i]
-            t0 = time.perf_counter()
-            try:
-                res = grasp_from_depth(data[f"depth_{i}"], options, policy)
-            except DepthgraspError as exc:
-                row.update(error=f"{exc.code}: {exc.message}")
-                continue
-            row.setdefault("total_ms", []).append((time.perf_counter() - t0) * 1e3)
-            for k, v in res.timings_ms.items():
-                row.setdefault(f"stage_{k}", []).append(v)
-            t0 = time.perf_counter()
-            choice = policy.choose(res.network_input)
-            row.setdefault("choose_ms", []).append((time.perf_counter() - t0) * 1e3)
-            row.update(T=np.asarray(choice.T).tolist(), score=float(choice.score), seed=int(choice.seed),
-                       network_pose=res.T_cam_gcp_network.tolist(), pose=res.T_cam_gcp.tolist(),
-                       shift=float(res.avpp.shift_m), warnings=list(res.warnings))
-    import shared
-
-    out.write_text(json.dumps({"code": str(Path(shared.__file__).resolve().parents[1]), "rows": rows}))
-
-
-def _run_dump(root: Path | None, views: Path, weights: Path, out: Path, repeats: int) -> dict:
-    """:func:`dump_choices` in a subprocess importing the code of ``root`` (None: this checkout)."""
-    env = dict(os.environ)
-    if root is not None:
-        env["PYTHONPATH"] = str(root)
-    subprocess.run([sys.executable, str(Path(__file__).resolve()), "--dump-choices", str(views),
-                    "--weights", str(weights), "--json", str(out), "--repeats", str(repeats)],
-                   cwd=str(root or REPO), env=env, check=True)
-    return json.loads(out.read_text())
-
-
-def _same(a: dict, b: dict, tol: float = 1e-9) -> bool:
-    if "error" in a or "error" in b:
-        return a.get("error") == b.get("error")
-    close = all(np.allclose(a[k], b[k], rtol=0, atol=tol) for k in ("T", "network_pose", "pose"))
-    scores = (a["score"] == b["score"]) or (np.isfinite(a["score"]) and abs(a["score"] - b["score"]) < 1e-4)
-    return close and scores and a["seed"] == b["seed"] and a["warnings"] == b["warnings"]
-
-
-def check_choices(ref_root: Path, views: int, repeats: int, work: Path) -> dict:
-    """Render the views once, run the old code (``ref_root``) and this checkout on them, alternately
-    ``repeats`` times for the timings, and compare the grasps view by view."""
-    work.mkdir(parents=True, exist_ok=True)
-    weights = work / "weights"
-    weights.mkdir(exist_ok=True)
-    from training.predictor import PRETRAINED_DIR
-
-    for name in QUALITY_FILES:  # one copy of the weights for both (the bundled ones may be retrained)
-        (weights / name).write_bytes((PRETRAINED_DIR / name).read_bytes())
-    path = work / f"views-{views}.npz"
-    if not path.is_file():
-        render_choice_views(path, views)
-    load_before = os.getloadavg()
-    runs: dict[str, list[dict]] = {"old": [], "new": []}
-    for rep in range(max(1, repeats)):
-        for label, root in (("old", ref_root), ("new", None)):
-            runs[label].append(_run_dump(root, path, weights, work / f"{label}-{rep}.json", 2))
-    if Path(runs["old"][0]["code"]) != ref_root or Path(runs["new"][0]["code"]) != REPO:
-        raise SystemExit(f"imported the wrong code: {runs['old'][0]['code']}, {runs['new'][0]['code']}")
-    old, new = runs["old"][0]["rows"], runs["new"][0]["rows"]
-    same = [_same(a, b) for a, b in zip(old, new, strict=True)]
-    return {"views": len(same), "identical": int(sum(same)),
-            "different": [i for i, ok in enumerate(same) if not ok],
-            "errors_422": int(sum("error" in r for r in new)),
-            "face_grasps": int(sum(r.get("seed") == -1 for r in new)),
-            "load_before": load_before, "load_after": os.getloadavg(),
-            "old_stage_ms": _stage_medians(runs["old"]), "new_stage_ms": _stage_medians(runs["new"])}
-
-
-def _stage_medians(runs: list[dict]) -> dict:
-    """Median over views of each view's best repeat (the least disturbed by other work), per stage."""
-    per: dict[str, list[float]] = {}
-    for i in range(len(runs[0]["rows"])):
-        keys = {k for run in runs for k in run["rows"][i] if k.endswith("_ms") or k.startswith("stage_")}
-        for k in sorted(keys):
-            values = [v for run in runs for v in run["rows"][i].get(k, [])]
-            if values:
-                per.setdefault(k, []).append(min(values))
-    out = {k: round(float(np.median(v)), 2) for k, v in sorted(per.items())}
-    for k in ("total_ms", "choose_ms"):
-        if k in per:
-            out[k.replace("_ms", "_p90_ms")] = round(float(np.percentile(per[k], 90)), 2)
-            out[k.replace("_ms", "_max_ms")] = round(float(np.max(per[k])), 2)
     return out
 
 
@@ -445,31 +280,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--ref-root", type=Path, default=None,
                     help="a checkout of older code (e.g. a git worktree): its server is timed interleaved "
-                         "with this one's (200 x 200 and 640 x 480, default policy); with --check-choices "
-                         "its grasps are compared with this checkout's")
-    ap.add_argument("--check-choices", action="store_true",
-                    help="compare the grasps of --ref-root and this checkout on --views rendered views "
-                         "(random_urdfs, generated primitives, tabletop scenes) and time their stages in "
-                         "process, alternately --repeats times")
-    ap.add_argument("--views", type=int, default=80)
-    ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--work", type=Path, default=None, help="views and dumps go here (default: a temp dir)")
-    ap.add_argument("--dump-choices", type=Path, default=None, help=argparse.SUPPRESS)  # internal
-    ap.add_argument("--weights", type=Path, default=None, help=argparse.SUPPRESS)  # internal
+                         "with this one's (200 x 200 and 640 x 480, default policy)")
     args = ap.parse_args(argv)
-    if args.dump_choices is not None:
-        dump_choices(args.dump_choices, args.weights, args.json, args.repeats)
-        return {}
-    if args.check_choices:
-        if args.ref_root is None:
-            raise SystemExit("--check-choices needs --ref-root")
-        work = args.work or Path(tempfile.mkdtemp(prefix="dg-bench-choices-"))
-        os.environ.setdefault("DEPTHGRASP_HOME", str(work / "home"))
-        results = check_choices(args.ref_root.resolve(), args.views, args.repeats, work)
-        print(json.dumps(results, indent=2))
-        if args.json:
-            args.json.write_text(json.dumps(results, indent=2))
-        return results
 
     home = Path(tempfile.mkdtemp(prefix="dg-bench-inference-"))
     os.environ["DEPTHGRASP_HOME"] = str(home)

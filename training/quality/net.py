@@ -13,6 +13,7 @@ offset from the Z-compensation target (1 number), and outputs one logit of P(for
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, dataclass
 
 import torch
@@ -123,8 +124,28 @@ class QualityNet(nn.Module):
         self.width = width
 
     def forward(self, crops: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
-        x = self.conv(crops) if torch.is_grad_enabled() else _conv_inference(self.conv, crops)
+        x = self.conv(crops) if torch.is_grad_enabled() else self._conv_no_grad(crops)
         return self.head(torch.cat([x.flatten(1), feats], dim=1))[:, 0]
+
+    def _conv_no_grad(self, crops: torch.Tensor) -> torch.Tensor:
+        """``self.conv(crops)`` without autograd, the same values bit for bit, faster on the CPU.
+
+        A batch of more than one float32 CPU crop, which ATen convolves with oneDNN, runs through a oneDNN
+        copy of the layers (:func:`torch.utils.mkldnn.to_mkldnn`, same kernels) with its tensors kept in
+        oneDNN's layout between the layers instead of reordered at every one, and pools before its ReLU
+        (they commute); anything else takes :func:`_conv_inference`. The copy follows the weights: it is
+        rebuilt whenever a parameter changed (its version counter) or was replaced."""
+        if not (len(crops) > 1 and crops.dtype == torch.float32 and crops.device.type == "cpu"
+                and torch.backends.mkldnn.is_available() and _onednn_layers_supported(self.conv)):
+            return _conv_inference(self.conv, crops)
+        key = tuple((p.data_ptr(), p._version) for p in self.conv.parameters())
+        cached = self.__dict__.get("_onednn")  # not a registered submodule: the state dict is unchanged
+        if cached is None or cached[0] != key:
+            from torch.utils import mkldnn
+
+            cached = (key, list(mkldnn.to_mkldnn(copy.deepcopy(self.conv)).eval()))
+            self.__dict__["_onednn"] = cached
+        return _onednn_forward(cached[1], crops.to_mkldnn()).to_dense()
 
     def score(self, depth: torch.Tensor, poses: torch.Tensor, intrinsics: tuple[float, float, float, float]
               ) -> torch.Tensor:
@@ -163,6 +184,28 @@ def _conv_inference(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
             x, i = torch.relu(_pool2(x)), i + 2
         elif _is_pool2(layer):
             x, i = _pool2(x), i + 1
+        else:
+            x, i = layer(x), i + 1
+    return x
+
+
+def _onednn_layers_supported(layers: nn.Sequential) -> bool:
+    """Only convolutions, ReLUs and plain 2 x 2 max-pools (what :func:`_onednn_forward` runs)."""
+    return all((isinstance(m, nn.Conv2d) and m.padding_mode == "zeros") or isinstance(m, nn.ReLU)
+               or _is_pool2(m) for m in layers)
+
+
+def _onednn_forward(mods: list, x: torch.Tensor) -> torch.Tensor:
+    """The oneDNN copy of the layers on a oneDNN tensor; a ReLU followed by a max-pool runs after it."""
+    i = 0
+    while i < len(mods):
+        layer, nxt = mods[i], mods[i + 1] if i + 1 < len(mods) else None
+        if isinstance(layer, nn.ReLU) and _is_pool2(nxt):
+            x, i = torch.relu(F.max_pool2d(x, 2)), i + 2
+        elif _is_pool2(layer):
+            x, i = F.max_pool2d(x, 2), i + 1
+        elif isinstance(layer, nn.ReLU):
+            x, i = torch.relu(x), i + 1
         else:
             x, i = layer(x), i + 1
     return x
