@@ -16,6 +16,7 @@ Z-compensated) -> (6,)`` ``(x, y, z, roll, pitch, yaw)`` in the network camera f
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,6 +25,12 @@ from shared.geometry.camera import CameraIntrinsics
 from shared.geometry.pose import invert, pose_to_pos_rpy
 from shared.inference.zcomp import Z_TARGET_M, z_compensate
 from shared.samples.selection import OMEGA, THETA, default_phi, grasps_in_camera, select_grasp
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from shared.hands.hand import Hand
+    from shared.typed import ObjectLike, PredictorLike
 
 BASELINES = ("heuristic", "oracle", "mean")
 
@@ -58,13 +65,13 @@ class OraclePredictor:
     image_size = 200
     camera = CameraIntrinsics()  # the 200 px training camera (shared.inference.predictor.Predictor)
 
-    def __init__(self, hand, config: OracleConfig | None = None):
+    def __init__(self, hand: Hand, config: OracleConfig | None = None):
         self.hand = hand
         self.config = config or OracleConfig()
         self._grasps: dict[str, np.ndarray] = {}
         self._g: np.ndarray | None = None
 
-    def planned(self, obj) -> np.ndarray:
+    def planned(self, obj: ObjectLike) -> np.ndarray:
         """``T_obj_gcp`` (n, 4, 4) of ``obj``'s planned grasps (planned once, cached on disk)."""
         g = self._grasps.get(obj.id)
         if g is None:
@@ -75,14 +82,15 @@ class OraclePredictor:
             g = self._grasps[obj.id] = np.asarray([x.pose for x in grasps], dtype=float).reshape(-1, 4, 4)
         return g
 
-    def label(self, obj, T_cam_obj: np.ndarray) -> np.ndarray:
+    def label(self, obj: ObjectLike, T_cam_obj: np.ndarray) -> np.ndarray:
         """``T_cam_gcp`` (4, 4) of the least-penalty planned grasp for ``obj`` at ``T_cam_obj``."""
         c = self.config
         G = grasps_in_camera(T_cam_obj, self.planned(obj))
         idx, _ = select_grasp(G, default_phi(c.phi_distance), c.theta, c.omega)
         return G[idx]
 
-    def observe(self, obj, T_cam_obj: np.ndarray, depth: np.ndarray, camera: CameraIntrinsics) -> None:
+    def observe(self, obj: ObjectLike, T_cam_obj: np.ndarray, depth: np.ndarray,
+                camera: CameraIntrinsics) -> None:
         """Prepare the answer for the view ``depth`` (H, W) m of ``obj`` at ``T_cam_obj`` (4, 4)."""
         from shared.inference.pipeline import prepare_network_input
 
@@ -106,7 +114,7 @@ class MeanPredictor:
     camera = CameraIntrinsics()  # the 200 px training camera (shared.inference.predictor.Predictor)
     hand = None  # any hand
 
-    def __init__(self, mean):
+    def __init__(self, mean: ArrayLike):
         self.mean = np.asarray(mean, dtype=float).reshape(6)
 
     @classmethod
@@ -157,7 +165,7 @@ def mean_label(url: str, max_samples: int = 2048, seed: int = 0) -> np.ndarray:
     return total / count
 
 
-def make_baseline(name: str, hand, mean_store: str | None = None):
+def make_baseline(name: str, hand: Hand, mean_store: str | None = None) -> PredictorLike:
     """The baseline predictor ``name`` (one of :data:`BASELINES`) for ``hand``; ``mean_store``: the store of
     the ``mean`` baseline (None: the default model's recorded label mean)."""
     if name == "heuristic":

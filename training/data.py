@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -39,6 +39,9 @@ from shared.inference.zcomp import Z_TARGET_M, z_compensate
 from shared.rendering.noise import apply_noise
 from shared.store import schema
 from training.config import AugmentConfig
+
+if TYPE_CHECKING:
+    from shared.store.reader import SampleStore
 
 
 @dataclass(frozen=True)
@@ -58,7 +61,7 @@ class ObjectSplit:
     val: tuple[str, ...]
 
 
-def _open(url: str):
+def _open(url: str) -> SampleStore:
     from shared.store.reader import SampleStore
 
     return SampleStore(url)
@@ -95,7 +98,7 @@ def check_stores(urls: Sequence[str]) -> None:
                          "lists them)")
 
 
-def _object_keys(store) -> list[str]:
+def _object_keys(store: SampleStore) -> list[str]:
     """One identity string per object index of ``store``: the catalogue id (same object = same id)."""
     objs = store.objects
     keys = []
@@ -128,7 +131,7 @@ def _check_urls(urls: Sequence[str] | str) -> tuple[str, ...]:
     return tuple(str(u) for u in urls)
 
 
-def _describe_store(store) -> dict:
+def _describe_store(store: SampleStore) -> dict:
     """The record of one training store (``TrainResult.datasets``); StoreError when nothing is complete."""
     done = store.completed_shards()
     if not done:
@@ -145,7 +148,7 @@ def _describe_store(store) -> dict:
     }
 
 
-def _shard_plans(s: int, store, keys: list[str], wanted: set[str]) -> list[ShardPlan]:
+def _shard_plans(s: int, store: SampleStore, keys: list[str], wanted: set[str]) -> list[ShardPlan]:
     """The samples of store number ``s`` whose object key is in ``wanted``, one plan per complete shard
     (an object index out of range counts as not wanted)."""
     in_split = np.array([k in wanted for k in keys] + [False], dtype=bool)
@@ -226,7 +229,7 @@ class StoreDataset(IterableDataset):
         state["_stores"] = None  # opened lazily in each worker process
         return state
 
-    def _store(self, i: int):
+    def _store(self, i: int) -> SampleStore:
         if self._stores is None:
             if get_worker_info() is not None:
                 apply_forwarded_env(self._env)
@@ -263,7 +266,7 @@ class StoreDataset(IterableDataset):
             grasps.append(np.asarray(data[schema.GRASP], dtype=np.float32)[p.keep])
         return np.concatenate(depths), np.concatenate(grasps)
 
-    def _sample(self, raw: np.ndarray, grasp: np.ndarray, rng: np.random.Generator):
+    def _sample(self, raw: np.ndarray, grasp: np.ndarray, rng: np.random.Generator) -> tuple | None:
         depth = schema.decode_depth(raw)
         if self.noise is not None and rng.random() < self.noise.probability:
             depth = apply_noise(depth, self.noise.sensor, rng)
@@ -275,7 +278,7 @@ class StoreDataset(IterableDataset):
         return torch.from_numpy(shifted[None]), torch.from_numpy(label)
 
 
-def _read_shard(store, shard: int) -> dict:
+def _read_shard(store: SampleStore, shard: int) -> dict:
     """Raw depth and labels of one shard; a shard damaged since the check is a StoreError naming it."""
     try:
         return store.read_shard(shard, names=(schema.DEPTH, schema.GRASP), raw_depth=True)

@@ -17,6 +17,7 @@ networks (documented per class), so callers always feed metres.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -194,7 +195,7 @@ class LiteNet(nn.Module):
 NETS: dict[str, type[nn.Module]] = {"paper": PaperNet, "lite": LiteNet}
 
 
-def build_net(arch: str, **kw) -> nn.Module:
+def build_net(arch: str, **kw: Any) -> nn.Module:
     """Network ``arch`` ("paper" or "lite") built with keyword arguments ``kw``."""
     if arch not in NETS:
         raise InvalidInput(f"unknown architecture {arch!r}; choose one of {', '.join(NETS)}")

@@ -28,13 +28,16 @@ import subprocess
 from datetime import UTC, datetime
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import fsspec
 from pydantic import BaseModel, ConfigDict, Field
 
 from shared.errors import InvalidInput, NotFound, StoreError
 from shared.fileio import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from torch import nn
 
 RECORD = "record.json"
 MODEL = "model.pt"
@@ -273,7 +276,7 @@ class ModelRegistry:
             },
         )
 
-    def load(self, model_id: str):
+    def load(self, model_id: str) -> tuple[nn.Module, ModelRecord]:
         """``(module, record)``: the network in eval mode on the CPU, and its record.
 
         Uses the final weights, or the last checkpoint of a run still in progress.
@@ -288,7 +291,7 @@ class ModelRegistry:
         return module_from_state(record.arch, record.rotation, record.net_kwargs, state), record
 
 
-def module_from_state(arch: str, rotation: str, net_kwargs: dict, state_dict: dict):
+def module_from_state(arch: str, rotation: str, net_kwargs: dict, state_dict: dict) -> nn.Module:
     """Build network ``arch`` and load ``state_dict`` into it (eval mode, CPU)."""
     from training.nets import build_net
 

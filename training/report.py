@@ -8,13 +8,18 @@ views with each method's returned grasp drawn (the paper's Fig. 6).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from html import escape
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from training.evaluate.core import FAILURES, mean_row
 from training.evaluate.outputs import COLUMNS, COMPARISON_COLUMNS, comparison_records, table_rows
 from training.report_paper import OUR_COLUMN, PAPER_COLUMNS, PAPER_TABLE_I, counterparts, paper_mean
 from training.report_svg import bar_chart, color, draw_grasps
+
+if TYPE_CHECKING:
+    from training.evaluate.run import EvaluationRun
 
 CHARTS = (("valid_pct", "valid"), ("force_closure_pct", "force closure"),
           ("avg_force_closure_pct", "average force closure (over collision-free copies)"),
@@ -27,9 +32,9 @@ td:first-child,th:first-child{text-align:left}.strip{display:flex;flex-wrap:wrap
 figure{margin:0;font-size:11px}h2{margin-top:28px}.key span{margin-right:12px}"""
 
 
-def html_table(records: list[dict], columns) -> str:
+def html_table(records: list[dict], columns: Sequence[str]) -> str:
     """An HTML table of ``records`` (dicts) over ``columns``."""
-    def cell(k, v) -> str:
+    def cell(k: str, v: Any) -> str:
         if isinstance(v, float):
             return f"{v:.3f}" if k.lower() in ("quality", "seconds_per_grasp") else f"{v:.1f}"
         return escape(str(v))
@@ -40,7 +45,7 @@ def html_table(records: list[dict], columns) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
-def settings_section(run) -> str:
+def settings_section(run: EvaluationRun) -> str:
     c = run.config
     methods = ", ".join(f"{escape(m)} ({escape(run.model_ids.get(m, m))})" for m in run.methods)
     return (f"<p>Hand <b>{escape(run.hand)}</b>; {len(run.objects)} objects x {c.samples_per_object} views "
@@ -50,16 +55,16 @@ def settings_section(run) -> str:
             "images and the same displaced-copy noise.</p>")
 
 
-def paper_section(run) -> str:
+def paper_section(run: EvaluationRun) -> str:
     """Per object with a counterpart: the paper's row(s), then each method's row, in the paper's columns;
     last the paper's mean over its 19 objects beside each method's mean over ours."""
     cols = ("object", "row") + PAPER_COLUMNS[1:]
 
-    def ours(label: str, name: str, row) -> dict:
+    def ours(label: str, name: str, row: Any) -> dict:
         d = row.to_dict()
         return {"object": name, "row": label, **{c: d[k] for c, k in OUR_COLUMN.items()}}
 
-    def paper(name: str, label: str, values) -> dict:
+    def paper(name: str, label: str, values: Sequence[float]) -> dict:
         return {"object": name, "row": label, **dict(zip(PAPER_COLUMNS[1:], map(float, values), strict=True))}
 
     records = []
@@ -78,7 +83,7 @@ def paper_section(run) -> str:
     return note + html_table(records, cols)
 
 
-def charts_section(run) -> str:
+def charts_section(run: EvaluationRun) -> str:
     groups = [r.name for r in run.objects] + ["mean"]
     out = []
     for key, title in CHARTS + tuple((f, f"failure: {f}") for f in FAILURES if f != "error"):
@@ -89,7 +94,7 @@ def charts_section(run) -> str:
     return "\n".join(f"<div>{svg}</div>" for svg in out)
 
 
-def strips_section(run) -> str:
+def strips_section(run: EvaluationRun) -> str:
     """Per object, the kept views with every method's returned grasp (colour key above)."""
     from shared.geometry.camera import CameraIntrinsics
     from shared.hands import load_hand
@@ -111,7 +116,7 @@ def strips_section(run) -> str:
     return "\n".join(out)
 
 
-def render_report(run) -> str:
+def render_report(run: EvaluationRun) -> str:
     """The report's HTML text."""
     tables = "".join(f"<h3>{escape(m)}</h3>" + html_table(table_rows(run.rows[m]), COLUMNS)
                      for m in run.methods)
@@ -130,7 +135,7 @@ def render_report(run) -> str:
     return "\n".join(parts)
 
 
-def write_report(run, path: Path) -> Path:
+def write_report(run: EvaluationRun, path: Path) -> Path:
     """Write :func:`render_report` of ``run`` to ``path``; returns it."""
     path = Path(path)
     path.write_text(render_report(run), encoding="utf-8")

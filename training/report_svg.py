@@ -6,8 +6,13 @@ from __future__ import annotations
 import base64
 import io
 from html import escape
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from shared.geometry.camera import CameraIntrinsics
+    from shared.typed import HandLike
 
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 
@@ -69,7 +74,8 @@ def depth_rgb(depth: np.ndarray) -> np.ndarray:
     return img
 
 
-def grasp_segments(hand, T_cam_gcp: np.ndarray, camera, approach_m: float = 0.06) -> dict[str, np.ndarray]:
+def grasp_segments(hand: HandLike, T_cam_gcp: np.ndarray, camera: CameraIntrinsics,
+                   approach_m: float = 0.06) -> dict[str, np.ndarray]:
     """Pixel coordinates of a grasp's drawing: ``pads`` (k, 2) the open hand's pad centres (the jaws),
     ``approach`` (2, 2) from ``approach_m`` behind the GCP to the GCP, ``gcp`` (2,)."""
     T = np.asarray(T_cam_gcp, dtype=float)
@@ -95,7 +101,8 @@ def crop_window(depth: np.ndarray, points: np.ndarray, margin: int = 12, min_siz
     return centre[0] - size / 2, centre[1] - size / 2, size
 
 
-def draw_grasps(depth: np.ndarray, grasps: list[tuple[str, np.ndarray]], hand, camera,
+def draw_grasps(depth: np.ndarray, grasps: list[tuple[str, np.ndarray]], hand: HandLike,
+                camera: CameraIntrinsics,
                 out_px: int = 200) -> str:
     """Base64 PNG (``out_px`` square) of ``depth`` (H, W) m cropped around the object, with each
     ``(colour, T_cam_gcp (4, 4))`` drawn: the jaws (pad centres joined), the approach line and the GCP;
@@ -112,7 +119,7 @@ def draw_grasps(depth: np.ndarray, grasps: list[tuple[str, np.ndarray]], hand, c
                                                       Image.Resampling.NEAREST)
     draw = ImageDraw.Draw(img)
 
-    def px(p) -> tuple[float, float]:
+    def px(p: np.ndarray) -> tuple[float, float]:
         return (float((p[0] - u0) * k), float((p[1] - v0) * k))
 
     for col, seg in segs:

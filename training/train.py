@@ -22,7 +22,7 @@ import math
 import os
 import random
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -65,13 +65,13 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def _loss_fn(config: TrainConfig):
+def _loss_fn(config: TrainConfig) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
     if config.rotation == "6d":
         return lambda pred, target: geodesic_loss(pred, target, config.theta, config.omega)
     return lambda pred, target: paper_loss(pred, target, config.theta, config.omega, config.wrap_angles)
 
 
-def _lr_lambda(config: TrainConfig, total_steps: int):
+def _lr_lambda(config: TrainConfig, total_steps: int) -> Callable[[int], float]:
     if config.lr_schedule == "constant":
         return lambda step: 1.0
     warmup = min(100, max(1, total_steps // 20))
@@ -87,7 +87,8 @@ def _lr_lambda(config: TrainConfig, total_steps: int):
 
 @torch.no_grad()
 def evaluate(
-    net, loader, config: TrainConfig, device, label_mean: torch.Tensor | None = None
+    net: torch.nn.Module, loader: Iterable[tuple[torch.Tensor, torch.Tensor]], config: TrainConfig,
+    device: torch.device, label_mean: torch.Tensor | None = None
 ) -> dict[str, float]:
     """Validation metrics over ``loader``: loss, mean position error (mm), mean geodesic rotation error (deg),
     and the same errors of the "predict the mean training grasp" baseline (``baseline_*``)."""
@@ -285,7 +286,8 @@ def _to_device(run: _Run) -> None:
                 state[k] = v.to(run.device)
 
 
-def _train_epoch(run: _Run, loader, epoch: int, emit: Progress) -> dict[str, float]:
+def _train_epoch(run: _Run, loader: Iterable[tuple[torch.Tensor, torch.Tensor]], epoch: int,
+                 emit: Progress) -> dict[str, float]:
     """One pass over ``loader`` (at most ``max_steps_per_epoch`` steps); ``step`` events every
     ``log_every`` steps. Returns the epoch's training metrics (epoch, train_loss, samples/s, lr)."""
     config, net, device = run.config, run.net, run.device
@@ -361,7 +363,7 @@ def _finish(run: _Run, metrics: dict[str, float], emit: Progress) -> TrainResult
     return TrainResult(run.model_id, run.registry.root, record, metrics, run.history)
 
 
-def _cpu(obj):
+def _cpu(obj: Any) -> Any:
     if torch.is_tensor(obj):
         return obj.detach().cpu()
     if isinstance(obj, dict):

@@ -17,9 +17,11 @@ for a dihedral angle theta). The Panda collision meshes are convex up to 0.03 % 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import numpy as np
 import trimesh
@@ -27,6 +29,9 @@ import trimesh
 from shared.errors import InvalidInput
 from shared.geometry.pose import pos_rpy_to_pose
 from shared.hands.description import BoxShape, CapsuleShape, CylinderShape, MeshShape, Origin, SphereShape
+
+#: one collision shape of a hand file
+ShapeSpec: TypeAlias = BoxShape | SphereShape | CylinderShape | CapsuleShape | MeshShape
 
 
 def origin_to_pose(origin: Origin) -> np.ndarray:
@@ -48,7 +53,7 @@ def _load_mesh(path: str, scale: tuple[float, float, float]) -> trimesh.Trimesh:
     return mesh
 
 
-def _bvh(mesh: trimesh.Trimesh):
+def _bvh(mesh: trimesh.Trimesh) -> Any:  # fcl.BVHModel
     import fcl
 
     model = fcl.BVHModel()
@@ -91,7 +96,7 @@ class LinkShape:
     """One collision shape of link ``link``; ``T_link_shape`` (4, 4) places it in the link frame."""
 
     link: str
-    spec: BoxShape | SphereShape | CylinderShape | CapsuleShape | MeshShape
+    spec: ShapeSpec
     T_link_shape: np.ndarray
     mesh_path: Path | None = None
     _fcl: object = field(default=None, repr=False)
@@ -122,7 +127,7 @@ class LinkShape:
         return self._mesh
 
     @property
-    def fcl_geometry(self):
+    def fcl_geometry(self) -> Any:  # fcl.BVHModel
         """fcl geometry in the shape frame, built on first use and then reused."""
         if self._fcl is None:
             import fcl
@@ -273,7 +278,7 @@ class LinkShape:
         return self._bounds
 
 
-def build_shapes(link: str, specs, base_dir: Path | None) -> list[LinkShape]:
+def build_shapes(link: str, specs: Iterable[ShapeSpec], base_dir: Path | None) -> list[LinkShape]:
     """``LinkShape`` for each shape spec of ``link``; mesh paths resolved against ``base_dir``."""
     from shared.hands.description import resolve_mesh_path
 

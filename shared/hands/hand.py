@@ -24,18 +24,29 @@ are filled idempotently. A ``Hand`` pickles as its description (for process pool
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING, Any, TypeAlias, cast
 
 import numpy as np
 import trimesh
+from numpy.typing import ArrayLike
 
 from shared.errors import InvalidInput
 from shared.geometry.pose import invert, pose_to_pos_quat
 from shared.hands.description import HandDescription
 from shared.hands.geometry import LinkShape, build_shapes, origin_to_pose
 from shared.hands.kinematics import Chain
+
+if TYPE_CHECKING:
+    from shared.hands.description import JointSpec
+    from shared.typed import FclObject
+
+#: a joint configuration q (n_joints,), or None for the open hand
+Config: TypeAlias = "ArrayLike | None"
+#: link names, or None for every link
+Links: TypeAlias = "Iterable[str] | None"
 
 
 @dataclass(frozen=True)
@@ -125,7 +136,7 @@ class Hand:
     def n_joints(self) -> int:
         return len(self.joint_names)
 
-    def _path_joints(self, link: str):
+    def _path_joints(self, link: str) -> Iterator[JointSpec]:
         by_child = {j.child: j for j in self.chain.joints}
         while link in by_child:
             yield by_child[link]
@@ -137,7 +148,7 @@ class Hand:
             q[self._index[name]] = value
         return q
 
-    def config_at(self, t, preshape: dict[str, float] | None = None) -> np.ndarray:
+    def config_at(self, t: ArrayLike, preshape: dict[str, float] | None = None) -> np.ndarray:
         """Configuration q (n_joints,) for closing fraction ``t`` in [0, 1], scalar or (num_fingers,).
 
         ``preshape`` overrides the default value of non-closing joints (e.g. the spread of a
@@ -181,7 +192,7 @@ class Hand:
         """q (n_joints,) of the fully closed hand."""
         return self.config_at(1.0, preshape)
 
-    def _check_q(self, q) -> np.ndarray:
+    def _check_q(self, q: Config) -> np.ndarray:
         if q is None:
             return self._open_q
         q = np.asarray(q, dtype=float)
@@ -194,17 +205,17 @@ class Hand:
         return q
 
     # ------------------------------------------------------------------ kinematics
-    def link_poses_gcp(self, q=None) -> dict[str, np.ndarray]:
+    def link_poses_gcp(self, q: Config = None) -> dict[str, np.ndarray]:
         """``T_gcp_link`` (4, 4) of every link for configuration ``q``."""
         q = self._check_q(q)
         return {k: self.T_gcp_root @ T for k, T in self.chain.link_transforms(q).items()}
 
-    def link_poses(self, T_world_gcp: np.ndarray, q=None) -> dict[str, np.ndarray]:
+    def link_poses(self, T_world_gcp: np.ndarray, q: Config = None) -> dict[str, np.ndarray]:
         """World pose (4, 4) of each link with the GCP frame at ``T_world_gcp`` (4, 4)."""
         T_world_gcp = np.asarray(T_world_gcp, dtype=float)
         return {k: T_world_gcp @ T for k, T in self.link_poses_gcp(q).items()}
 
-    def shape_poses_gcp(self, q=None) -> np.ndarray:
+    def shape_poses_gcp(self, q: Config = None) -> np.ndarray:
         """``T_gcp_shape`` (n_shapes, 4, 4) of every collision shape (order of ``self.shapes``); cached."""
         q = self._check_q(q)
         key = q.tobytes()
@@ -218,7 +229,7 @@ class Hand:
         return poses
 
     # ------------------------------------------------------------------ collision with fcl objects
-    def _select(self, links) -> list[int]:
+    def _select(self, links: Links) -> list[int]:
         if links is None:
             return list(range(len(self.shapes)))
         unknown = set(links) - set(self.link_names)
@@ -226,7 +237,7 @@ class Hand:
             raise InvalidInput(f"hand {self.name} has no links {sorted(unknown)} (links: {self.link_names})")
         return [i for i, s in enumerate(self.shapes) if s.link in links]
 
-    def _fcl(self):
+    def _fcl(self) -> list[FclObject]:
         """This thread's fcl objects, one per shape, sharing the geometry built once per hand."""
         objects = getattr(self._local, "objects", None)
         if objects is None:
@@ -241,7 +252,8 @@ class Hand:
         """Pickle as the description (fcl objects are rebuilt where the hand is unpickled)."""
         return (Hand, (self.description, self.base_dir, self.source))
 
-    def collision_objects(self, T_world_gcp: np.ndarray, q=None, links=None) -> list[tuple[str, object]]:
+    def collision_objects(self, T_world_gcp: np.ndarray, q: Config = None,
+                          links: Links = None) -> list[tuple[str, object]]:
         """New ``(link name, fcl.CollisionObject)`` per collision shape, placed in the world frame.
 
         The objects share the hand's fcl geometry (built once); a link with several shapes appears
@@ -258,7 +270,8 @@ class Hand:
             for i in self._select(links)
         ]
 
-    def collides(self, obj, T_world_gcp: np.ndarray, q=None, links=None) -> bool:
+    def collides(self, obj: FclObject, T_world_gcp: np.ndarray, q: Config = None,
+                 links: Links = None) -> bool:
         """True if a shape of ``links`` (default: all) intersects the fcl object ``obj`` (world frame).
 
         Mesh links are ``fcl.BVHModel`` surfaces (and a mesh object is one too), so this finds crossing
@@ -272,7 +285,8 @@ class Hand:
         return bool(self.colliding_links(obj, T_world_gcp, q, links, first=True))
 
     def colliding_links(
-        self, obj, T_world_gcp: np.ndarray, q=None, links=None, first: bool = False
+        self, obj: FclObject, T_world_gcp: np.ndarray, q: Config = None, links: Links = None,
+        first: bool = False,
     ) -> list[str]:
         """Links (unique, tree order) whose shapes intersect ``obj``; stops at the first if ``first``."""
         import fcl
@@ -295,7 +309,8 @@ class Hand:
 
     # ------------------------------------------------------------------ collision with points
     def points_in_hand(
-        self, points: np.ndarray, radius: float, T_world_gcp: np.ndarray, q=None, links=None
+        self, points: np.ndarray, radius: float, T_world_gcp: np.ndarray, q: Config = None,
+        links: Links = None,
     ) -> np.ndarray:
         """(n,) bool: which ``points`` (n, 3), world frame, lie within ``radius`` metres of the hand.
 
@@ -306,12 +321,14 @@ class Hand:
         return self._points_test(points, radius, T_world_gcp, q, links, first=False)
 
     def collides_with_points(
-        self, points: np.ndarray, radius: float, T_world_gcp: np.ndarray, q=None, links=None
+        self, points: np.ndarray, radius: float, T_world_gcp: np.ndarray, q: Config = None,
+        links: Links = None,
     ) -> bool:
         """True if any of ``points`` (n, 3), world frame, is within ``radius`` metres of the hand."""
         return bool(self._points_test(points, radius, T_world_gcp, q, links, first=True))
 
-    def _points_test(self, points, radius, T_world_gcp, q, links, first):
+    def _points_test(self, points: ArrayLike, radius: float, T_world_gcp: np.ndarray, q: Config,
+                     links: Links, first: bool) -> Any:  # bool if first, else the (n,) mask
         pts = np.asarray(points, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise InvalidInput(f"points must have shape (n, 3), got {pts.shape}")
@@ -320,7 +337,7 @@ class Hand:
             raise InvalidInput(f"point radius must be >= 0, got {radius}")
         T_world_gcp = np.asarray(T_world_gcp, dtype=float)
         poses = self.shape_poses_gcp(q)
-        inside = None if first else np.zeros(len(pts), dtype=bool)
+        inside: Any = None if first else np.zeros(len(pts), dtype=bool)
         selected = self._select(links)
         if len(pts) == 0 or not selected:
             return False if first else inside
@@ -372,7 +389,7 @@ class Hand:
                 out[link] = cast(trimesh.Trimesh, trimesh.util.concatenate(parts))
         return out
 
-    def mesh(self, T_world_gcp: np.ndarray | None = None, q=None) -> trimesh.Trimesh:
+    def mesh(self, T_world_gcp: np.ndarray | None = None, q: Config = None) -> trimesh.Trimesh:
         """The whole hand as one mesh in the world frame (GCP frame when ``T_world_gcp`` is None)."""
         T_world_gcp = np.eye(4) if T_world_gcp is None else np.asarray(T_world_gcp, dtype=float)
         poses = T_world_gcp @ self.shape_poses_gcp(q)
@@ -383,7 +400,7 @@ class Hand:
             parts.append(m)
         return cast(trimesh.Trimesh, trimesh.util.concatenate(parts))
 
-    def pads(self, q=None, T_world_gcp: np.ndarray | None = None) -> list[Pad]:
+    def pads(self, q: Config = None, T_world_gcp: np.ndarray | None = None) -> list[Pad]:
         """Contact pads (see :class:`Pad`) in the world frame (GCP frame when ``T_world_gcp`` is None)."""
         T_world_gcp = np.eye(4) if T_world_gcp is None else np.asarray(T_world_gcp, dtype=float)
         links = self.link_poses_gcp(q)

@@ -127,7 +127,7 @@ class ObjectModel:
         return np.asarray(self.mesh.extents, dtype=float)
 
     @cached_property
-    def _fcl_geometry(self):
+    def _fcl_geometry(self) -> Any:  # fcl.BVHModel
         import fcl
 
         vertices = np.ascontiguousarray(self.mesh.vertices, dtype=np.float64)
@@ -138,11 +138,11 @@ class ObjectModel:
         model.endModel()
         return model
 
-    def fcl_geometry(self):
+    def fcl_geometry(self) -> Any:
         """The mesh as an ``fcl.BVHModel`` (object frame), built once and cached."""
         return self._fcl_geometry
 
-    def collision_object(self, T: np.ndarray | None = None):
+    def collision_object(self, T: np.ndarray | None = None) -> Any:  # fcl.CollisionObject
         """A new ``fcl.CollisionObject`` of the mesh placed at ``T`` (4, 4), i.e. ``T_world_obj``."""
         import fcl
 

@@ -3,13 +3,19 @@
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol, TypeAlias
 
 import numpy as np
 import trimesh
 
 from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
+
+if TYPE_CHECKING:
+    from shared.typed import ObjectLike
+
+#: what a renderer draws: an ``ObjectModel`` (or any object with an id and a mesh) or a bare mesh
+Renderable: TypeAlias = "ObjectLike | trimesh.Trimesh"
 
 RENDERERS = ("pybullet", "raycast")
 
@@ -23,7 +29,8 @@ class Renderer(Protocol):
 
     camera: CameraIntrinsics
 
-    def render(self, obj, T_cam_obj: np.ndarray, T_cam_table: np.ndarray | None = None) -> np.ndarray:
+    def render(self, obj: Renderable, T_cam_obj: np.ndarray,
+               T_cam_table: np.ndarray | None = None) -> np.ndarray:
         """Depth of ``obj`` (an ``ObjectModel`` or a ``trimesh.Trimesh``) at ``T_cam_obj`` (4, 4).
 
         ``T_cam_table`` (4, 4) optionally adds a table plane: the plane z = 0 of that frame, its +z
@@ -32,7 +39,7 @@ class Renderer(Protocol):
         ...
 
 
-def object_mesh_and_key(obj) -> tuple[trimesh.Trimesh, str]:
+def object_mesh_and_key(obj: Renderable) -> tuple[trimesh.Trimesh, str]:
     """The mesh (object frame, metres) of an ``ObjectModel`` or ``Trimesh`` and a cache key for it."""
     # trimesh's hash is a cached CRC of the mesh data: the key follows the content, never a memory address
     if isinstance(obj, trimesh.Trimesh):

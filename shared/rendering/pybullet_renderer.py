@@ -16,6 +16,7 @@ import tempfile
 import threading
 
 import numpy as np
+import trimesh
 
 from shared.geometry.camera import CameraIntrinsics
 from shared.geometry.pose import pose_to_pos_quat
@@ -23,6 +24,7 @@ from shared.rendering.base import (
     FAR,
     NEAR,
     OPTICAL_TO_GL_EYE,
+    Renderable,
     object_mesh_and_key,
     opengl_projection,
     table_mesh,
@@ -51,7 +53,7 @@ class _Connection:
         self.tmpdir = tempfile.mkdtemp(prefix="depthgrasp-render-")
         atexit.register(shutil.rmtree, self.tmpdir, True)
 
-    def body(self, key: str, mesh) -> int:
+    def body(self, key: str, mesh: trimesh.Trimesh) -> int:
         """The cached body of ``mesh`` (loaded on first use), parked out of view."""
         bid = self.bodies.get(key)
         if bid is None:
@@ -100,7 +102,8 @@ class PyBulletRenderer:
         proj = opengl_projection(self.camera, near, far, TINYRENDERER_SAMPLE_OFFSET)
         self._proj = proj.T.reshape(-1).tolist()
 
-    def render(self, obj, T_cam_obj: np.ndarray, T_cam_table: np.ndarray | None = None) -> np.ndarray:
+    def render(self, obj: Renderable, T_cam_obj: np.ndarray,
+               T_cam_table: np.ndarray | None = None) -> np.ndarray:
         conn = connection()
         mesh, key = object_mesh_and_key(obj)
         poses = {conn.body(key, mesh): np.asarray(T_cam_obj, dtype=float)}

@@ -6,7 +6,7 @@ import numpy as np
 
 from shared.geometry.camera import CameraIntrinsics
 from shared.geometry.pose import invert, transform_points, transform_vectors
-from shared.rendering.base import FAR, NEAR, object_mesh_and_key, table_mesh
+from shared.rendering.base import FAR, NEAR, Renderable, object_mesh_and_key, table_mesh
 
 
 class RaycastRenderer:
@@ -18,7 +18,8 @@ class RaycastRenderer:
         sx, sy = self.camera.pixel_rays()
         self._dirs = np.stack([sx.ravel(), sy.ravel(), np.ones(sx.size)], axis=1)  # z = 1 per ray
 
-    def render(self, obj, T_cam_obj: np.ndarray, T_cam_table: np.ndarray | None = None) -> np.ndarray:
+    def render(self, obj: Renderable, T_cam_obj: np.ndarray,
+               T_cam_table: np.ndarray | None = None) -> np.ndarray:
         mesh, _ = object_mesh_and_key(obj)
         H, W = self.camera.height, self.camera.width
         depth = np.full(H * W, np.inf)

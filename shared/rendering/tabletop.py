@@ -17,6 +17,7 @@ import numpy as np
 
 from shared.geometry.camera import CameraIntrinsics
 from shared.geometry.pose import invert, make_pose, transform_points
+from shared.rendering.base import Renderable, Renderer
 
 #: two depth cameras as a robot has them (RealSense-like intrinsics)
 VGA = CameraIntrinsics(640, 480, 615.0, 615.0, 319.5, 239.5)
@@ -71,8 +72,8 @@ def object_on_table(vertices: np.ndarray, yaw: float,
     return make_pose(R, np.array([offset_xy[0] - centre[0], offset_xy[1] - centre[1], -lo[2]]))
 
 
-def render_tabletop(obj, renderer, tilt_deg: float, rng: np.random.Generator, distance: float = 0.6,
-                    lateral_m: float = 0.03) -> TabletopScene:
+def render_tabletop(obj: Renderable, renderer: Renderer, tilt_deg: float, rng: np.random.Generator,
+                    distance: float = 0.6, lateral_m: float = 0.03) -> TabletopScene:
     """Render ``obj`` (an ObjectModel or Trimesh) on the table with ``renderer`` (its camera) at
     ``tilt_deg``, a random yaw, footprint offset ``U(-lateral_m, lateral_m)^2`` and a random azimuth."""
     mesh = obj if not hasattr(obj, "mesh") else obj.mesh

@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from shared.errors import InvalidInput
 from shared.geometry.pose import transform_points
+from shared.rendering.base import Renderer
 from shared.rendering.poses import PoseSamplerConfig, TableConfig, sample_object_pose, table_pose
 
+if TYPE_CHECKING:
+    from shared.typed import ObjectLike
 
-def render_view(obj, hull: np.ndarray, renderer, pose: PoseSamplerConfig, rng: np.random.Generator,
-                table: TableConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+
+def render_view(obj: ObjectLike, hull: np.ndarray, renderer: Renderer, pose: PoseSamplerConfig,
+                rng: np.random.Generator, table: TableConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(depth (H, W) float32 m, T_cam_obj (4, 4))`` of ``obj`` covering >= ``pose.min_pixels`` pixels.
 
     ``hull`` (n, 3): the object's convex-hull vertices (object frame) that must stay in view; the COM is
