@@ -1,13 +1,14 @@
 """Benchmark and must-show runs of the generation service (issue 9).
 
-    .venv/bin/python -m bench.bench_service kill      [--objects rnd-900,rnd-901] [--samples-per-object 512]
+    .venv/bin/python -m bench.bench_service kill      [--broker redis|embedded] [--objects rnd-900,rnd-901]
     .venv/bin/python -m bench.bench_service embedded  [--objects ...] [--samples-per-object 512]
     .venv/bin/python -m bench.bench_service scale     [--objects rnd-900,...] [--samples-per-object 1000]
     .venv/bin/python -m bench.bench_service latency   [--requests 2000]
 
 * ``kill``: a live ``depthgrasp serve`` and two ``depthgrasp worker`` processes on the real Redis
-  (127.0.0.1:6379, database 10), ``POST /datasets``; one worker is SIGKILLed while it is inside a render task;
-  reports the run's end state, its sample count and ``store verify``.
+  (127.0.0.1:6379, database 10) or the embedded broker, default settings (600 s stale timeout, 30 s lease),
+  ``POST /datasets``; one worker is SIGKILLed while it is inside a render task; reports the run's end state,
+  its sample count, when the dead task was sent again (its lease expired) and ``store verify``.
 * ``embedded``: the same run on ``depthgrasp serve`` with no broker configured (embedded worker, no Redis).
 * ``scale``: with the grasps planned first (shared plan cache), one run through the service with 1 worker
   process and one with 2 (wall time from ``POST`` to ``done``, which includes finalize + ``store verify``;
@@ -79,10 +80,32 @@ def _redis_env(tmp: Path) -> dict:
     return service_env(tmp / "home", REDIS, DEPTHGRASP_STORE_ROOT=str(tmp / "stores"))
 
 
-def kill(args, tmp: Path) -> dict:
-    from tests.integration.service_support import Server, Worker, wait_for
+#: the test settings of service_env (6 s stale timeout, 4 s lease, 1 s coordinator loop) are dropped: the
+#: must-show runs use the defaults (600 s stale, 30 s lease, 10 s loop, visibility from the longest task)
+TEST_SETTINGS = ("DEPTHGRASP_STALE_AFTER_S", "DEPTHGRASP_LEASE_S", "DEPTHGRASP_RECONCILE_INTERVAL_S",
+                 "DEPTHGRASP_API_COORDINATOR_INTERVAL_S", "DEPTHGRASP_VISIBILITY_TIMEOUT_S")
 
-    env = _redis_env(tmp)
+
+def _defaults(env: dict) -> dict:
+    return {k: v for k, v in env.items() if k not in TEST_SETTINGS}
+
+
+def _run_store(args, env: dict):
+    from shared.generation.runstate import RedisRunStore, SqliteRunStore
+
+    if args.broker == "redis":
+        import redis
+
+        return RedisRunStore(redis.Redis.from_url(REDIS))
+    return SqliteRunStore(str(Path(env["DEPTHGRASP_HOME"]) / "runs.sqlite"))
+
+
+def kill(args, tmp: Path) -> dict:
+    """Two ``depthgrasp worker`` processes, one SIGKILLed inside a render task, on Redis or on the embedded
+    broker (no Redis: both workers share the filesystem transport under the server's DEPTHGRASP_HOME)."""
+    from tests.integration.service_support import Server, Worker, service_env, wait_for
+
+    env = _defaults(_redis_env(tmp) if args.broker == "redis" else service_env(tmp / "home", None))
     workers = [Worker(env, tmp / f"worker{i}.log") for i in range(2)]
     server = Server(env, tmp / "serve.log", workers=0)
     try:
@@ -93,13 +116,20 @@ def kill(args, tmp: Path) -> dict:
         shards_before = server.client.get(f"/datasets/{run_id}").json()["progress"]["shards_done"]
         victim.kill()
         killed_at = time.perf_counter() - t0
-        run = _wait(server, run_id)
+        killed_epoch = time.time()
+        run = _wait(server, run_id, step_s=0.5)
         seconds = time.perf_counter() - t0
-        return {"mode": "kill", "run": run_id, "status": run["status"], "errors": run["errors"],
-                "samples_written": run["progress"]["samples_written"],
-                "shards": run["progress"]["shards_total"],
+        runs = _run_store(args, env)
+        times = runs.times(run_id, tasks=True)
+        sends = [what for what, _ in runs.task_ids(run_id)]
+        resent = sorted({w for w in sends if sends.count(w) > 1})  # the tasks sent more than once
+        return {"mode": "kill", "broker": args.broker, "run": run_id, "status": run["status"],
+                "errors": run["errors"], "samples_written": run["progress"]["samples_written"],
+                "shards": run["progress"]["shards_total"], "settings": "defaults (stale 600 s, lease 30 s)",
                 "killed_worker_pid": victim.proc.pid, "killed_after_s": round(killed_at, 2),
-                "shards_done_when_killed": shards_before, "seconds": round(seconds, 2),
+                "shards_done_when_killed": shards_before, "sent_again": resent,
+                "sent_again_s_after_kill": [round(times[f"sent:{w}"] - killed_epoch, 1) for w in resent],
+                "done_s_after_kill": round(seconds - killed_at, 1), "seconds": round(seconds, 2),
                 "store_verify": _verify(run["store"], run["progress"]["samples_total"]), "load1": _load()}
     finally:
         server.stop()
@@ -242,6 +272,7 @@ def main() -> None:
     ap.add_argument("--requests", type=int, default=2000)
     ap.add_argument("--repeat", type=int, default=1, help="scale: interleaved repeats, best kept")
     ap.add_argument("--nice-worker", type=int, default=0, help="latency: nice value of the worker")
+    ap.add_argument("--broker", choices=["redis", "embedded"], default="redis", help="kill: which broker")
     ap.add_argument("--json", type=Path, default=None, help="also write the result here")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="dg-bench-service-") as tmp:
