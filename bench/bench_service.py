@@ -154,6 +154,21 @@ def embedded(args, tmp: Path) -> dict:
         server.stop()
 
 
+def _cpu_s(pid: int) -> float:
+    """CPU seconds (user + system, the process and its reaped children) of a live process, from /proc."""
+    with open(f"/proc/{pid}/stat", "rb") as fh:
+        fields = fh.read().rsplit(b")", 1)[1].split()
+    return sum(int(f) for f in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+
+
+def _shard_cpu_s(worker) -> float:
+    """The render CPU seconds the shard tasks of a worker reported (``generate_shard``'s ``cpu_seconds``)."""
+    import re
+
+    return sum(float(x) for x in re.findall(r"generate_shard\[[0-9a-f-]+\] succeeded in [0-9.]+s: .*?"
+                                            r"'cpu_seconds': ([0-9.e-]+)", worker.text()))
+
+
 def _service_run(env, tmp: Path, args, n_workers: int, tag: str) -> dict:
     from tests.integration.service_support import Server, Worker, wait_for
 
@@ -162,10 +177,13 @@ def _service_run(env, tmp: Path, args, n_workers: int, tag: str) -> dict:
     try:
         # workers up (each answers a ping) before the clock starts
         wait_for(lambda: all("ready." in w.text() for w in workers), bool, 120, "workers ready")
+        api0, work0 = _cpu_s(server.proc.pid), [_cpu_s(w.proc.pid) for w in workers]
         t0 = time.perf_counter()
         run_id = _post(server, _body(args))
-        run = _wait(server, run_id)
+        run = _wait(server, run_id, step_s=0.5)  # a client following the run (CLI --follow: 0.5 s)
         seconds = time.perf_counter() - t0
+        api_cpu = _cpu_s(server.proc.pid) - api0
+        work_cpu = sum(_cpu_s(w.proc.pid) - c for w, c in zip(workers, work0, strict=True))
         assert run["status"] == "done", run
         import redis
 
@@ -174,25 +192,58 @@ def _service_run(env, tmp: Path, args, n_workers: int, tag: str) -> dict:
         runs = RedisRunStore(redis.Redis.from_url(REDIS))
         t = runs.times(run_id)
         created = runs.record(run_id).created_at
-        return {"workers": n_workers, "seconds": round(seconds, 3),
-                "samples_per_s": round(run["progress"]["samples_total"] / seconds, 1),
+        shard_cpu = sum(_shard_cpu_s(w) for w in workers)
+        return {"workers": n_workers, "seconds": round(t["finished"] - created, 3),
+                "seconds_seen_by_client": round(seconds, 3),
+                "samples_per_s": round(run["progress"]["samples_total"] / (t["finished"] - created), 1),
                 "post_to_first_shard_s": round(t["rendering"] - created, 3),
                 "render_span_s": round(t["last_shard"] - t["rendering"], 3),
-                "finalize_and_verify_s": round(t["finished"] - t["last_shard"], 3)}
+                "finalize_and_verify_s": round(t["finished"] - t["last_shard"], 3),
+                "api_cpu_s": round(api_cpu, 2), "workers_cpu_s": round(work_cpu, 2),
+                "shard_cpu_s": round(shard_cpu, 2),
+                "service_cpu_beyond_shards_s": round(api_cpu + work_cpu - shard_cpu, 2)}
     finally:
         server.stop()
         for w in workers:
             w.stop()
 
 
+def _local_run(args, tmp: Path, k: int, tag: str) -> dict:
+    """``depthgrasp generate`` itself in a fresh process (same spec and plan cache): wall and CPU seconds."""
+    import resource
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "services.cli.main", "generate", "--objects", args.objects,
+           "--samples-per-object", str(args.samples_per_object), "--shard-size", str(args.shard_size),
+           "--grasps-per-object", str(args.grasps), "--seed", str(args.seed), "--workers", str(k),
+           "--out", str(tmp / f"local{k}-{tag}.zarr"), "--json"]
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=dict(os.environ))
+    sec = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    summary = json.loads(out.stdout)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return {"seconds": round(sec, 3), "cpu_s": round(cpu, 2), "shard_cpu_s": summary.get("shard_cpu_seconds"),
+            "cpu_beyond_shards_s": round(cpu - (summary.get("shard_cpu_seconds") or 0.0), 2)}
+
+
 def scale(args, tmp: Path) -> dict:
+    """1 and 2 workers through the service against ``depthgrasp generate --workers 1|2``, interleaved.
+
+    Service seconds are the run store's (``finished - created``: POST to done, load-independent of the
+    client's polling); CPU seconds come from /proc (the API process, coordinator loop included, and each
+    worker from POST to done) and from the shard tasks' own reports. ``depthgrasp generate``'s CPU is its
+    whole process tree's (``RUSAGE_CHILDREN``: Python start-up and imports included; with 2 workers its pool
+    processes count only when reaped).
+    """
     from shared.generation.local import generate_local
     from shared.generation.spec import spec_from_options
 
-    env = _redis_env(tmp)
-    env["DEPTHGRASP_PLAN_CACHE"] = str(tmp / "stores" / "plan-cache")
+    env = _defaults(_redis_env(tmp))
+    env["DEPTHGRASP_PLAN_CACHE"] = str(args.plan_cache or tmp / "stores" / "plan-cache")
     os.environ.update({k: v for k, v in env.items() if k.startswith("DEPTHGRASP_")})
-    os.environ["DEPTHGRASP_PLAN_CACHE"] = str(tmp / "stores" / "plan-cache")
     spec = spec_from_options(objects=args.objects, samples_per_object=args.samples_per_object,
                              shard_size=args.shard_size, grasps_per_object=args.grasps, seed=args.seed)
     t = time.perf_counter()
@@ -200,31 +251,21 @@ def scale(args, tmp: Path) -> dict:
                    progress=False)  # plans every object into the shared plan cache
     planning_s = time.perf_counter() - t
     out = {"mode": "scale", "num_samples": spec.samples_per_object * len(args.objects.split(",")),
-           "planning_s": round(planning_s, 1), "load1_start": _load()}
-    import subprocess
-    import sys
-
-    out["repeats"] = args.repeat
+           "planning_s": round(planning_s, 1), "load1_start": _load(), "repeats": args.repeat, "runs": []}
     for r in range(args.repeat):  # interleaved; the best of each kind is kept (the machine is shared)
         for k in (1, 2):
-            # local: the `depthgrasp generate` command itself, in a fresh process, same spec and plan cache
-            cmd = [sys.executable, "-m", "services.cli.main", "generate", "--objects", args.objects,
-                   "--samples-per-object", str(args.samples_per_object), "--shard-size", str(args.shard_size),
-                   "--grasps-per-object", str(args.grasps), "--seed", str(args.seed), "--workers", str(k),
-                   "--out", str(tmp / f"local{k}-{r}.zarr"), "--json"]
-            t = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True, env=dict(os.environ))
-            sec = round(time.perf_counter() - t, 3)
-            out.setdefault(f"local_{k}_all_s", []).append(sec)
-            out[f"local_{k}_s"] = min(out[f"local_{k}_all_s"])
+            local = _local_run(args, tmp, k, str(r))
             svc = _service_run(env, tmp, args, k, f"svc{k}-{r}")
-            out.setdefault(f"service_{k}_all_s", []).append(svc["seconds"])
+            out["runs"].append({"workers": k, "local": local, "service": svc, "load1": _load()})
+            if f"local_{k}" not in out or local["seconds"] < out[f"local_{k}"]["seconds"]:
+                out[f"local_{k}"] = local
             if f"service_{k}" not in out or svc["seconds"] < out[f"service_{k}"]["seconds"]:
                 out[f"service_{k}"] = svc
     out["service_ratio_2_vs_1"] = round(out["service_1"]["seconds"] / out["service_2"]["seconds"], 3)
-    out["local_ratio_2_vs_1"] = round(out["local_1_s"] / out["local_2_s"], 3)
-    out["service_overhead_1"] = round(out["service_1"]["seconds"] / out["local_1_s"] - 1, 3)
-    out["service_overhead_2"] = round(out["service_2"]["seconds"] / out["local_2_s"] - 1, 3)
+    out["local_ratio_2_vs_1"] = round(out["local_1"]["seconds"] / out["local_2"]["seconds"], 3)
+    for k in (1, 2):
+        svc, local = out[f"service_{k}"]["seconds"], out[f"local_{k}"]["seconds"]
+        out[f"service_overhead_{k}"] = round(svc / local - 1, 3)
     out["load1_end"] = _load()
     return out
 
@@ -272,6 +313,7 @@ def main() -> None:
     ap.add_argument("--requests", type=int, default=2000)
     ap.add_argument("--repeat", type=int, default=1, help="scale: interleaved repeats, best kept")
     ap.add_argument("--nice-worker", type=int, default=0, help="latency: nice value of the worker")
+    ap.add_argument("--plan-cache", type=Path, default=None, help="scale: a plan cache folder to reuse")
     ap.add_argument("--broker", choices=["redis", "embedded"], default="redis", help="kill: which broker")
     ap.add_argument("--json", type=Path, default=None, help="also write the result here")
     args = ap.parse_args()
