@@ -5,18 +5,21 @@ poses that differ by millimetres and a few degrees. Copy ``c``'s box is ``lo_c <
 (``M_c`` (3, 3) rotation rows, ``o_c`` (3,) origin, object frame, metres). Testing every (point, copy)
 pair costs ``V x C``, while a box holds a few percent of the points. :func:`copy_box_pairs` instead
 
-1. expresses the points in copy 0's box frame (``y = M_0 (p - o_0)``) and sorts them into columns of a
-   2-D grid over ``y``'s first two axes, by ``y_2`` inside a column;
+1. expresses the points in a reference frame of the boxes (``y = M_r (p - o_r)``, third axis along the
+   mean of the boxes' third axes) and sorts them into columns of a 2-D grid over ``y``'s first two
+   axes, by ``y_2`` inside a column;
 2. visits, per copy, the columns under its box's bounding box in that frame, and bounds ``y_2`` inside
    each column by interval arithmetic on the box's three slabs (``y_c = A_c y + b_c``, the cell's
    ``y_0, y_1`` ranges), a conservative interval (margin ``_MARGIN``);
 3. takes each column's points in that ``y_2`` interval by ``searchsorted`` and tests those candidate
-   pairs exactly, with the same elementwise arithmetic whatever the batch.
+   pairs exactly, one axis at a time, with the same elementwise arithmetic whatever the batch.
 
 So the result is exactly the set of pairs a dense test with the same arithmetic finds (the tests compare).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -56,9 +59,14 @@ class _Columns:
 
 def _cell_size(ext: np.ndarray, y: np.ndarray) -> float:
     """Cell size for boxes whose bounding boxes in frame ``y`` have full cross extents ``ext`` (B, 2):
-    a third of their mean narrower extent, but at least enough for about 16 columns per box, and grown
-    until the grid has few enough columns."""
-    s = max(float(ext.min(axis=1).mean()) / 3.0, float(np.sqrt((ext[:, 0] * ext[:, 1]).mean() / 16.0)), 1e-4)
+    a third of their mean narrower extent, but at least enough for about 16 columns per box."""
+    return max(
+        float(ext.min(axis=1).mean()) / 3.0, float(np.sqrt((ext[:, 0] * ext[:, 1]).mean() / 16.0)), 1e-4
+    )
+
+
+def _grow(s: float, y: np.ndarray) -> float:
+    """``s`` doubled until a grid over the points ``y`` has at most ``_MAX_COLUMNS`` columns."""
     span = y[:, :2].max(axis=0) - y[:, :2].min(axis=0)
     while np.prod(np.floor(span / s) + 1) > _MAX_COLUMNS:
         s *= 2.0
@@ -94,7 +102,7 @@ def _slab_coefficients(cols: _Columns, A, b, lo, hi, centre, ext) -> np.ndarray:
 
 
 def _copy_columns(cols: _Columns, A, b, lo, hi, centre, ext) -> tuple[np.ndarray, ...]:
-    """(copy, column, zlo, zhi) of every column under each copy's box (in copy 0's frame ``y``; the
+    """(copy, column, zlo, zhi) of every column under each copy's box (in the reference frame ``y``; the
     boxes' centres and half extents there from :func:`_frame_boxes`)."""
     a0 = np.maximum(np.floor((centre[:, :2] - ext[:, :2] - cols.g0) / cols.s).astype(int), 0)
     a1 = np.minimum(np.floor((centre[:, :2] + ext[:, :2] - cols.g0) / cols.s).astype(int), cols.shape - 1)
@@ -113,14 +121,44 @@ def _copy_columns(cols: _Columns, A, b, lo, hi, centre, ext) -> tuple[np.ndarray
     return ci[keep], (i * cols.shape[1] + j)[keep], zlo[keep], zhi[keep]
 
 
+@dataclass
+class _Plan:
+    """The columns (cell size ``cols.s``) and per (box, column) runs of one grid choice."""
+
+    cols: _Columns
+    cc: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+
+    @property
+    def entries(self) -> int:
+        return len(self.cc)
+
+    @property
+    def candidates(self) -> int:
+        return int(np.maximum(self.end - self.start, 0).sum())
+
+    def cost(self) -> float:
+        """Relative work: a (box, column) entry costs about 2.5 candidate tests."""
+        return 2.5 * self.entries + self.candidates
+
+
+def _plan(y, s, A, b, lo, hi, centre, ext) -> _Plan:
+    cols = _Columns(y, _grow(s, y))
+    cc, col, zlo, zhi = _copy_columns(cols, A, b, lo, hi, centre, ext)
+    start, end = cols.runs(col, zlo, zhi)
+    return _Plan(cols, cc, start, end)
+
+
 def copy_box_pairs(
     points: np.ndarray, M: np.ndarray, o: np.ndarray, lo: np.ndarray, hi: np.ndarray, pad=0.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(copy, point) pairs with ``lo_c - pad_p <= M_c (p - o_c) <= hi_c + pad_p`` on all three axes.
 
     ``points`` (V, 3) object frame; ``M`` (C, 3, 3), ``o`` (C, 3) copy frames; ``lo, hi`` (3,) or (C, 3)
-    metres; ``pad`` scalar or (V,). Returns ``(ci (P,), pi (P,), coordinates (P, 3))`` ordered by copy,
-    the coordinates from :func:`motion_coordinates`.
+    metres; ``pad`` scalar or (V,) (points with a pad over twice the median are culled on their own).
+    Returns ``(ci (P,), pi (P,), coordinates (P, 3))`` (in no particular order), the coordinates equal
+    to :func:`motion_coordinates`'s.
     """
     points = np.asarray(points, dtype=float)
     C, V = len(M), len(points)
@@ -130,20 +168,63 @@ def copy_box_pairs(
     empty = np.zeros(0, dtype=int)
     if C == 0 or V == 0:
         return empty, empty, np.zeros((0, 3))
+    cut = 2.0 * float(np.median(padv))
+    if padv.max() > cut > 0:  # a few large pads would widen every box: those points go separately
+        parts = [np.flatnonzero(padv <= cut), np.flatnonzero(padv > cut)]
+        res = [_pairs(points[i], M, o, lo, hi, padv[i]) for i in parts]
+        return (
+            np.concatenate([r[0] for r in res]),
+            np.concatenate([i[r[1]] for i, r in zip(parts, res, strict=True)]),
+            np.concatenate([r[2] for r in res]),
+        )
+    return _pairs(points, M, o, lo, hi, padv)
+
+
+def _pairs(points, M, o, lo, hi, padv) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`copy_box_pairs` of ``points`` (V, 3) with pads ``padv`` (V,), boxes ``lo, hi`` (C, 3)."""
+    V = len(points)
     pmax = float(padv.max())
-    y = motion_coordinates(points, np.broadcast_to(M[0], (V, 3, 3)), np.broadcast_to(o[0], (V, 3)))
+    Mr, orf = _reference_frame(M, o)
+    y = motion_coordinates(points, np.broadcast_to(Mr, (V, 3, 3)), np.broadcast_to(orf, (V, 3)))
     lo_p, hi_p = lo - pmax, hi + pmax
-    A = M @ M[0].T  # y_c = A_c y + b_c
-    b = np.einsum("cij,cj->ci", M, o[0] - o)
+    A = M @ Mr.T  # y_c = A_c y + b_c
+    b = np.einsum("cij,cj->ci", M, orf - o)
     centre, ext = _frame_boxes(A, b, lo_p, hi_p)
-    cols = _Columns(y, _cell_size(2.0 * ext[:, :2], y))
-    cc, col, zlo, zhi = _copy_columns(cols, A, b, lo_p, hi_p, centre, ext)
-    start, end = cols.runs(col, zlo, zhi)
+    plan = _plan(y, _cell_size(2.0 * ext[:, :2], y), A, b, lo_p, hi_p, centre, ext)
+    if plan.candidates > 4 * plan.entries:  # coarse cells: finer ones cost fewer candidate tests
+        plan = min(plan, _plan(y, plan.cols.s / 2, A, b, lo_p, hi_p, centre, ext), key=_Plan.cost)
+    elif 2 * plan.candidates < plan.entries:  # fine cells: coarser ones visit fewer columns
+        plan = min(plan, _plan(y, plan.cols.s * 2, A, b, lo_p, hi_p, centre, ext), key=_Plan.cost)
+    cols, cc, start, end = plan.cols, plan.cc, plan.start, plan.end
     count = np.maximum(end - start, 0)
     ci = np.repeat(cc, count)
     pos = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count - start, count)
-    pi = cols.order[pos]
-    Y = motion_coordinates(points[pi], M[ci], o[ci])
-    p = padv[pi, None]
-    ok = np.all((Y >= lo[ci] - p) & (Y <= hi[ci] + p), axis=1)
-    return ci[ok], pi[ok], Y[ok]
+    return _exact_test(points, M, o, lo, hi, padv, ci, cols.order[pos])
+
+
+def _reference_frame(M: np.ndarray, o: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation (3, 3) and origin (3,) of the grid frame: third axis along the copies' mean third axis
+    (their boxes are tilted least against it), first axis copy 0's made orthogonal to it."""
+    z = M[:, 2].mean(axis=0)
+    z = z / np.linalg.norm(z) if np.linalg.norm(z) > 1e-6 else M[0, 2]
+    x = M[0, 0] - (M[0, 0] @ z) * z
+    if np.linalg.norm(x) < 1e-6:
+        x = M[0, 1] - (M[0, 1] @ z) * z
+    x = x / np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z]), o.mean(axis=0)
+
+
+def _exact_test(points, M, o, lo, hi, padv, ci, pi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The candidate pairs ``(ci, pi)`` inside their box, one axis at a time (the boxes' thinnest first);
+    coordinates computed as :func:`motion_coordinates` does, bit for bit."""
+    d = points[pi] - o[ci]
+    p = padv[pi]
+    kept = np.arange(len(ci))
+    Y = np.empty((len(ci), 3))
+    for k in np.argsort((hi - lo).mean(axis=0), kind="stable"):
+        Mk = M[ci, k]
+        yk = d[:, 0] * Mk[:, 0] + d[:, 1] * Mk[:, 1] + d[:, 2] * Mk[:, 2]
+        ok = (yk >= lo[ci, k] - p) & (yk <= hi[ci, k] + p)
+        Y[kept[ok], k] = yk[ok]
+        kept, ci, pi, d, p = kept[ok], ci[ok], pi[ok], d[ok], p[ok]
+    return ci, pi, Y[kept]

@@ -16,8 +16,9 @@ The smallest ``s >= 0`` over both is a real contact; edge-edge contacts are not 
 prediction can be late (never early). The pairs are culled without a dense (points x copies) test
 (:func:`shared.grasping.boxcull.copy_box_pairs`): a few points of the flat front first bound each
 copy's travel (every event is a real contact), the object vertices are then taken only in the boxes
-the front triangles sweep up to that travel, and the object faces only along each front vertex's path. :mod:`shared.grasping.batch_closing` therefore confirms every
-prediction with the same fcl collision tests as :func:`shared.grasping.closing.close_hand`.
+the front triangles sweep up to that travel, and the object faces only along each front vertex's path.
+:mod:`shared.grasping.batch_closing` therefore confirms every prediction with the same fcl collision
+tests as :func:`shared.grasping.closing.close_hand`.
 
 Frames: object frame = world; poses ``T_obj_gcp`` (C, 4, 4) of C copies.
 """
@@ -237,12 +238,6 @@ def _vertex_events(sf: _ShapeFrame, points, M, o, best: np.ndarray) -> None:
     np.minimum.at(best, ci, s)
 
 
-def _radius_classes(radius: np.ndarray) -> list[np.ndarray]:
-    """Face indices split at twice the median bounding radius (a few large faces would widen every box)."""
-    cut = 2.0 * float(np.median(radius)) if len(radius) else 0.0
-    return [sel for sel in (np.flatnonzero(radius <= cut), np.flatnonzero(radius > cut)) if sel.size]
-
-
 def _face_events(sf: _ShapeFrame, fv, tri, centre, radius, M, o, best: np.ndarray) -> None:
     """Points ``fv`` (J, 3) of the finger's front surface (motion frame) meeting object triangles
     ``tri`` (F, 3, 3) (object frame; centroids ``centre`` (F, 3), bounding radii ``radius`` (F,)); the
@@ -259,17 +254,16 @@ def _face_events(sf: _ShapeFrame, fv, tri, centre, radius, M, o, best: np.ndarra
     hi = lo.copy()
     hi[:, 2] += np.repeat(np.minimum(best, sf.L), J)
     MJ, oJ = np.repeat(M, J, axis=0), np.repeat(o, J, axis=0)
-    for sel in _radius_classes(radius):
-        bi, pi, _ = copy_box_pairs(centre[sel], MJ, oJ, lo, hi, radius[sel] + _TOL)
-        if bi.size == 0:
-            continue
-        ci, ji = bi // J, bi % J
-        t = _to_motion(M, o, ci, tri[sel[pi]])  # (P, 3, 3)
-        u, v, inside = _barycentric_2d(t[:, :, :2], fv[ji, :2])
-        h = t[:, 0, 2] + u * (t[:, 1, 2] - t[:, 0, 2]) + v * (t[:, 2, 2] - t[:, 0, 2])
-        s = h - fv[ji, 2]
-        s = np.where(inside & (s >= 0), s, np.inf)
-        np.minimum.at(best, ci, s)
+    bi, pi, _ = copy_box_pairs(centre, MJ, oJ, lo, hi, radius + _TOL)
+    if bi.size == 0:
+        return
+    ci, ji = bi // J, bi % J
+    t = _to_motion(M, o, ci, tri[pi])  # (P, 3, 3)
+    u, v, inside = _barycentric_2d(t[:, :, :2], fv[ji, :2])
+    h = t[:, 0, 2] + u * (t[:, 1, 2] - t[:, 0, 2]) + v * (t[:, 2, 2] - t[:, 0, 2])
+    s = h - fv[ji, 2]
+    s = np.where(inside & (s >= 0), s, np.inf)
+    np.minimum.at(best, ci, s)
 
 
 def _face_spheres(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

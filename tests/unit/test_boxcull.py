@@ -38,7 +38,7 @@ def _frames(rng, C, sigma_rot):
     return np.swapaxes(T[:, :3, :3], 1, 2), T[:, :3, 3]
 
 
-@pytest.mark.parametrize("case", range(12))
+@pytest.mark.parametrize("case", range(16))
 def test_copy_box_pairs_equals_dense_test(case):
     rng = np.random.default_rng(case)
     pts = rng.uniform(-0.05, 0.05, (2000, 3))
@@ -51,6 +51,8 @@ def test_copy_box_pairs_equals_dense_test(case):
         lo = rng.uniform(-0.01, 0.01, (40, 3))
         hi = lo + np.array([0.002, 0.001, 0.04])
     pad = rng.uniform(0, 0.004, len(pts)) if case % 2 else 0.0
+    if case % 4 == 3:  # a heavy tail: the large pads are culled on their own
+        pad = rng.exponential(0.001, len(pts))
     got, want = _sorted(copy_box_pairs(pts, M, o, lo, hi, pad)), _sorted(_dense(pts, M, o, lo, hi, pad))
     assert len(want[0]) > 0
     for a, b in zip(got, want, strict=True):
