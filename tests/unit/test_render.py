@@ -180,3 +180,12 @@ def test_noise_models():
     assert edges.sum() == 4 * 40 - 4
     e = apply_noise(depth, NoiseConfig(edge_dropout=1.0), rng)
     assert np.all(e[edges] == 0) and np.all(e[(depth > 0) & ~edges] == 0.6)
+
+
+def test_one_kinect_noise_preset_for_generation_and_training():
+    from shared.generation.spec import NOISE_PRESET, spec_from_options
+    from shared.rendering.noise import KINECT_NOISE, NoiseConfig
+    from training.config import AugmentConfig
+
+    assert AugmentConfig().sensor == KINECT_NOISE == NoiseConfig(**NOISE_PRESET)
+    assert spec_from_options("rnd-000", 1, noise=True).noise == KINECT_NOISE
