@@ -192,9 +192,10 @@ class _Clock:
 def object_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
     """:func:`shared.policies.faces.best_face_grasp` of ``depth`` (h, w) m computed on the object's
     bounding box grown by ``config.normal_step_px + 1`` pixels (clipped to the image) with the cropped
-    camera: the same pose (camera frame), bit for bit, for a fraction of the pixels. Normals need their
-    neighbours ``normal_step_px`` away and are undefined at the image border and next to invalid pixels,
-    so with that zero margin every normal and point, and their order, is as on the whole image."""
+    camera: the same pose (camera frame), bit for bit, for a fraction of the pixels. A normal needs its
+    neighbours ``normal_step_px`` away to be valid and is undefined at the image border, so with a margin
+    of invalid pixels around the object every normal and point, and their order, is as on the whole
+    image (tests/unit/test_ranking_fast.py)."""
     depth = np.asarray(depth)
     valid = depth > 0
     rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))

@@ -85,7 +85,13 @@ def _sample_per_image(images: torch.Tensor, grid: torch.Tensor, image_index: tor
     """Bilinear samples (N, 2, S, S) of ``depth * valid`` and ``valid`` at ``grid`` (N, S, S, 2), each
     candidate from its image (one ``grid_sample`` per image over all of its candidates' grids)."""
     n, size = grid.shape[0], grid.shape[1]
-    index = torch.zeros(n, dtype=torch.long) if image_index is None else image_index.long()
+    if image_index is None:  # every candidate in image 0: one grid_sample, no gathering and scattering
+        valid_px = (images[0] > 0).to(images.dtype)
+        src = torch.stack([images[0] * valid_px, valid_px])[None]
+        sampled = F.grid_sample(src, grid.reshape(1, n * size, size, 2), mode="bilinear",
+                                padding_mode="zeros", align_corners=False)
+        return sampled[0].reshape(2, n, size, size).transpose(0, 1)
+    index = image_index.long()
     out = torch.empty(n, 2, size, size, dtype=images.dtype, device=images.device)
     for i in torch.unique(index).tolist():
         sel = torch.nonzero(index == i)[:, 0]

@@ -1,0 +1,286 @@
+"""The faster default policy chooses exactly what the straightforward computation chooses.
+
+Each shortcut of the ranked policy's hot path (issue 10 latency) is compared, bit for bit, with the
+computation it replaces: the outline and the face grasp on the object's bounding box against the whole
+image, the bound (per-image) scorers against scoring each set of poses from scratch, the quality network's
+no-grad forward against ATen's layers, cached candidate rotations, the identity resample and the plane fit
+of an object-only image. Last, whole choices of the bundled policy on rendered views of generated meshes
+against a reference ``choose`` assembled from those reference computations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from scipy import ndimage
+
+from shared.errors import InvalidInput
+from shared.geometry.camera import CameraIntrinsics
+from shared.policies.antipodal import SilhouetteScorer
+from shared.policies.candidates import CandidateGrid, apply_params, grid_params, param_rotations
+from shared.policies.faces import FaceConfig, best_face_grasp
+from shared.policies.labels import avpp_on_depth
+from shared.policies.ranking import RankedPolicy, WeightedScorer, bind_scorer, object_face_grasp
+from training.quality.net import QualityNet, _pool2, grasp_crops
+
+CAMERA = CameraIntrinsics()
+
+
+def _whole_image_outline(depth: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """The outline as computed before the bounding-box crop: Gaussian and gradient over the whole image."""
+    mask = depth > 0
+    gv, gu = np.gradient(ndimage.gaussian_filter(mask.astype(float), sigma))
+    g = -np.stack([gu, gv], axis=-1)
+    norm = np.linalg.norm(g, axis=-1, keepdims=True)
+    return mask, np.where(norm > 1e-6, g / np.maximum(norm, 1e-12), 0.0)
+
+
+def _blob(shape=(200, 200), box=(60, 140, 70, 130), seed=0) -> np.ndarray:
+    """A depth image (m) with a ragged object inside ``box`` (v0, v1, u0, u1), 0 elsewhere."""
+    rng = np.random.default_rng(seed)
+    depth = np.zeros(shape, np.float32)
+    v0, v1, u0, u1 = box
+    patch = rng.uniform(0.38, 0.45, (v1 - v0, u1 - u0)).astype(np.float32)
+    patch[rng.random(patch.shape) < 0.15] = 0.0
+    depth[v0:v1, u0:u1] = ndimage.uniform_filter(patch, 3)
+    return depth
+
+
+BOXES = [(60, 140, 70, 130), (0, 50, 0, 40), (150, 200, 170, 200), (0, 200, 0, 200), (99, 100, 99, 100),
+         (3, 20, 90, 120)]
+
+
+@pytest.mark.parametrize("box", BOXES)
+def test_outline_on_the_object_box_equals_the_whole_image(box):
+    depth = _blob(box=box)
+    scorer = SilhouetteScorer(CAMERA)
+    mask, normals = scorer._outline(depth)
+    ref_mask, ref_normals = _whole_image_outline(depth, scorer.config.mask_sigma_px)
+    assert np.array_equal(mask, ref_mask) and np.array_equal(normals, ref_normals)
+
+
+def test_outline_of_an_empty_image_has_no_normals():
+    mask, normals = SilhouetteScorer(CAMERA)._outline(np.zeros((50, 60), np.float32))
+    assert not mask.any() and normals.shape == (50, 60, 2) and not normals.any()
+
+
+def _tilted_box_depth(u0: int, v0: int, size: int = 60, slope: float = 0.3) -> np.ndarray:
+    """A flat face tilted about the image's vertical axis, ``size`` pixels square at ``(u0, v0)``."""
+    depth = np.zeros((200, 200), np.float32)
+    uu = np.arange(size, dtype=np.float32)
+    face = 0.42 + slope * uu * 0.42 / CAMERA.fx
+    u1, v1 = min(200, u0 + size), min(200, v0 + size)
+    depth[v0:v1, u0:u1] = face[None, : u1 - u0]
+    return depth
+
+
+@pytest.mark.parametrize("u0, v0", [(70, 70), (0, 0), (150, 20), (10, 150)])
+def test_face_grasp_on_the_object_box_equals_the_whole_image(u0, v0):
+    depth = _tilted_box_depth(u0, v0)
+    whole = best_face_grasp(depth, CAMERA, FaceConfig())
+    boxed = object_face_grasp(depth, CAMERA, FaceConfig())
+    assert whole is not None  # a flat face: the face grasp exists
+    assert np.array_equal(whole, boxed)
+
+
+def test_face_grasp_of_a_ragged_object_equals_the_whole_image():
+    for seed, box in enumerate(BOXES[:3]):
+        depth = _blob(box=box, seed=seed)
+        whole, boxed = best_face_grasp(depth, CAMERA), object_face_grasp(depth, CAMERA)
+        assert (whole is None) == (boxed is None)
+        assert whole is None or np.array_equal(whole, boxed)
+
+
+class _Sum:
+    """A scorer without ``bind``: the sum of the pose's translation; counts its calls."""
+
+    calls = 0
+
+    def score(self, depth, poses):
+        _Sum.calls += 1
+        return np.asarray(poses)[:, :3, 3].sum(axis=1) + float(np.asarray(depth).sum())
+
+
+def test_bound_scorers_equal_scoring_from_scratch():
+    depth = _blob()
+    rng = np.random.default_rng(1)
+    seed = np.eye(4)
+    seed[:3, 3] = [0.0, 0.0, 0.42]
+    poses = apply_params(seed, np.column_stack([rng.uniform(0, np.pi, 50), rng.uniform(0, 0.4, 50),
+                                                rng.uniform(0, 6, 50), rng.uniform(-0.01, 0.02, 50),
+                                                rng.normal(0, 0.003, (50, 2))]))
+    sil = SilhouetteScorer(CAMERA)
+    weighted = WeightedScorer((sil, _Sum()), (1.0, 3.0))
+    for scorer in (sil, weighted, _Sum()):
+        bound = bind_scorer(scorer, depth)
+        for subset in (poses, poses[:7], poses[::3], poses[:0]):
+            assert np.array_equal(bound(subset), scorer.score(depth, subset))
+
+
+def test_quality_net_no_grad_forward_is_bit_identical_to_atens_layers():
+    torch.manual_seed(0)
+    net = QualityNet(width=24).eval()
+    g = torch.Generator().manual_seed(0)
+    for n in (1, 2, 3, 6, 17, 181):
+        crops, feats = torch.randn(n, 4, 24, 24, generator=g), torch.randn(n, 7, generator=g)
+        with torch.enable_grad():
+            ref = net(crops, feats).detach()  # nn.Sequential: ATen's convolutions, max-pools and ReLUs
+        with torch.inference_mode():
+            fast = net(crops, feats)
+        with torch.no_grad():
+            fast2 = net(crops, feats)
+        assert torch.equal(fast, ref) and torch.equal(fast2, ref), n
+    with torch.no_grad():  # the oneDNN copy follows weights changed in place
+        net.conv[2].weight.mul_(1.5)
+        fast = net(crops, feats)
+    with torch.enable_grad():
+        assert torch.equal(fast, net(crops, feats).detach())
+    assert "_onednn" not in "".join(net.state_dict())  # the state dict is unchanged
+
+
+@pytest.mark.parametrize("shape", [(5, 3, 12, 12), (2, 8, 7, 9), (1, 1, 2, 2)])
+def test_pool2_equals_max_pool2d(shape):
+    x = torch.randn(*shape, generator=torch.Generator().manual_seed(2))
+    assert torch.equal(_pool2(x), torch.nn.functional.max_pool2d(x, 2))
+
+
+def test_candidates_with_cached_rotations_are_identical():
+    params = grid_params(CandidateGrid(depths_m=(-0.005, 0.005, 0.015, 0.025)))
+    rotations = param_rotations(params)
+    rng = np.random.default_rng(3)
+    from scipy.spatial.transform import Rotation
+
+    for R in Rotation.random(4, random_state=4).as_matrix():
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, rng.normal(0, 0.05, 3) + [0, 0, 0.42]
+        assert np.array_equal(apply_params(T, params, rotations), apply_params(T, params))
+    with pytest.raises(InvalidInput, match="rotations"):
+        apply_params(np.eye(4), params, (rotations[0][:3], rotations[1][:3]))
+
+
+def test_identity_resample_passes_the_image_and_equals_the_warp():
+    from shared.inference.resample import resample_to_network, warp_depth
+
+    depth = _blob()
+    depth[5, 5], depth[6, 6], depth[7, 7] = np.inf, np.nan, -1.0
+    with np.errstate(invalid="ignore"):
+        ref = warp_depth(depth, CAMERA, CAMERA, np.eye(3))
+    res = resample_to_network(depth, CAMERA, CAMERA, mode="soft")
+    assert np.array_equal(res.R_cam_V, np.eye(3)) and np.array_equal(res.depth, ref)
+    assert res.depth.dtype == np.float32 and not res.identity
+
+
+def test_object_only_image_fits_no_plane_and_draws_nothing():
+    from shared.inference.plane import find_support_plane
+
+    depth = _blob()  # no valid border pixel
+    rng = np.random.default_rng(5)
+    state = rng.bit_generator.state
+    assert find_support_plane(depth, CAMERA, rng=rng) is None
+    assert rng.bit_generator.state == state
+
+
+# --- whole choices: the bundled policy against a reference choose ------------------------------------
+
+
+class _ReferenceSilhouette(SilhouetteScorer):
+    """The silhouette score with its outline computed over the whole image at every call."""
+
+    def score(self, depth, poses):
+        mask, normals = _whole_image_outline(np.asarray(depth), self.config.mask_sigma_px)
+        return self._score(np.asarray(depth), mask, normals, poses)
+
+
+class _ReferenceNet:
+    """Quality-network logits through ATen's layers (autograd on), crops sampled per image index."""
+
+    def __init__(self, net: QualityNet, camera):
+        self.net, self.intrinsics = net, (camera.fx, camera.fy, camera.cx, camera.cy)
+
+    def score(self, depth, poses):
+        d = torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))
+        P = torch.from_numpy(np.asarray(poses, dtype=np.float32))
+        with torch.enable_grad():
+            crops, feats = grasp_crops(d, P, *self.intrinsics, crop=self.net.crop,
+                                       image_index=torch.zeros(len(P), dtype=torch.long))
+            x = self.net.conv(crops).flatten(1)
+            return self.net.head(torch.cat([x, feats], dim=1))[:, 0].detach().numpy()
+
+
+def _reference_choose(policy: RankedPolicy, scorers, weights, depth: np.ndarray):
+    """``RankedPolicy.choose`` as it was written before the latency work: every score from scratch."""
+    def total(poses):
+        out, live = np.zeros(len(poses)), np.arange(len(poses))
+        for scorer, weight in zip(scorers, weights, strict=True):
+            if not live.size:
+                break
+            out[live] = out[live] + weight * np.asarray(scorer.score(depth, poses[live]), dtype=float)
+            live = live[np.isfinite(out[live])]
+        return out
+
+    cands = np.concatenate([apply_params(T, policy._params) for T in policy.seeds(depth)])
+    scores = total(cands)
+    top = np.argsort(-scores)[: policy.config.top_k]
+    shifted, _, free = avpp_on_depth(policy.hand, cands[top], depth, policy.camera)
+    after = np.where(free, total(shifted), -np.inf)
+    best = int(top[int(np.argmax(after))]) if np.isfinite(after).any() else int(top[0])
+    score = float(np.max(after))
+    if policy.config.face_below is not None and not score >= policy.config.face_below:
+        face = best_face_grasp(depth, policy.camera, policy.config.faces)
+        if face is not None:
+            return face, score, -1
+    return cands[best], score, best // len(policy._params)
+
+
+@pytest.fixture(scope="module")
+def bundled_policy():
+    from training.predictor import PRETRAINED_DIR
+    from training.quality.policy import load_ranked_predictor
+
+    policy = load_ranked_predictor(PRETRAINED_DIR, None)
+    if policy is None:
+        pytest.skip("no bundled quality network in training/pretrained/")
+    return policy
+
+
+def _views(tmp_path, count: int):
+    """Network inputs of rendered views of generated meshes (boxes, cylinders, capsules, ellipsoids)."""
+    from shared.inference.pipeline import prepare_network_input
+    from shared.objects.mesh_import import import_mesh
+    from shared.rendering import get_renderer
+    from shared.rendering.poses import PoseSamplerConfig
+    from shared.rendering.views import render_view
+    from training.quality.primitives import KINDS, primitive_mesh
+
+    renderer = get_renderer("pybullet", CAMERA)
+    rng = np.random.default_rng(11)
+    out = []
+    for i in range(count):
+        path = tmp_path / f"prim-{i}.stl"
+        primitive_mesh(KINDS[i % len(KINDS)], rng).export(path)
+        obj = import_mesh(path, name=f"prim-{i}")
+        depth, _ = render_view(obj, np.asarray(obj.mesh.convex_hull.vertices), renderer, PoseSamplerConfig(),
+                               np.random.default_rng([i, 5]))
+        out.append(prepare_network_input(depth, CAMERA, None, True, 200).network_input)
+    plate = np.zeros((200, 200), np.float32)
+    plate[40:160, 30:170] = 0.42  # a 20 x 17 cm plate face-on: no candidate fits, the face grasp answers
+    out.append(plate)
+    return out
+
+
+def test_bundled_policy_choices_equal_the_reference(bundled_policy, tmp_path):
+    policy = bundled_policy
+    scorer = policy.scorer
+    assert isinstance(scorer, WeightedScorer) and isinstance(scorer.scorers[0], SilhouetteScorer)
+    refs = (_ReferenceSilhouette(policy.camera, scorer.scorers[0].config),
+            _ReferenceNet(scorer.scorers[1].net, policy.camera))
+    seeds = []
+    for depth in _views(tmp_path, 10):
+        T_ref, score_ref, seed_ref = _reference_choose(policy, refs, scorer.weights, depth)
+        choice = policy.choose(depth)
+        assert np.array_equal(choice.T, T_ref)
+        assert choice.score == score_ref and choice.seed == seed_ref
+        assert set(choice.timings_ms) >= {"seeds", "score", "avpp", "rescore"}
+        seeds.append(choice.seed)
+    assert -1 in seeds and 0 in seeds  # both the ranked choice and the face grasp were compared
