@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from services.cli.common import console, emit_json
+from services.cli.common import console, emit_json, json_option
 
 quality_app = typer.Typer(help="The grasp-quality network that ranks candidate grasps.", no_args_is_help=True)
 
@@ -27,7 +27,7 @@ def generate(
                                             "random (random variations).")] = "grid",
     robust_n: Annotated[int, typer.Option("--robust-n", min=0, max=1000, help="Displaced copies per "
                                           "force-closure candidate for its robustness label (0: none).")] = 0,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the part summaries as JSON.")] = False,
+    as_json: Annotated[bool, json_option("Print the part summaries as JSON.")] = False,
 ) -> None:
     """Render built-in objects, vary seed grasps and label each candidate on the full mesh."""
     from shared.errors import InvalidInput
@@ -76,7 +76,7 @@ def train(
                                                  "closure x (1 - w + w x robustness label).")] = 0.0,
     init: Annotated[Path | None, typer.Option("--init", help="A quality.pt to fine-tune (same crop and "
                                               "width).")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the record as JSON.")] = False,
+    as_json: Annotated[bool, json_option("Print the record as JSON.")] = False,
 ) -> None:
     """Train the quality network; the split is by object."""
     from training.quality.train import QualityTrainConfig, train_quality
