@@ -271,6 +271,31 @@ def _union_candidates(index: CellIndex, lo: np.ndarray, hi: np.ndarray) -> np.nd
     return np.sort(index.candidates(lo.min(axis=0), hi.max(axis=0)))
 
 
+def _rays_in_boxes(ab: np.ndarray, gi: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(pair, ray) with ray ``r`` of group ``gi[p]`` inside box ``p``: ``lo[p] <= ab[gi[p], r] <= hi[p]``
+    (``ab`` (G, R, 2), boxes (P, 2)). The rays of each group are sorted by their first coordinate, a
+    ``searchsorted`` finds those in each box's first range, and the candidates are tested exactly."""
+    G, R = ab.shape[:2]
+    if len(gi) == 0:
+        return gi, gi
+    a = ab[..., 0]
+    order = np.argsort(a, axis=1, kind="stable")
+    amin = float(a.min())
+    span = float(a.max()) - amin
+    width = span + 1.0  # keys of different groups never overlap
+    key = (np.arange(G)[:, None] * width + (np.take_along_axis(a, order, axis=1) - amin)).ravel()
+    base = gi * width
+    start = np.searchsorted(key, base + np.clip(lo[:, 0] - amin, 0.0, span), "left")
+    end = np.searchsorted(key, base + np.clip(hi[:, 0] - amin, 0.0, span), "right")
+    count = np.maximum(end - start, 0)
+    pi = np.repeat(np.arange(len(gi)), count)
+    pos = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count - start, count)
+    ri = order.ravel()[pos]
+    x = ab[gi[pi], ri]
+    ok = (x[:, 0] >= lo[pi, 0]) & (x[:, 0] <= hi[pi, 0]) & (x[:, 1] >= lo[pi, 1]) & (x[:, 1] <= hi[pi, 1])
+    return pi[ok], ri[ok]
+
+
 def cast_ray_groups(
     query: MeshQuery, origins: np.ndarray, directions: np.ndarray, max_distance: float, facing: str = "front"
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -306,28 +331,25 @@ def cast_ray_groups(
     ohi[:, 2] += max_distance
     tol = 1e-7
     # faces whose centroid lies within its radius of the group's ray box (in the group basis)
-    gi, ki, _ = copy_box_pairs(query.centre[cand], basis, np.zeros((G, 3)), olo - tol, ohi + tol,
-                               query.radius[cand] + tol)
+    gi, ki, _ = copy_box_pairs(
+        query.centre[cand], basis, np.zeros((G, 3)), olo - tol, ohi + tol, query.radius[cand] + tol
+    )
     if gi.size == 0:
         return dist, face
     fi = cand[ki]
     v0 = query.v0[fi]
-    tri = np.stack([v0, v0 + query.e1[fi], v0 + query.e2[fi]], axis=1)  # (P, 3 corners, 3)
-    hd = np.einsum("pkj,pj->pk", tri, d[gi])  # along the rays first: the thinnest extent
+    corners = (v0, v0 + query.e1[fi], v0 + query.e2[fi])
+    hd = np.stack([dot3(c, d[gi]) for c in corners], axis=1)  # along the rays first: the thinnest extent
     keep = (hd.max(axis=1) + tol >= olo[gi, 2]) & (hd.min(axis=1) - tol <= ohi[gi, 2])
-    gi, fi, tri = gi[keep], fi[keep], tri[keep]
-    tri_l = np.einsum("pkj,pij->pki", tri, basis[gi, :2])  # (P, 3 corners, 2) across the rays
-    tlo, thi = tri_l.min(axis=1) - tol, tri_l.max(axis=1) + tol
+    gi, fi = gi[keep], fi[keep]
+    ba, bb = basis[gi, 0], basis[gi, 1]
+    ta = np.stack([dot3(c[keep], ba) for c in corners], axis=1)  # (P, 3 corners) across the rays
+    tb = np.stack([dot3(c[keep], bb) for c in corners], axis=1)
+    tlo = np.stack([ta.min(axis=1), tb.min(axis=1)], axis=1) - tol
+    thi = np.stack([ta.max(axis=1), tb.max(axis=1)], axis=1) + tol
     keep = np.all((thi >= olo[gi, :2]) & (tlo <= ohi[gi, :2]), axis=1)
     gi, fi, tlo, thi = gi[keep], fi[keep], tlo[keep], thi[keep]
-    ol = o_l[gi]  # (P, R, 3)
-    ok = (
-        (ol[..., 0] >= tlo[:, None, 0])
-        & (ol[..., 0] <= thi[:, None, 0])
-        & (ol[..., 1] >= tlo[:, None, 1])
-        & (ol[..., 1] <= thi[:, None, 1])
-    )
-    pi, ri = np.nonzero(ok)
+    pi, ri = _rays_in_boxes(o_l[..., :2], gi, tlo, thi)
     if pi.size == 0:
         return dist, face
     g, f = gi[pi], fi[pi]
