@@ -41,11 +41,8 @@ def plan_grasps(obj, hand, spec: DatasetSpec, cache_url: str | None = None):
 
 
 def _read_attrs(location: StoreLocation) -> dict:
-    import zarr
-
     try:
-        return dict(zarr.open_group(location.zarr_store(read_only=True), mode="r",
-                                    use_consolidated=False).attrs)
+        return dict(schema.open_group(location).attrs)
     except Exception as exc:
         raise StoreError(f"{location.url} exists but is not a readable sample store: {exc}") from exc
 
@@ -59,8 +56,6 @@ def prepare_store(spec: DatasetSpec, url: str, overwrite: bool = False, plan_cac
     store's tasks use (None: the default, see :func:`shared.grasping.cache.default_cache_url`).
     ``extra_attrs`` (for example the run id) are stored with the attributes.
     """
-    import zarr
-
     from shared.grasping.cache import default_cache_url
     from shared.hands import load_hand
 
@@ -96,9 +91,8 @@ def prepare_store(spec: DatasetSpec, url: str, overwrite: bool = False, plan_cac
         "planning_complete": False,
         **(extra_attrs or {}),
     }
-    create_store_arrays(location, attrs, cam.height, cam.width, planning=None, k_best=spec.k_best,
-                        overwrite=overwrite)
-    group = zarr.open_group(location.zarr_store(), mode="r+", use_consolidated=False)
+    group = create_store_arrays(location, attrs, cam.height, cam.width, planning=None, k_best=spec.k_best,
+                                overwrite=overwrite)
     group.attrs["created"] = True  # written last: a store without it is rebuilt by the next run
     return dict(group.attrs)
 

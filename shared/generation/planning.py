@@ -65,9 +65,7 @@ def store_object_grasps(attrs: dict, object_index: int) -> np.ndarray:
 
 def write_planning(location: StoreLocation, poses: list[np.ndarray]) -> dict:
     """Write the ``planning`` group (every object's grasps, in object order) and ``num_grasps``; new attrs."""
-    import zarr
-
-    group = zarr.open_group(location.zarr_store(), mode="r+", use_consolidated=False)
+    group = schema.open_group(location, "r+")
     offsets = np.concatenate([[0], np.cumsum([len(p) for p in poses])]).astype(np.int64)
     data = {schema.PLANNING_GRASP_POSE: np.ascontiguousarray(np.concatenate(poses), dtype=np.float64),
             schema.PLANNING_OFFSETS: offsets}

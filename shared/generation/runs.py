@@ -186,10 +186,7 @@ def lease_taken(runs: RunStore, task: str, payload: dict, until: float | None = 
 
 
 def _attrs(record: RunRecord) -> dict:
-    import zarr
-
-    loc = StoreLocation.parse(record.store)
-    return dict(zarr.open_group(loc.zarr_store(read_only=True), mode="r", use_consolidated=False).attrs)
+    return dict(schema.open_group(StoreLocation.parse(record.store)).attrs)
 
 
 def _skip(runs: RunStore, run_id: str) -> dict | None:
@@ -334,8 +331,6 @@ def finalize_run(runs: RunStore, run_id: str, lease_s: float = LEASE_S) -> dict:
 
 
 def _finalize(runs: RunStore, record: RunRecord) -> dict:
-    import zarr
-
     from shared.store.verify import verify_store
 
     run_id = record.id
@@ -348,8 +343,7 @@ def _finalize(runs: RunStore, record: RunRecord) -> dict:
     if not report.ok:
         fail_run(runs, run_id, FINALIZE, "store verify failed: " + "; ".join(report.problems[:5]))
         return {"run_id": run_id, "finalized": final["finalized"], "ok": False}
-    loc = StoreLocation.parse(record.store)
-    group = zarr.open_group(loc.zarr_store(), mode="r+", use_consolidated=False)
+    group = schema.open_group(StoreLocation.parse(record.store), "r+")
     group.attrs["run"] = {"id": run_id, "status": RunStatus.DONE.value, "samples": report.verified_samples}
     runs.set_time(run_id, "finished", time.time(), only_if_missing=True)
     runs.set_status(run_id, RunStatus.DONE)

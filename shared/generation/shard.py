@@ -92,12 +92,10 @@ def generate_shard(url: str, shard_index: int, progress=None) -> ShardResult:
 
     ``progress(done, count)`` (may be None) after each of the shard's ``count`` samples is rendered.
     """
-    import zarr
-
     t0, c0 = time.perf_counter(), time.process_time()
     location = StoreLocation.parse(url)
     try:
-        group = zarr.open_group(location.zarr_store(read_only=True), mode="r", use_consolidated=False)
+        group = schema.open_group(location)
         attrs = dict(group.attrs)
     except Exception as exc:
         raise StoreError(f"cannot open sample store {location.url}: {exc}") from exc

@@ -22,14 +22,13 @@ class SampleStore:
     """
 
     def __init__(self, url: str | os.PathLike):
-        import zarr
 
         self.location = StoreLocation.parse(url)
         self.url = self.location.url
         if not self.location.exists():
             raise NotFound(f"no sample store at {self.url}")
         try:
-            self.group = zarr.open_group(self.location.zarr_store(read_only=True), mode="r")
+            self.group = schema.open_group(self.location, consolidated=True)
         except Exception as exc:  # zarr raises several types for broken metadata
             raise StoreError(f"cannot open sample store {self.url}: {exc}") from exc
         version = self.attrs.get("schema_version")

@@ -75,7 +75,8 @@ ROOT_METADATA = "zarr.json"  # Zarr v3 group / array metadata document
 CHUNK_PREFIX = "c"  # Zarr v3 default chunk key encoding: NAME/c/i/j/k
 FORMAT_ATTR = "format"
 FORMAT_NAME = "depthgrasp-sample-store"
-_MARKER_NAME = re.compile(r"^\d{6}\.json(\.tmp\d+)?$")  # a marker, or its temporary file (writer)
+#: a marker or its temporary file (``shared.fileio``: ``.NAME.PID-XXXXXXXX.tmp``; older: ``NAME.tmpPID``)
+_MARKER_NAME = re.compile(r"^(\d{6}\.json(\.tmp\d+)?|\.\d{6}\.json\.\d+-[0-9a-f]{8}\.tmp)$")
 
 REQUIRED_ARRAYS = (DEPTH, GRASP, GRASP_POSE, OBJECT_INDEX, OBJECT_POSE, PENALTY)
 ATTR_KEYS = (
@@ -193,17 +194,26 @@ def num_shards_for(num_samples: int, shard_size: int) -> int:
     return -(-num_samples // shard_size)
 
 
-def open_store(url: str, mode: str = "r"):
-    """The zarr group of the store at ``url`` (local path or ``s3://bucket/prefix``).
+def open_group(location, mode: str = "r", consolidated: bool = False):
+    """The zarr group of the store at ``location`` (a :class:`shared.store.location.StoreLocation`): the one
+    place a store's group is opened.
 
-    ``mode`` is zarr's (``"r"``, ``"r+"``, ``"a"``, ``"w"``, ``"w-"``); read-only modes use the consolidated
-    metadata of a finalized store. Prefer :class:`shared.store.reader.SampleStore` for reading samples.
+    ``mode``: ``"r"`` (read only), ``"r+"`` (read and write; never ``"w"``: zarr would delete the whole tree).
+    ``consolidated``: read the consolidated metadata of a finalized store (readers only; writers and a store
+    still being written always read the live metadata).
     """
     import zarr
 
+    if mode not in ("r", "r+"):
+        raise ValueError(f"open_group mode must be 'r' or 'r+', got {mode!r}")
+    return zarr.open_group(location.zarr_store(read_only=mode == "r"), mode=mode,
+                           use_consolidated=None if consolidated and mode == "r" else False)
+
+
+def open_store(url: str, mode: str = "r"):
+    """The zarr group of the store at ``url`` (a path or ``s3://`` URL): :func:`open_group` of its parsed
+    location, with the consolidated metadata when reading. Prefer :class:`shared.store.reader.SampleStore`
+    for reading samples."""
     from shared.store.location import StoreLocation
 
-    location = StoreLocation.parse(url)
-    read_only = mode == "r"
-    return zarr.open_group(location.zarr_store(read_only=read_only), mode=mode,
-                           use_consolidated=None if read_only else False)
+    return open_group(StoreLocation.parse(url), mode, consolidated=mode == "r")

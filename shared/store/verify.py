@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -80,8 +82,11 @@ def check_shard_arrays(data: dict, start: int, num_objects: int, camera_shape: t
     return problems
 
 
-def verify_store(url: str, expect_samples: int | None = None) -> VerifyReport:
-    """Verify every shard of the store at ``url``; never raises for a bad store (problems are reported)."""
+def verify_store(url: str, expect_samples: int | None = None, threads: int | None = None) -> VerifyReport:
+    """Verify every shard of the store at ``url``; never raises for a bad store (problems are reported).
+
+    ``threads``: shards checked at once (None: one per core, at most 8).
+    """
     from shared.store.reader import SampleStore
 
     report = VerifyReport(url=str(url))
@@ -109,20 +114,22 @@ def verify_store(url: str, expect_samples: int | None = None) -> VerifyReport:
         return report
     done = set(store.completed_shards())
     report.complete_shards = len(done)
-    for i in range(store.num_shards):
+
+    def check(i: int) -> tuple[list[str], int]:
         start, stop = store.shard_bounds(i)
         if i not in done:
-            report.problems.append(f"shard {i} (samples {start}-{stop - 1}) is incomplete: "
-                                   "no completion marker")
-            continue
+            return [f"shard {i} (samples {start}-{stop - 1}) is incomplete: no completion marker"], 0
         problem, data = _read_checked(store, i)
         if problem is not None:
-            report.problems.append(f"shard {i}: {problem}")
-            continue
+            return [f"shard {i}: {problem}"], 0
         problems = check_shard_arrays(data, start, len(store.objects), (cam.height, cam.width))
-        report.problems += [f"shard {i}: {p}" for p in problems]
-        if not problems:
-            report.verified_samples += stop - start
+        return [f"shard {i}: {p}" for p in problems], 0 if problems else stop - start
+
+    # shards in parallel threads (decoding, CRC and the numpy checks release the GIL), reported in order
+    with ThreadPoolExecutor(max_workers=max(1, min(threads or os.cpu_count() or 1, 8))) as pool:
+        for problems, verified in pool.map(check, range(store.num_shards)):
+            report.problems += problems
+            report.verified_samples += verified
     if expect_samples is not None and report.verified_samples != expect_samples:
         report.problems.append(f"{report.verified_samples} samples verified, expected {expect_samples}")
     return report

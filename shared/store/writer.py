@@ -81,10 +81,11 @@ def create_store_arrays(
 
 
 def shard_digest(arrays: Mapping[str, np.ndarray]) -> str:
-    """CRC32 (hex) over the arrays of one shard, in name order, as stored."""
+    """CRC32 (hex) over the arrays of one shard, in name order, as stored (read in place, no copy)."""
     crc = 0
     for name in sorted(arrays):
-        crc = zlib.crc32(np.ascontiguousarray(arrays[name]).tobytes(), crc)
+        data = np.ascontiguousarray(arrays[name])
+        crc = zlib.crc32(memoryview(data.reshape(-1)).cast("B") if data.size else b"", crc)
     return f"{crc:08x}"
 
 
@@ -94,29 +95,28 @@ def write_shard(location: StoreLocation, shard_index: int, arrays: Mapping[str, 
 
     ``arrays`` maps array names to the shard's samples in storage dtype (``depth`` already uint16).
     """
-    import zarr
-
-    group = zarr.open_group(location.zarr_store(), mode="r+", use_consolidated=False)
+    group = schema.open_group(location, "r+")
     n = int(group.attrs["num_samples"])
     size = int(group.attrs["shard_size"])
     start, stop = schema.shard_bounds(shard_index, size, n)
     if start >= n or shard_index < 0:
         raise StoreError(f"shard {shard_index} is out of range (store has {schema.num_shards_for(n, size)})")
-    names = set(group.array_keys())
     missing = set(schema.REQUIRED_ARRAYS) - set(arrays)
     if missing:
         raise StoreError(f"shard {shard_index}: arrays missing from the write: {sorted(missing)}")
+    stored = {}  # each array's metadata is read once
     for name, data in arrays.items():
-        if name not in names:
-            raise StoreError(f"store has no array {name!r}")
-        arr = group[name]
-        data = np.asarray(data, dtype=arr.dtype)
+        try:
+            arr = group[name]
+        except KeyError:
+            raise StoreError(f"store has no array {name!r}") from None
+        data = stored[name] = np.asarray(data, dtype=arr.dtype)
         if data.shape != (stop - start,) + tuple(arr.shape[1:]):
             raise StoreError(f"shard {shard_index}: {name} has shape {data.shape}, expected "
                              f"{(stop - start,) + tuple(arr.shape[1:])}")
         arr[start:stop] = data
     marker = {"shard": shard_index, "start": start, "stop": stop, "count": stop - start,
-              "digest": shard_digest({k: np.asarray(v, dtype=group[k].dtype) for k, v in arrays.items()})}
+              "digest": shard_digest(stored)}
     if extra:
         marker.update(extra)
     write_marker(location, shard_index, marker)
@@ -125,19 +125,17 @@ def write_shard(location: StoreLocation, shard_index: int, arrays: Mapping[str, 
 
 def write_marker(location: StoreLocation, shard_index: int, marker: Mapping[str, Any]) -> None:
     """Write the completion marker of a shard (atomic rename locally, a single PUT on S3)."""
-    fs = location.filesystem()
     path = location.join(schema.marker_key(shard_index))
     payload = json.dumps(dict(marker), sort_keys=True).encode()
     if location.kind == "local":
         import os
 
+        from shared.fileio import atomic_write_bytes
+
         os.makedirs(location.join(schema.MARKER_PREFIX), exist_ok=True)
-        tmp = f"{path}.tmp{os.getpid()}"
-        with open(tmp, "wb") as fh:
-            fh.write(payload)
-        os.replace(tmp, path)
+        atomic_write_bytes(path, payload)
     else:
-        fs.pipe_file(path, payload)
+        location.filesystem().pipe_file(path, payload)
 
 
 def remove_marker(location: StoreLocation, shard_index: int) -> None:
@@ -188,7 +186,7 @@ def finalize(location: StoreLocation) -> dict:
     """
     import zarr
 
-    group = zarr.open_group(location.zarr_store(), mode="r+", use_consolidated=False)
+    group = schema.open_group(location, "r+")
     num_shards = int(group.attrs["num_shards"])
     done = set(completed_shards(location, num_shards))
     status = ["complete" if i in done else "pending" for i in range(num_shards)]
