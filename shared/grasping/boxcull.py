@@ -143,11 +143,21 @@ class _Plan:
         return 2.5 * self.entries + self.candidates
 
 
-def _plan(y, s, A, b, lo, hi, centre, ext) -> _Plan:
-    cols = _Columns(y, _grow(s, y))
+def _plan(cols: _Columns, A, b, lo, hi, centre, ext) -> _Plan:
     cc, col, zlo, zhi = _copy_columns(cols, A, b, lo, hi, centre, ext)
     start, end = cols.runs(col, zlo, zhi)
     return _Plan(cols, cc, start, end)
+
+
+def _choose_columns(y: np.ndarray, s: float, boxes: tuple, sample: int = 48) -> _Columns:
+    """Columns of cell size ``s / 2``, ``s`` or ``2 s``, whichever costs least (:meth:`_Plan.cost`) on
+    ``sample`` evenly spread boxes (``s`` itself for few boxes)."""
+    if len(boxes[0]) <= 2 * sample:
+        return _Columns(y, _grow(s, y))
+    idx = np.linspace(0, len(boxes[0]) - 1, sample).astype(int)
+    part = tuple(x[idx] for x in boxes)
+    options = [_Columns(y, _grow(f * s, y)) for f in (0.5, 1.0, 2.0)]
+    return min(options, key=lambda cols: _plan(cols, *part).cost())
 
 
 def copy_box_pairs(
@@ -190,11 +200,8 @@ def _pairs(points, M, o, lo, hi, padv) -> tuple[np.ndarray, np.ndarray, np.ndarr
     A = M @ Mr.T  # y_c = A_c y + b_c
     b = np.einsum("cij,cj->ci", M, orf - o)
     centre, ext = _frame_boxes(A, b, lo_p, hi_p)
-    plan = _plan(y, _cell_size(2.0 * ext[:, :2], y), A, b, lo_p, hi_p, centre, ext)
-    if plan.candidates > 4 * plan.entries:  # coarse cells: finer ones cost fewer candidate tests
-        plan = min(plan, _plan(y, plan.cols.s / 2, A, b, lo_p, hi_p, centre, ext), key=_Plan.cost)
-    elif 2 * plan.candidates < plan.entries:  # fine cells: coarser ones visit fewer columns
-        plan = min(plan, _plan(y, plan.cols.s * 2, A, b, lo_p, hi_p, centre, ext), key=_Plan.cost)
+    boxes = (A, b, lo_p, hi_p, centre, ext)
+    plan = _plan(_choose_columns(y, _cell_size(2.0 * ext[:, :2], y), boxes), *boxes)
     cols, cc, start, end = plan.cols, plan.cc, plan.start, plan.end
     count = np.maximum(end - start, 0)
     ci = np.repeat(cc, count)
