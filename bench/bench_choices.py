@@ -29,8 +29,13 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from shared.geometry.camera import CameraIntrinsics
+    from shared.typed import ObjectLike
 
 REPO = Path(__file__).resolve().parents[1]
 QUALITY_FILES = ("quality.pt", "quality.json")
@@ -51,7 +56,7 @@ def render_views(path: Path, count: int) -> Path:
     catalogue = Catalogue()
     n_table = n_prim = count // 5
     n_rnd = count - n_table - n_prim
-    depths: list[tuple[np.ndarray, object]] = []
+    depths: list[tuple[np.ndarray, CameraIntrinsics]] = []
     rng = np.random.default_rng(7)
     for i in range(n_rnd):
         obj = catalogue.load(f"rnd-{10 + i // 2:03d}")
@@ -60,8 +65,9 @@ def render_views(path: Path, count: int) -> Path:
         depths.append((depth, train.camera))
     for i in range(n_prim):
         mesh = primitive_mesh(KINDS[i % len(KINDS)], rng)
-        depth, _ = render_view(_MeshObject(mesh, f"prim-{i}"), np.asarray(mesh.convex_hull.vertices), train,
-                               PoseSamplerConfig(), np.random.default_rng([i, 2]))
+        prim = cast(ObjectLike, _MeshObject(mesh, f"prim-{i}"))  # render_view reads mesh, mass, name only
+        depth, _ = render_view(prim, np.asarray(mesh.convex_hull.vertices), train, PoseSamplerConfig(),
+                               np.random.default_rng([i, 2]))
         depths.append((depth, train.camera))
     for i in range(n_table):
         obj = catalogue.load(f"rnd-{40 + i:03d}") if i % 2 else primitive_mesh(KINDS[i % len(KINDS)], rng)
@@ -71,7 +77,7 @@ def render_views(path: Path, count: int) -> Path:
     for i, (depth, cam) in enumerate(depths):
         arrays[f"depth_{i}"] = depth
         arrays[f"camera_{i}"] = np.array([cam.fx, cam.fy, cam.cx, cam.cy])
-    np.savez_compressed(path, **arrays)
+    np.savez_compressed(path, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds as bool
     return path
 
 
@@ -98,6 +104,8 @@ def worker(views: Path, weights: Path) -> None:
 
     torch.set_num_threads(1)  # as the server (DEPTHGRASP_API_TORCH_THREADS default)
     policy = load_ranked_predictor(weights, None)
+    if policy is None:
+        raise SystemExit(f"no quality network in {weights}")
     data = np.load(views)
     out = sys.stdout
     out.write(json.dumps({"code": str(Path(shared.__file__).resolve().parents[1])}) + "\n")
@@ -141,7 +149,7 @@ class _Worker:
         assert self.proc.stdout is not None
         line = self.proc.stdout.readline()
         if not line:
-            raise SystemExit(f"the worker for {self.proc.args} ended")
+            raise SystemExit(f"the worker for {self.proc.args!r} ended")
         return line
 
     def run(self, i: int) -> dict:

@@ -132,7 +132,8 @@ def _form(camera) -> dict:
 def _run_sequential(url: str, png: bytes, form: dict, n: int, warmup: int = 20) -> tuple[dict, dict]:
     import httpx
 
-    lat, stages = [], {}
+    lat: list[float] = []
+    stages: dict[str, list[float]] = {}
     with httpx.Client(base_url=url, timeout=30) as client:
         for i in range(warmup + n):
             t0 = time.perf_counter()

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import threading
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
@@ -95,7 +96,7 @@ class NetworkPredictor:
             raise InvalidInput(f"predict_batch takes (B, H, W) depth, got shape {depth.shape}")
         with self._lock, torch.inference_mode():
             out = self.net(torch.from_numpy(np.ascontiguousarray(depth[:, None])).to(self.device))
-            return output_to_grasp(out, self.rotation).cpu().numpy().astype(np.float64)
+            return output_to_grasp(out, cast(str, self.rotation)).cpu().numpy().astype(np.float64)
 
     def predict(self, depth: np.ndarray) -> np.ndarray:
         """(H, W) float32 metres, Z-compensated -> (6,) ``(x, y, z, roll, pitch, yaw)``, camera frame."""
@@ -112,7 +113,7 @@ def net_image_size(net: torch.nn.Module) -> int:
     """The square input size (pixels) of a network module (every architecture here sets
     ``image_size``; 200, the paper's, for modules saved before it was an attribute)."""
     size = net.image_size if hasattr(net, "image_size") else 200
-    return int(size)
+    return int(cast(int, size))
 
 
 def load_pretrained(folder: Path | None = None) -> tuple[torch.nn.Module, ModelRecord] | None:
@@ -131,7 +132,7 @@ def load_pretrained(folder: Path | None = None) -> tuple[torch.nn.Module, ModelR
 def resolve_model(model_id: str | None = None, registry: ModelRegistry | None = None):
     """``(module, record)`` for ``model_id`` (see the module doc for ``None``)."""
     if model_id not in (None, PRETRAINED_ID):
-        return (registry or ModelRegistry()).load(model_id)
+        return (registry or ModelRegistry()).load(cast(str, model_id))
     bundled = load_pretrained()
     if bundled is not None:
         return bundled

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 
@@ -93,6 +94,8 @@ def intrinsics_for_image(
         raise InvalidInput(
             f"camera intrinsics missing: give fx, fy, cx, cy (pixels) or K; missing {', '.join(missing)}"
         )
+    # all four are numbers from here on (from K, or all given)
+    fx, fy, cx, cy = cast(float, fx), cast(float, fy), cast(float, cx), cast(float, cy)
     for name, value in (("fx", fx), ("fy", fy), ("cx", cx), ("cy", cy)):
         if not math.isfinite(value):
             raise InvalidInput(f"camera {name} must be a finite number, got {value}")

@@ -4,7 +4,7 @@ and the library (:class:`GraspOptions`). Field descriptions here are the API's a
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Annotated, Literal
+from typing import Annotated, Literal, cast
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
@@ -86,8 +86,9 @@ class GraspOptions(BaseModel):
         for name, arr in (("roi", roi), ("seed_pixel", seed)):
             if arr is not None and not np.allclose(arr, np.round(arr)):
                 raise InvalidInput(f"{name} must be whole pixels, got {arr.tolist()}")
-        return ObjectPick(None if roi is None else tuple(int(round(x)) for x in roi),
-                          None if seed is None else tuple(int(round(x)) for x in seed))
+        roi_px = None if roi is None else cast(tuple[int, int, int, int], tuple(int(round(x)) for x in roi))
+        seed_px = None if seed is None else cast(tuple[int, int], tuple(int(round(x)) for x in seed))
+        return ObjectPick(roi_px, seed_px)
 
     def intrinsics(self, width: int, height: int, camera: CameraIntrinsics | None = None) -> CameraIntrinsics:
         """The upload camera of a ``width`` x ``height`` image: ``camera`` (read from a camera file,

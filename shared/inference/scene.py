@@ -100,13 +100,14 @@ def _remove_planes(depth, camera, table: TableSpec | None, plane_cfg: PlaneConfi
         if not (out > 0).any():
             raise InvalidInput("no depth pixels remain above the table: check the table height / transform")
         return out, plane, 1
-    first, removed = None, 0
+    first: Plane | None = None
+    removed = 0
     for _ in range(plane_cfg.max_planes):
-        plane = find_support_plane(depth, camera, plane_cfg, rng)
-        if plane is None:
+        found = find_support_plane(depth, camera, plane_cfg, rng)
+        if found is None:
             break
-        depth = remove_plane(depth, camera, plane, plane_cfg.threshold_m + 0.002, plane_cfg.threshold_rel)
-        first = first or plane
+        depth = remove_plane(depth, camera, found, plane_cfg.threshold_m + 0.002, plane_cfg.threshold_rel)
+        first = first or found
         removed += 1
         valid = int((depth > 0).sum())
         if valid == 0:

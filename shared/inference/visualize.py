@@ -8,6 +8,7 @@ drawn in grey.
 from __future__ import annotations
 
 import io
+from typing import cast
 
 import numpy as np
 
@@ -42,7 +43,7 @@ def depth_to_colour(depth: np.ndarray, object_depth: np.ndarray | None = None) -
     if not valid.any():
         return out
     has_object = object_depth is not None and bool((object_depth > 0).any())
-    ref = object_depth[object_depth > 0] if has_object else depth[valid]
+    ref = cast(np.ndarray, object_depth)[cast(np.ndarray, object_depth) > 0] if has_object else depth[valid]
     lo, hi = np.percentile(ref, [1, 99])
     t = np.clip((depth[valid] - lo) / max(float(hi - lo), 1e-6), 0, 1) * (len(_ANCHORS) - 1)
     i = np.minimum(t.astype(int), len(_ANCHORS) - 2)

@@ -125,6 +125,7 @@ class RankedPolicy:
                  config: RankingConfig = RankingConfig(), model_id: str = "ranked", record=None):
         self.scorer, self.hand, self.camera, self.seeders = scorer, hand, camera, tuple(seeders)
         self.config, self.model_id, self.record = config, model_id, record
+        self.quality_record: dict | None = None  # the quality network's record, when one is loaded
         self.image_size = int(camera.width)
         self._params = grid_params(config.grid)
         self._rotations = param_rotations(self._params)  # fixed grid: its rotations are computed once

@@ -142,7 +142,8 @@ class QualityNet(nn.Module):
         (they commute); anything else takes :func:`_conv_inference`. The copy follows the weights: it is
         rebuilt whenever a parameter changed (its version counter) or was replaced."""
         if not (len(crops) > 1 and crops.dtype == torch.float32 and crops.device.type == "cpu"
-                and torch.backends.mkldnn.is_available() and _onednn_layers_supported(self.conv)):
+                and torch.backends.mkldnn.is_available() and torch.backends.mkldnn.enabled
+                and _onednn_layers_supported(self.conv)):
             return _conv_inference(self.conv, crops)
         key = tuple((p.data_ptr(), p._version) for p in self.conv.parameters())
         cached = self.__dict__.get("_onednn")  # not a registered submodule: the state dict is unchanged

@@ -19,7 +19,7 @@ from shared.geometry.camera import CameraIntrinsics
 from shared.inference.pipeline import network_camera
 from shared.policies.antipodal import SilhouetteScorer
 from shared.policies.candidates import CandidateGrid
-from shared.policies.ranking import RankedPolicy, RankingConfig, WeightedScorer
+from shared.policies.ranking import RankedPolicy, RankingConfig, Scorer, WeightedScorer
 from training.quality.net import QualityNet, flip_jaws
 from training.quality.train import load_quality
 
@@ -93,7 +93,8 @@ class PolicySpec:
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
     """The scorer ``spec`` describes (the network, the silhouette score, or their weighted sum)."""
-    parts = []  # the cheap silhouette score first: the network then scores only what it left finite
+    # the cheap silhouette score first: the network then scores only what it left finite
+    parts: list[tuple[Scorer, float]] = []
     if spec.silhouette_weight:
         parts.append((SilhouetteScorer(camera), spec.silhouette_weight))
     if spec.network_weight:
