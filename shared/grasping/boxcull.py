@@ -113,10 +113,13 @@ def _copy_columns(cols: _Columns, A, b, lo, hi, centre, ext) -> tuple[np.ndarray
     nj = np.maximum(n[:, 1], 1)[ci]
     i = a0[ci, 0] + k // nj
     j = a0[ci, 1] + k % nj
-    coef = _slab_coefficients(cols, A, b, lo, hi, centre, ext)[ci]  # (E, 4, 4)
-    lin = coef[:, :, 0] * i[:, None] + coef[:, :, 1] * j[:, None]
-    zlo = (coef[:, :, 2] + lin).max(axis=1)
-    zhi = (coef[:, :, 3] + lin).min(axis=1)
+    K = _slab_coefficients(cols, A, b, lo, hi, centre, ext)
+    zlo, zhi = K[ci, 0, 2], K[ci, 0, 3]
+    fi, fj = i.astype(float), j.astype(float)
+    for row in (1, 2, 3):
+        lin = np.take(K[:, row, 0], ci) * fi + np.take(K[:, row, 1], ci) * fj
+        zlo = np.maximum(zlo, np.take(K[:, row, 2], ci) + lin)
+        zhi = np.minimum(zhi, np.take(K[:, row, 3], ci) + lin)
     keep = zlo <= zhi
     return ci[keep], (i * cols.shape[1] + j)[keep], zlo[keep], zhi[keep]
 
@@ -222,16 +225,22 @@ def _reference_frame(M: np.ndarray, o: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def _exact_test(points, M, o, lo, hi, padv, ci, pi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The candidate pairs ``(ci, pi)`` inside their box, one axis at a time (the boxes' thinnest first);
-    coordinates computed as :func:`motion_coordinates` does, bit for bit."""
-    d = points[pi] - o[ci]
-    p = padv[pi]
-    kept = np.arange(len(ci))
-    Y = np.empty((len(ci), 3))
-    for k in np.argsort((hi - lo).mean(axis=0), kind="stable"):
-        Mk = M[ci, k]
+    """The candidate pairs ``(ci, pi)`` inside their box: the boxes' thinnest axis first, then the two
+    others on the survivors; coordinates computed as :func:`motion_coordinates` does, bit for bit."""
+    first, *rest = np.argsort((hi - lo).mean(axis=0), kind="stable")
+    d = np.take(points, pi, axis=0) - np.take(o, ci, axis=0)
+    p = np.take(padv, pi)
+
+    def axis(k, d, ci, p):
+        Mk = np.take(np.ascontiguousarray(M[:, k]), ci, axis=0)
         yk = d[:, 0] * Mk[:, 0] + d[:, 1] * Mk[:, 1] + d[:, 2] * Mk[:, 2]
-        ok = (yk >= lo[ci, k] - p) & (yk <= hi[ci, k] + p)
-        Y[kept[ok], k] = yk[ok]
-        kept, ci, pi, d, p = kept[ok], ci[ok], pi[ok], d[ok], p[ok]
-    return ci, pi, Y[kept]
+        lok, hik = np.ascontiguousarray(lo[:, k]), np.ascontiguousarray(hi[:, k])
+        return yk, (yk >= np.take(lok, ci) - p) & (yk <= np.take(hik, ci) + p)
+
+    y0, ok = axis(first, d, ci, p)
+    ci, pi, d, p, y0 = ci[ok], pi[ok], d[ok], p[ok], y0[ok]
+    (y1, ok1), (y2, ok2) = (axis(k, d, ci, p) for k in rest)
+    ok = ok1 & ok2
+    Y = np.empty((int(ok.sum()), 3))
+    Y[:, first], Y[:, rest[0]], Y[:, rest[1]] = y0[ok], y1[ok], y2[ok]
+    return ci[ok], pi[ok], Y
