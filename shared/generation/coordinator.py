@@ -47,8 +47,8 @@ def _read_attrs(location: StoreLocation) -> dict:
         raise StoreError(f"{location.url} exists but is not a readable sample store: {exc}") from exc
 
 
-def prepare_store(spec: DatasetSpec, url: str, overwrite: bool = False, plan_cache: str | None = None,
-                  extra_attrs: dict | None = None) -> dict:
+def prepare_store(spec: DatasetSpec, url: str | StoreLocation, overwrite: bool = False,
+                  plan_cache: str | None = None, extra_attrs: dict | None = None) -> dict:
     """Create the pre-sized store for ``spec`` at ``url`` (objects recorded, grasps not yet planned).
 
     An existing created store made from the same spec is kept (resume) and its attributes returned; one made
@@ -59,7 +59,7 @@ def prepare_store(spec: DatasetSpec, url: str, overwrite: bool = False, plan_cac
     from shared.grasping.cache import default_cache_url
     from shared.hands import load_hand
 
-    location = StoreLocation.parse(url)
+    location = StoreLocation.of(url)
     if location.exists() and not overwrite:
         attrs = _read_attrs(location)
         if attrs.get("created"):
@@ -97,7 +97,7 @@ def prepare_store(spec: DatasetSpec, url: str, overwrite: bool = False, plan_cac
     return dict(group.attrs)
 
 
-def create_store(spec: DatasetSpec, url: str, overwrite: bool = False, progress=None,
+def create_store(spec: DatasetSpec, url: str | StoreLocation, overwrite: bool = False, progress=None,
                  plan_cache: str | None = None) -> dict:
     """Create the store for ``spec`` at ``url``, plan every object here and write its ``planning`` group.
 
@@ -106,8 +106,8 @@ def create_store(spec: DatasetSpec, url: str, overwrite: bool = False, progress=
     ``i`` (0-based) is planned (``found`` of ``wanted`` grasps; none on a plan-cache hit) and
     ``{"event": "planned", "object": name, "index": i, "objects": n, "grasps": k}`` after each object.
     """
-    location = StoreLocation.parse(url)
-    attrs = prepare_store(spec, location.url, overwrite=overwrite, plan_cache=plan_cache)
+    location = StoreLocation.of(url)
+    attrs = prepare_store(spec, location, overwrite=overwrite, plan_cache=plan_cache)
     if attrs.get("planning_complete", True):
         return attrs
     poses, n = [], len(attrs["objects"])
@@ -148,20 +148,20 @@ def shards_by_last_object(attrs: dict) -> list[list[int]]:
     return owners
 
 
-def pending_shards(url: str) -> list[int]:
+def pending_shards(url: str | StoreLocation) -> list[int]:
     """Shards of the created store at ``url`` without a completion marker (what a fan-out must still run)."""
     from shared.store.writer import completed_shards
 
-    location = StoreLocation.parse(url)
+    location = StoreLocation.of(url)
     num_shards = num_shards_of(_read_attrs(location))
     done = set(completed_shards(location, num_shards))
     return [i for i in range(num_shards) if i not in done]
 
 
-def finalize_store(url: str) -> dict:
+def finalize_store(url: str | StoreLocation) -> dict:
     """After every shard task ran: write ``planning`` if still missing, record shard status, consolidate."""
     from shared.store.writer import finalize
 
-    location = StoreLocation.parse(url)
+    location = StoreLocation.of(url)
     complete_planning(location, _read_attrs(location))
     return finalize(location)

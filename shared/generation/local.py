@@ -205,11 +205,11 @@ def repair_local(url: str, workers: int = 1, progress=None) -> dict:
 def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress,
               overwrite: bool) -> dict:
     report = progress if callable(progress) else None
-    attrs = create_store(spec, location.url, overwrite=overwrite, progress=report)
-    repaired = invalidate_damaged_shards(location.url)  # a rerun checks the digests of what it would skip
+    attrs = create_store(spec, location, overwrite=overwrite, progress=report)
+    repaired = invalidate_damaged_shards(location)  # a rerun checks the digests of what it would skip
     n, size = int(attrs["num_samples"]), int(attrs["shard_size"])
     num_shards = schema.num_shards_for(n, size)
-    pending = pending_shards(location.url)
+    pending = pending_shards(location)
     done = set(range(num_shards)) - set(pending)
     sizes = {i: (lambda b: b[1] - b[0])(schema.shard_bounds(i, size, n)) for i in pending}
     total_pending = sum(sizes.values())
@@ -218,7 +218,7 @@ def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress
     cpu = 0.0
     if workers == 1 or len(pending) <= 1:
         for i in pending:  # in this process: a report after every sample
-            cpu += generate_shard(location.url, i, bar.within(sizes[i]) if report else None).cpu_seconds
+            cpu += generate_shard(location, i, bar.within(sizes[i]) if report else None).cpu_seconds
             bar.advance(sizes[i])
     else:
         with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_context(),
@@ -232,7 +232,7 @@ def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress
                 _stop_pool(pool, futures)
                 raise
     seconds = time.perf_counter() - t0
-    final = finalize_store(location.url)
+    final = finalize_store(location)
     return {
         "url": location.url,
         "num_samples": n,

@@ -25,6 +25,7 @@ harmless. ``send`` returns the broker's task id; :func:`cancel_run` revokes the 
 from __future__ import annotations
 
 import contextlib
+import functools
 import threading
 import time
 import uuid
@@ -185,8 +186,14 @@ def lease_taken(runs: RunStore, task: str, payload: dict, until: float | None = 
             runs.set_time(run_id, f"beat:{what}", until)
 
 
+@functools.lru_cache(maxsize=256)
+def _location(url: str) -> StoreLocation:
+    """The parsed location of a run's store URL (parsed once per process)."""
+    return StoreLocation.parse(url)
+
+
 def _attrs(record: RunRecord) -> dict:
-    return dict(schema.open_group(StoreLocation.parse(record.store)).attrs)
+    return dict(schema.open_group(_location(record.store)).attrs)
 
 
 def _skip(runs: RunStore, run_id: str) -> dict | None:
@@ -210,7 +217,7 @@ def start_run(runs: RunStore, run_id: str, send: Send, lease_s: float = LEASE_S)
 def _start(runs: RunStore, record: RunRecord, send: Send) -> dict:
     run_id = record.id
     runs.set_status(run_id, RunStatus.PLANNING, only_from=frozenset({RunStatus.QUEUED}))
-    attrs = prepare_store(record.spec, record.store, plan_cache=record.plan_cache,
+    attrs = prepare_store(record.spec, _location(record.store), plan_cache=record.plan_cache,
                           extra_attrs={"run_id": run_id})
     if attrs.get("run_id") != run_id and record.store_owned:
         raise StoreError(f"{record.store} belongs to another run ({attrs.get('run_id')})")
@@ -218,7 +225,7 @@ def _start(runs: RunStore, record: RunRecord, send: Send) -> dict:
                                        "num_shards": num_shards_of(attrs),
                                        "num_samples": int(attrs["num_samples"])})
     runs.update(record)
-    repaired = invalidate_damaged_shards(record.store)  # a resumed store: damaged shards are rendered again
+    repaired = invalidate_damaged_shards(_location(record.store))  # a resumed store: damaged shards again
     runs.set_time(run_id, "started", time.time(), only_if_missing=True)
     for i in range(record.num_objects):
         _send(runs, send, run_id, PLAN, {"run_id": run_id, "object_index": i}, f"plan:{i}")
@@ -252,7 +259,7 @@ def _plan(runs: RunStore, record: RunRecord, object_index: int, send: Send, alre
     grasps = store_object_grasps(attrs, object_index)
     planned = runs.add(run_id, PLANNED, object_index)
     runs.set_time(run_id, "active", time.time())
-    loc = StoreLocation.parse(record.store)
+    loc = _location(record.store)
     times = runs.times(run_id, tasks=True) if already else {}
     sent = []
     for s in shards_by_last_object(attrs)[object_index]:
@@ -297,7 +304,7 @@ def _render(runs: RunStore, record: RunRecord, shard_index: int, send: Send, max
     now = time.time()
     runs.set_time(run_id, "rendering", now, only_if_missing=True)
     runs.set_time(run_id, "active", now)
-    result = generate_shard(record.store, shard_index).to_dict()
+    result = generate_shard(_location(record.store), shard_index).to_dict()
     _shard_done(runs, record, shard_index, send)
     return result
 
@@ -334,16 +341,17 @@ def _finalize(runs: RunStore, record: RunRecord) -> dict:
     from shared.store.verify import verify_store
 
     run_id = record.id
-    pending = pending_shards(record.store)
+    loc = _location(record.store)
+    pending = pending_shards(loc)
     if pending:  # a shard marker is missing after all: the coordinator sends it again
         return {"run_id": run_id, "finalized": False, "pending": pending}
     runs.set_status(run_id, RunStatus.FINALIZING)
-    final = finalize_store(record.store)
-    report = verify_store(record.store, expect_samples=record.num_samples)
+    final = finalize_store(loc)
+    report = verify_store(loc, expect_samples=record.num_samples)
     if not report.ok:
         fail_run(runs, run_id, FINALIZE, "store verify failed: " + "; ".join(report.problems[:5]))
         return {"run_id": run_id, "finalized": final["finalized"], "ok": False}
-    group = schema.open_group(StoreLocation.parse(record.store), "r+")
+    group = schema.open_group(_location(record.store), "r+")
     group.attrs["run"] = {"id": run_id, "status": RunStatus.DONE.value, "samples": report.verified_samples}
     runs.set_time(run_id, "finished", time.time(), only_if_missing=True)
     runs.set_status(run_id, RunStatus.DONE)
@@ -372,7 +380,7 @@ def _shard_written(record: RunRecord, shard_index: int) -> bool:
     from shared.store.writer import read_marker
 
     try:
-        return read_marker(StoreLocation.parse(record.store), shard_index) is not None
+        return read_marker(_location(record.store), shard_index) is not None
     except Exception:
         return False
 
@@ -450,7 +458,7 @@ def reconcile_run(runs: RunStore, run_id: str, send: Send, stale_after_s: float 
             _send(runs, send, run_id, START, {"run_id": run_id}, "start")
             sent.append("start")
         return {"run_id": run_id, "sent": sent}
-    pending = pending_shards(record.store)
+    pending = pending_shards(_location(record.store))
     if not pending:
         if "sent:finalize" not in times or lost("finalize"):
             _send(runs, send, run_id, FINALIZE, {"run_id": run_id}, "finalize")

@@ -87,13 +87,13 @@ def render_sample(obj, hull: np.ndarray, T_obj_grasps: np.ndarray, spec: Dataset
     return {"depth": depth, "T_cam_obj": T_cam_obj, "T_cam_grasps": G[idx], "penalties": pen}
 
 
-def generate_shard(url: str, shard_index: int, progress=None) -> ShardResult:
+def generate_shard(url: str | StoreLocation, shard_index: int, progress=None) -> ShardResult:
     """Generate and write shard ``shard_index`` of the store at ``url``; a no-op if it is complete.
 
     ``progress(done, count)`` (may be None) after each of the shard's ``count`` samples is rendered.
     """
     t0, c0 = time.perf_counter(), time.process_time()
-    location = StoreLocation.parse(url)
+    location = StoreLocation.of(url)
     try:
         group = schema.open_group(location)
         attrs = dict(group.attrs)

@@ -81,6 +81,12 @@ class StoreLocation:
             raise InvalidInput(f"store location {path} is a file, not a directory")
         return cls(str(path), "local", str(path))
 
+    @classmethod
+    def of(cls, where: StoreLocation | str | os.PathLike) -> StoreLocation:
+        """``where`` itself when it is parsed already, else :meth:`parse` of it: library functions take
+        either, and pass the parsed location on (a path is parsed once per call chain, not per function)."""
+        return where if isinstance(where, StoreLocation) else cls.parse(where)
+
     @property
     def bucket(self) -> str | None:
         return self.root.split("/", 1)[0] if self.kind == "s3" else None

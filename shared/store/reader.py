@@ -21,9 +21,9 @@ class SampleStore:
     ``depth`` is decoded to float32 metres (0 = invalid).
     """
 
-    def __init__(self, url: str | os.PathLike):
+    def __init__(self, url: str | os.PathLike | StoreLocation):
 
-        self.location = StoreLocation.parse(url)
+        self.location = StoreLocation.of(url)
         self.url = self.location.url
         if not self.location.exists():
             raise NotFound(f"no sample store at {self.url}")

@@ -89,7 +89,7 @@ def verify_store(url: str, expect_samples: int | None = None, threads: int | Non
     """
     from shared.store.reader import SampleStore
 
-    report = VerifyReport(url=str(url))
+    report = VerifyReport(url=getattr(url, "url", str(url)))
     try:
         store = SampleStore(url)
     except DepthgraspError as exc:
@@ -181,10 +181,10 @@ def invalidate_damaged_shards(url: str) -> dict[int, str]:
     from shared.store.location import StoreLocation
     from shared.store.writer import remove_marker
 
-    location = StoreLocation.parse(url)
+    location = StoreLocation.of(url)
     if not location.exists():
         return {}
-    damaged = damaged_shards(location.url)
+    damaged = damaged_shards(location)
     for i in damaged:
         remove_marker(location, i)
     return damaged
