@@ -45,8 +45,9 @@ class _Columns:
         col = ij[:, 0] * self.shape[1] + ij[:, 1]
         self.zmin = float(y[:, 2].min())
         self.width = float(y[:, 2].max()) - self.zmin + 1.0  # > the z span: keys of columns never overlap
-        self.order = np.lexsort((y[:, 2], col))
-        self.key = col[self.order] * self.width + (y[self.order, 2] - self.zmin)
+        key = col * self.width + (y[:, 2] - self.zmin)
+        self.order = np.argsort(key, kind="stable")
+        self.key = key[self.order]
 
     def runs(self, col: np.ndarray, zlo: np.ndarray, zhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Start and end (sorted positions) of the points of columns ``col`` with ``zlo <= y_2 <= zhi``."""

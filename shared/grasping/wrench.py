@@ -144,9 +144,11 @@ def _in_hull_system(w: np.ndarray, tol: float):
     residual bound built once (the same arithmetic as one call per point)."""
     A = np.vstack([w.T, np.ones(len(w))])
     bound = tol * (1.0 + float(np.abs(w).max()))
+    b = np.ones(len(A))
 
     def inside(point: np.ndarray) -> bool:
-        _, residual = nnls(A, np.append(point, 1.0))
+        b[:-1] = point
+        _, residual = nnls(A, b)
         return bool(residual <= bound)
 
     return inside
