@@ -225,8 +225,14 @@ def _local_run(args, tmp: Path, k: int, tag: str) -> dict:
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     summary = json.loads(out.stdout)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-    return {"seconds": round(sec, 3), "cpu_s": round(cpu, 2), "shard_cpu_s": summary.get("shard_cpu_seconds"),
-            "cpu_beyond_shards_s": round(cpu - (summary.get("shard_cpu_seconds") or 0.0), 2)}
+    shard = summary.get("shard_cpu_seconds") or 0.0
+    if k == 1:  # every shard ran in the generate process itself
+        return {"seconds": round(sec, 3), "cpu_s": round(cpu, 2), "shard_cpu_s": shard,
+                "cpu_beyond_shards_s": round(cpu - shard, 2)}
+    # pool workers are children of the forkserver, never reaped by generate: their CPU is not in cpu; the
+    # total is at least generate's own CPU + the shards' CPU
+    return {"seconds": round(sec, 3), "cpu_main_s": round(cpu, 2), "shard_cpu_s": shard,
+            "cpu_s_at_least": round(cpu + shard, 2)}
 
 
 def scale(args, tmp: Path) -> dict:
@@ -242,7 +248,8 @@ def scale(args, tmp: Path) -> dict:
     from shared.generation.spec import spec_from_options
 
     env = _defaults(_redis_env(tmp))
-    env["DEPTHGRASP_PLAN_CACHE"] = str(args.plan_cache or tmp / "stores" / "plan-cache")
+    root = args.store_root or tmp / "stores"  # the service's plan cache is STORE_ROOT/plan-cache
+    env.update(DEPTHGRASP_STORE_ROOT=str(root), DEPTHGRASP_PLAN_CACHE=str(root / "plan-cache"))
     os.environ.update({k: v for k, v in env.items() if k.startswith("DEPTHGRASP_")})
     spec = spec_from_options(objects=args.objects, samples_per_object=args.samples_per_object,
                              shard_size=args.shard_size, grasps_per_object=args.grasps, seed=args.seed)
@@ -313,7 +320,8 @@ def main() -> None:
     ap.add_argument("--requests", type=int, default=2000)
     ap.add_argument("--repeat", type=int, default=1, help="scale: interleaved repeats, best kept")
     ap.add_argument("--nice-worker", type=int, default=0, help="latency: nice value of the worker")
-    ap.add_argument("--plan-cache", type=Path, default=None, help="scale: a plan cache folder to reuse")
+    ap.add_argument("--store-root", type=Path, default=None, help="scale: a store root to reuse (its "
+                    "plan-cache folder holds the plans of earlier runs)")
     ap.add_argument("--broker", choices=["redis", "embedded"], default="redis", help="kill: which broker")
     ap.add_argument("--json", type=Path, default=None, help="also write the result here")
     args = ap.parse_args()
