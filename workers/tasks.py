@@ -7,7 +7,11 @@ idempotent (a completed shard is a no-op, planned grasps are cached), so
 
 from __future__ import annotations
 
-import shared.generation.shard  # noqa: F401  (the render stack loads with the worker, not in its first task)
+# the planning, render and verify stacks load with the worker, not inside its first tasks
+import shared.generation.shard  # noqa: F401
+import shared.grasping.cache  # noqa: F401
+import shared.hands  # noqa: F401
+import shared.store.verify  # noqa: F401
 from shared.contract import (
     QUEUE_GENERATE,
     QUEUE_PLAN,

@@ -46,6 +46,7 @@ from shared.generation.runstate import (
     PLANNED,
     SHARDS,
     TERMINAL,
+    VERIFIED,
     RunError,
     RunProgress,
     RunRecord,
@@ -305,8 +306,26 @@ def _render(runs: RunStore, record: RunRecord, shard_index: int, send: Send, max
     runs.set_time(run_id, "rendering", now, only_if_missing=True)
     runs.set_time(run_id, "active", now)
     result = generate_shard(_location(record.store), shard_index).to_dict()
+    if not result["skipped"]:
+        _verify_written(runs, record, shard_index)
     _shard_done(runs, record, shard_index, send)
     return result
+
+
+def _verify_written(runs: RunStore, record: RunRecord, shard_index: int) -> None:
+    """Read the shard just written back and verify it (as ``store verify`` does), here, in parallel with the
+    other workers' rendering, so that finalize reads only the markers of such shards. A shard that fails is
+    pending again (its marker removed) and the task fails with the problems."""
+    from shared.store.reader import SampleStore
+    from shared.store.verify import verify_shard
+    from shared.store.writer import remove_marker
+
+    loc = _location(record.store)
+    problems = verify_shard(SampleStore(loc), shard_index)
+    if problems:
+        remove_marker(loc, shard_index)
+        raise StoreError(f"shard {shard_index} does not verify after writing: " + "; ".join(problems[:3]))
+    runs.add(record.id, VERIFIED, shard_index)
 
 
 def _shard_done(runs: RunStore, record: RunRecord, shard_index: int, send: Send) -> None:
@@ -347,7 +366,7 @@ def _finalize(runs: RunStore, record: RunRecord) -> dict:
         return {"run_id": run_id, "finalized": False, "pending": pending}
     runs.set_status(run_id, RunStatus.FINALIZING)
     final = finalize_store(loc)
-    report = verify_store(loc, expect_samples=record.num_samples)
+    report = verify_store(loc, expect_samples=record.num_samples, checked=runs.members(run_id, VERIFIED))
     if not report.ok:
         fail_run(runs, run_id, FINALIZE, "store verify failed: " + "; ".join(report.problems[:5]))
         return {"run_id": run_id, "finalized": final["finalized"], "ok": False}

@@ -41,6 +41,7 @@ class RunStatus(StrEnum):
 TERMINAL = frozenset({RunStatus.DONE, RunStatus.FAILED, RunStatus.CANCELLED})
 PLANNED = "planned"  # member set: object indices planned
 SHARDS = "shards"  # member set: shard indices complete
+VERIFIED = "verified"  # member set: shards their own task read back and verified after writing
 TASK_TIMES = ("sent:", "start:", "beat:")  # per-task times, stored apart from the run's own
 
 

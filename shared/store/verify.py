@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Collection
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 
@@ -82,10 +83,13 @@ def check_shard_arrays(data: dict, start: int, num_objects: int, camera_shape: t
     return problems
 
 
-def verify_store(url: str, expect_samples: int | None = None, threads: int | None = None) -> VerifyReport:
+def verify_store(url, expect_samples: int | None = None, threads: int | None = None,
+                 checked: Collection[int] = ()) -> VerifyReport:
     """Verify every shard of the store at ``url``; never raises for a bad store (problems are reported).
 
-    ``threads``: shards checked at once (None: one per core, at most 8).
+    ``threads``: shards checked at once (None: one per core, at most 8). ``checked``: shards that
+    :func:`verify_shard` passed after they were written (the generation service's render tasks do it, in
+    parallel with the rendering of other shards): of those only the marker is read again here.
     """
     from shared.store.reader import SampleStore
 
@@ -119,10 +123,10 @@ def verify_store(url: str, expect_samples: int | None = None, threads: int | Non
         start, stop = store.shard_bounds(i)
         if i not in done:
             return [f"shard {i} (samples {start}-{stop - 1}) is incomplete: no completion marker"], 0
-        problem, data = _read_checked(store, i)
-        if problem is not None:
-            return [f"shard {i}: {problem}"], 0
-        problems = check_shard_arrays(data, start, len(store.objects), (cam.height, cam.width))
+        if i in checked:
+            problems = _marker_problems(store, i)
+        else:
+            problems = verify_shard(store, i)
         return [f"shard {i}: {p}" for p in problems], 0 if problems else stop - start
 
     # shards in parallel threads (decoding, CRC and the numpy checks release the GIL), reported in order
@@ -133,6 +137,25 @@ def verify_store(url: str, expect_samples: int | None = None, threads: int | Non
     if expect_samples is not None and report.verified_samples != expect_samples:
         report.problems.append(f"{report.verified_samples} samples verified, expected {expect_samples}")
     return report
+
+
+def verify_shard(store, shard_index: int) -> list[str]:
+    """Problems of complete shard ``shard_index`` of ``store`` (a ``SampleStore``): its marker's count, that
+    every chunk decodes, the data against the marker's digest, then :func:`check_shard_arrays`."""
+    problem, data = _read_checked(store, shard_index)
+    if problem is not None:
+        return [problem]
+    cam = store.camera
+    return check_shard_arrays(data, store.shard_bounds(shard_index)[0], len(store.objects),
+                              (cam.height, cam.width))
+
+
+def _marker_problems(store, shard_index: int) -> list[str]:
+    start, stop = store.shard_bounds(shard_index)
+    marker = store.marker(shard_index) or {}
+    if marker.get("count") != stop - start or not marker.get("digest"):
+        return [f"marker counts {marker.get('count')} samples, expected {stop - start}"]
+    return []
 
 
 def _read_checked(store, shard_index: int) -> tuple[str | None, dict | None]:

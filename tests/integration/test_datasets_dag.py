@@ -255,3 +255,33 @@ def test_a_running_task_renews_its_lease(home, tmp_path):
     assert "beat:shard:2" not in runs.times(rec.id)  # per-task times stay out of GET /datasets/{id}
     time.sleep(0.2)
     assert runs.times(rec.id, tasks=True)["beat:shard:2"] == times["beat:shard:2"]  # the thread stopped
+
+
+def test_render_tasks_verify_their_own_shard_and_finalize_reads_only_the_markers(home, tmp_path,
+                                                                                  monkeypatch):
+    import shared.store.verify as V
+    from shared.errors import StoreError
+    from shared.generation.runstate import VERIFIED
+    from shared.store.location import StoreLocation
+    from shared.store.writer import read_marker
+
+    calls = []
+    real = V.verify_shard
+    monkeypatch.setattr(V, "verify_shard", lambda store, i: calls.append(i) or real(store, i))
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    rec = R.submit_run(runs, spec(seed=14), str(tmp_path / "stores"))
+    ex = Inline(runs, drop={R.FINALIZE: 1})
+    R.start_run(runs, rec.id, ex.send)
+    ex.run()
+    assert sorted(calls) == [0, 1, 2] and runs.members(rec.id, VERIFIED) == {0, 1, 2}
+    assert R.finalize_run(runs, rec.id)["ok"] and sorted(calls) == [0, 1, 2]  # finalize: markers only
+    assert runs.status(rec.id) == RunStatus.DONE and verify_store(rec.store, expect_samples=12).ok
+    # a shard that does not read back as written: pending again, the task fails with the problem
+    monkeypatch.setattr(V, "verify_shard", lambda store, i: ["data does not match the digest"] if i == 1
+                        else real(store, i))
+    bad = R.submit_run(runs, spec(seed=15), str(tmp_path / "stores"))
+    ex = Inline(runs)
+    R.start_run(runs, bad.id, ex.send)
+    with pytest.raises(StoreError, match="shard 1 does not verify after writing"):
+        ex.run()
+    assert read_marker(StoreLocation.parse(bad.store), 1) is None and 1 not in runs.members(bad.id, VERIFIED)
