@@ -154,14 +154,22 @@ def _plan(cols: _Columns, A, b, lo, hi, centre, ext) -> _Plan:
 
 
 def _choose_columns(y: np.ndarray, s: float, boxes: tuple, sample: int = 48) -> _Columns:
-    """Columns of cell size ``s / 2``, ``s`` or ``2 s``, whichever costs least (:meth:`_Plan.cost`) on
-    ``sample`` evenly spread boxes (``s`` itself for few boxes)."""
+    """Columns of cell size ``s``, or ``s / 2`` (``2 s``) when that costs less (:meth:`_Plan.cost`) on
+    ``sample`` evenly spread boxes and ``s`` gives far more candidates (entries) than entries
+    (candidates); ``s`` itself for few boxes."""
+    cols = _Columns(y, _grow(s, y))
     if len(boxes[0]) <= 2 * sample:
-        return _Columns(y, _grow(s, y))
+        return cols
     idx = np.linspace(0, len(boxes[0]) - 1, sample).astype(int)
     part = tuple(x[idx] for x in boxes)
-    options = [_Columns(y, _grow(f * s, y)) for f in (0.5, 1.0, 2.0)]
-    return min(options, key=lambda cols: _plan(cols, *part).cost())
+    plan = _plan(cols, *part)
+    if plan.candidates > 4 * plan.entries:
+        other = _Columns(y, _grow(s / 2, y))
+    elif 2 * plan.candidates < plan.entries:
+        other = _Columns(y, _grow(2 * s, y))
+    else:
+        return cols
+    return other if _plan(other, *part).cost() < plan.cost() else cols
 
 
 def copy_box_pairs(
