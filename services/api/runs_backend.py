@@ -10,8 +10,10 @@ from __future__ import annotations
 import logging
 import threading
 from dataclasses import dataclass, field
+from typing import Any
 
 from shared.contract import TASK_QUEUES
+from shared.generation.runstate import RunStore
 from shared.generation.settings import GenerationSettings
 
 log = logging.getLogger("depthgrasp.api")
@@ -20,8 +22,8 @@ log = logging.getLogger("depthgrasp.api")
 @dataclass
 class RunsBackend:
     settings: GenerationSettings
-    runs: object
-    celery: object
+    runs: RunStore
+    celery: Any  # a Celery app (send_task, control.revoke, AsyncResult)
     _stop: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
 

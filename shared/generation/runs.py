@@ -404,7 +404,7 @@ def _shard_written(record: RunRecord, shard_index: int) -> bool:
         return False
 
 
-def cancel_run(runs: RunStore, run_id: str, revoke: Revoke | None = None) -> RunStatus:
+def cancel_run(runs: RunStore, run_id: str, revoke: Revoke | None = None) -> RunStatus | None:
     """Stop the run; the store is kept. Returns the status.
 
     ``revoke(task_ids)`` (the adapter's ``app.control.revoke``) gets the ids of the run's tasks whose work is
@@ -559,7 +559,8 @@ def delete_run_store(runs: RunStore, run_id: str, store_root: str, confirm: str)
         raise InvalidInput(f"confirm must be the run id {run_id!r} to delete its store")
     status = runs.status(run_id)
     if status not in TERMINAL:
-        raise StoreError(f"run {run_id} is {status.value}: cancel it before deleting its store")
+        shown = status.value if status else "unknown"
+        raise StoreError(f"run {run_id} is {shown}: cancel it before deleting its store")
     if not record.store_owned:
         raise StoreError(f"the store {record.store} was given by the client, not created by run {run_id}: "
                          "it is not deleted")

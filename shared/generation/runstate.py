@@ -168,9 +168,14 @@ class RunStore:
         return rec
 
 
-def _text(value) -> str | None:
+def _text(value: Any) -> str | None:
     if value is None:
         return None
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _str(value: Any) -> str:
+    """A Redis reply that is never None (a member, a key, a value read with it) as text."""
     return value.decode() if isinstance(value, bytes) else str(value)
 
 
@@ -231,7 +236,7 @@ class RedisRunStore(RunStore):
         return int(self.r.scard(key))
 
     def members(self, run_id: str, kind: str) -> set[int]:
-        return {int(_text(m)) for m in self.r.smembers(self._k(run_id, kind))}
+        return {int(_str(m)) for m in self.r.smembers(self._k(run_id, kind))}
 
     def incr(self, run_id: str, key: str) -> int:
         return int(self.r.hincrby(self._k(run_id, "count"), key, 1))
@@ -250,25 +255,25 @@ class RedisRunStore(RunStore):
         raw = dict(self.r.hgetall(self._k(run_id)))
         if tasks:
             raw.update(self.r.hgetall(self._k(run_id, "tasks")))
-        return {_text(k)[2:]: float(_text(v)) for k, v in raw.items() if _text(k).startswith("t:")}
+        return {_str(k)[2:]: float(_str(v)) for k, v in raw.items() if _str(k).startswith("t:")}
 
     def add_error(self, run_id: str, error: RunError) -> None:
         self.r.rpush(self._k(run_id, "errors"), error.model_dump_json())
 
     def errors(self, run_id: str) -> list[RunError]:
         raw = self.r.lrange(self._k(run_id, "errors"), 0, 99)
-        return [RunError.model_validate_json(_text(e)) for e in raw]
+        return [RunError.model_validate_json(_str(e)) for e in raw]
 
     def add_task_id(self, run_id: str, what: str, task_id: str) -> None:
         self.r.sadd(self._k(run_id, "task_ids"), f"{what}|{task_id}")
 
     def task_ids(self, run_id: str) -> list[tuple[str, str]]:
-        pairs = (_text(m).split("|", 1) for m in self.r.smembers(self._k(run_id, "task_ids")))
+        pairs = (_str(m).split("|", 1) for m in self.r.smembers(self._k(run_id, "task_ids")))
         return sorted((w, i) for w, i in pairs)
 
     def list_ids(self, offset: int = 0, limit: int = 50) -> tuple[list[str], int]:
         index = f"{self.p}:index"
-        ids = [_text(i) for i in self.r.zrevrange(index, offset, offset + limit - 1)]
+        ids = [_str(i) for i in self.r.zrevrange(index, offset, offset + limit - 1)]
         return ids, int(self.r.zcard(index))
 
 

@@ -133,7 +133,7 @@ def generate_shard(url: str | StoreLocation, shard_index: int, progress=None) ->
         penalty[j, :k] = sample["penalties"]
         if progress is not None:
             progress(j + 1, count)
-    arrays = {
+    arrays: dict[str, np.ndarray] = {
         schema.DEPTH: depth,
         schema.GRASP: pose_to_pos_rpy(grasp_pose[:, 0]).astype(np.float32),
         schema.GRASP_POSE: grasp_pose[:, 0].astype(np.float32),

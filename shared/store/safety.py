@@ -58,7 +58,7 @@ def inspect_target(location: StoreLocation) -> TargetState:
     if not schema.is_sample_store(attrs):
         return TargetState(location.url, "foreign", entries=entries,
                            reason="it holds a Zarr group without the depthgrasp store attributes")
-    return TargetState(location.url, "store", attrs=dict(attrs), entries=entries)
+    return TargetState(location.url, "store", attrs=dict(attrs or {}), entries=entries)
 
 
 def refusal(state: TargetState) -> str:

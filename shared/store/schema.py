@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -194,7 +194,7 @@ def num_shards_for(num_samples: int, shard_size: int) -> int:
     return -(-num_samples // shard_size)
 
 
-def open_group(location, mode: str = "r", consolidated: bool = False):
+def open_group(location: Any, mode: Literal["r", "r+"] = "r", consolidated: bool = False) -> Any:
     """The zarr group of the store at ``location`` (a :class:`shared.store.location.StoreLocation`): the one
     place a store's group is opened.
 
@@ -210,7 +210,7 @@ def open_group(location, mode: str = "r", consolidated: bool = False):
                            use_consolidated=None if consolidated and mode == "r" else False)
 
 
-def open_store(url: str, mode: str = "r"):
+def open_store(url: str, mode: Literal["r", "r+"] = "r") -> Any:
     """The zarr group of the store at ``url`` (a path or ``s3://`` URL): :func:`open_group` of its parsed
     location, with the consolidated metadata when reading. Prefer :class:`shared.store.reader.SampleStore`
     for reading samples."""

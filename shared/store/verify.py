@@ -12,6 +12,7 @@ import numpy as np
 from shared.errors import DepthgraspError
 from shared.geometry.pose import pose_to_pos_rpy
 from shared.store import schema
+from shared.store.location import StoreLocation
 from shared.store.writer import shard_digest
 
 _RIGID_TOL = 1e-4
@@ -83,7 +84,7 @@ def check_shard_arrays(data: dict, start: int, num_objects: int, camera_shape: t
     return problems
 
 
-def verify_store(url, expect_samples: int | None = None, threads: int | None = None,
+def verify_store(url: str | StoreLocation, expect_samples: int | None = None, threads: int | None = None,
                  checked: Collection[int] = ()) -> VerifyReport:
     """Verify every shard of the store at ``url``; never raises for a bad store (problems are reported).
 
@@ -143,8 +144,8 @@ def verify_shard(store, shard_index: int) -> list[str]:
     """Problems of complete shard ``shard_index`` of ``store`` (a ``SampleStore``): its marker's count, that
     every chunk decodes, the data against the marker's digest, then :func:`check_shard_arrays`."""
     problem, data = _read_checked(store, shard_index)
-    if problem is not None:
-        return [problem]
+    if problem is not None or data is None:
+        return [problem or "cannot read"]
     cam = store.camera
     return check_shard_arrays(data, store.shard_bounds(shard_index)[0], len(store.objects),
                               (cam.height, cam.width))
@@ -176,7 +177,7 @@ def _read_checked(store, shard_index: int) -> tuple[str | None, dict | None]:
     return None, data
 
 
-def damaged_shards(url: str, shards=None) -> dict[int, str]:
+def damaged_shards(url: str | StoreLocation, shards: Collection[int] | None = None) -> dict[int, str]:
     """``{shard index: problem}`` of the complete shards of ``url`` (or of ``shards``) that fail their check.
 
     A complete shard is one with a completion marker; it is damaged when its marker count is wrong, a chunk
@@ -196,12 +197,11 @@ def damaged_shards(url: str, shards=None) -> dict[int, str]:
     return out
 
 
-def invalidate_damaged_shards(url: str) -> dict[int, str]:
+def invalidate_damaged_shards(url: str | StoreLocation) -> dict[int, str]:
     """Delete the completion markers of the damaged shards of ``url`` so that a rerun regenerates them.
 
     Returns ``{shard index: problem}`` of the shards invalidated (empty for an intact store or no store).
     """
-    from shared.store.location import StoreLocation
     from shared.store.writer import remove_marker
 
     location = StoreLocation.of(url)

@@ -85,7 +85,7 @@ def shard_digest(arrays: Mapping[str, np.ndarray]) -> str:
     crc = 0
     for name in sorted(arrays):
         data = np.ascontiguousarray(arrays[name])
-        crc = zlib.crc32(memoryview(data.reshape(-1)).cast("B") if data.size else b"", crc)
+        crc = zlib.crc32(data.reshape(-1).data.cast("B") if data.size else b"", crc)
     return f"{crc:08x}"
 
 

@@ -5,7 +5,7 @@ The run coordinator is :mod:`shared.generation.runs`; tasks go to the workers by
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, Path, Query, Response
 
@@ -18,8 +18,7 @@ from shared.generation.runstate import RunView
 
 router = APIRouter(prefix="/datasets", tags=["datasets"])
 RunId = Annotated[str, Path(pattern=r"^[A-Za-z0-9_-]{1,64}$", description="the run id")]
-ERRORS = {401: {"model": ErrorPublic}, 404: {"model": ErrorPublic}, 409: {"model": ErrorPublic},
-          422: {"model": ErrorPublic}}
+ERRORS: dict[int | str, dict[str, Any]] = {code: {"model": ErrorPublic} for code in (401, 404, 409, 422)}
 
 
 @router.post("", status_code=202, response_model=DatasetCreated, responses=ERRORS,
