@@ -230,7 +230,8 @@ def _reference_frame(M: np.ndarray, o: np.ndarray) -> tuple[np.ndarray, np.ndarr
     if np.linalg.norm(x) < 1e-6:
         x = M[0, 1] - (M[0, 1] @ z) * z
     x = x / np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z]), o.mean(axis=0)
+    y = np.array([z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]])
+    return np.stack([x, y, z]), o.mean(axis=0)
 
 
 def _exact_test(points, M, o, lo, hi, padv, ci, pi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

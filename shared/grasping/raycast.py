@@ -271,6 +271,12 @@ def _union_candidates(index: CellIndex, lo: np.ndarray, hi: np.ndarray) -> np.nd
     return np.sort(index.candidates(lo.min(axis=0), hi.max(axis=0)))
 
 
+def _extent(corners: tuple[np.ndarray, ...], axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest and largest of ``corner . axis`` over the corners (each (P, 3)), per row (P,)."""
+    h = [dot3(c, axis) for c in corners]
+    return np.minimum(np.minimum(h[0], h[1]), h[2]), np.maximum(np.maximum(h[0], h[1]), h[2])
+
+
 def _rays_in_boxes(ab: np.ndarray, gi: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
     """(pair, ray) with ray ``r`` of group ``gi[p]`` inside box ``p``: ``lo[p] <= ab[gi[p], r] <= hi[p]``
     (``ab`` (G, R, 2), boxes (P, 2)). The rays of each group are sorted by their first coordinate, a
@@ -339,14 +345,14 @@ def cast_ray_groups(
     fi = cand[ki]
     v0 = query.v0[fi]
     corners = (v0, v0 + query.e1[fi], v0 + query.e2[fi])
-    hd = np.stack([dot3(c, d[gi]) for c in corners], axis=1)  # along the rays first: the thinnest extent
-    keep = (hd.max(axis=1) + tol >= olo[gi, 2]) & (hd.min(axis=1) - tol <= ohi[gi, 2])
+    lo_d, hi_d = _extent(corners, d[gi])  # along the rays first: the thinnest extent
+    keep = (hi_d + tol >= olo[gi, 2]) & (lo_d - tol <= ohi[gi, 2])
     gi, fi = gi[keep], fi[keep]
-    ba, bb = basis[gi, 0], basis[gi, 1]
-    ta = np.stack([dot3(c[keep], ba) for c in corners], axis=1)  # (P, 3 corners) across the rays
-    tb = np.stack([dot3(c[keep], bb) for c in corners], axis=1)
-    tlo = np.stack([ta.min(axis=1), tb.min(axis=1)], axis=1) - tol
-    thi = np.stack([ta.max(axis=1), tb.max(axis=1)], axis=1) + tol
+    corners = tuple(c[keep] for c in corners)
+    lo_a, hi_a = _extent(corners, basis[gi, 0])  # across the rays
+    lo_b, hi_b = _extent(corners, basis[gi, 1])
+    tlo = np.stack([lo_a, lo_b], axis=1) - tol
+    thi = np.stack([hi_a, hi_b], axis=1) + tol
     keep = np.all((thi >= olo[gi, :2]) & (tlo <= ohi[gi, :2]), axis=1)
     gi, fi, tlo, thi = gi[keep], fi[keep], tlo[keep], thi[keep]
     pi, ri = _rays_in_boxes(o_l[..., :2], gi, tlo, thi)

@@ -266,20 +266,13 @@ def _face_events(sf: _ShapeFrame, fv, tri, centre, radius, M, o, best: np.ndarra
     np.minimum.at(best, ci, s)
 
 
-def _face_spheres(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Triangles (F, 3, 3), centroids (F, 3) and bounding radii about them (F,) of ``mesh``."""
-    tri = np.asarray(mesh.triangles, dtype=float)
-    centre = tri.mean(axis=1)
-    return tri, centre, np.linalg.norm(tri - centre[:, None], axis=2).max(axis=1)
-
-
 def predict_first_contact(query, mesh, finger: LinearFinger, T: np.ndarray) -> np.ndarray:
     """Predicted closing fraction (C,) at which ``finger`` first touches the object, for GCP poses
     ``T`` (C, 4, 4) (``inf`` when no contact is found within the closing). Never earlier than the true
     first contact of the surfaces; later when an edge-edge contact comes first."""
     C = len(T)
     best_all = np.full(C, np.inf)
-    tri, centre, radius = _face_spheres(mesh)
+    tri, centre, radius = np.asarray(mesh.triangles, dtype=float), query.centre, query.radius
     r_max = float(radius.max()) if len(radius) else 0.0
     for j in range(len(finger.shapes)):
         sf = _shape_frame(finger, j)

@@ -404,8 +404,18 @@ class Hand:
         """Contact pads (see :class:`Pad`) in the world frame (GCP frame when ``T_world_gcp`` is None)."""
         T_world_gcp = np.eye(4) if T_world_gcp is None else np.asarray(T_world_gcp, dtype=float)
         links = self.link_poses_gcp(q)
+        return [
+            Pad(finger, link, T_world_gcp @ links[link] @ T_link_pad, size.copy())
+            for finger, link, T_link_pad, size in self._pad_offsets()
+        ]
+
+    def _pad_offsets(self) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+        """(finger, link, T_link_pad (4, 4), size (2,)) of every pad, built once (they do not depend on q)."""
+        cached = self.__dict__.get("_pad_offsets_cache")
+        if cached is not None:
+            return cached
         finger_of = {c: f.name for f in self.fingers for c in f.contact_links}
-        out = []
+        cached = []
         for pad in self.description.pads:
             z = np.asarray(pad.normal, dtype=float)
             z /= np.linalg.norm(z)
@@ -415,15 +425,9 @@ class Hand:
             T_link_pad = np.eye(4)
             T_link_pad[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
             T_link_pad[:3, 3] = pad.center
-            out.append(
-                Pad(
-                    finger_of[pad.link],
-                    pad.link,
-                    T_world_gcp @ links[pad.link] @ T_link_pad,
-                    np.asarray(pad.size, dtype=float),
-                )
-            )
-        return out
+            cached.append((finger_of[pad.link], pad.link, T_link_pad, np.asarray(pad.size, dtype=float)))
+        self.__dict__["_pad_offsets_cache"] = cached
+        return cached
 
     pad_frames = pads
 
