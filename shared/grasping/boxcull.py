@@ -37,14 +37,15 @@ def motion_coordinates(points: np.ndarray, M: np.ndarray, o: np.ndarray) -> np.n
 class _Columns:
     """Points (V, 3) of frame ``y`` sorted into columns of cell size ``s`` over axes 0, 1 (then by y_2)."""
 
-    def __init__(self, y: np.ndarray, s: float):
+    def __init__(self, y: np.ndarray, s: float, ylo: np.ndarray, yhi: np.ndarray):
+        """``ylo, yhi`` (3,): the smallest and largest coordinates of ``y``."""
         self.s = s
-        self.g0 = y[:, :2].min(axis=0)
-        self.shape = np.floor((y[:, :2].max(axis=0) - self.g0) / s).astype(int) + 1
+        self.g0 = ylo[:2]
+        self.shape = np.floor((yhi[:2] - self.g0) / s).astype(int) + 1
         ij = np.minimum(np.floor((y[:, :2] - self.g0) / s).astype(int), self.shape - 1)
         col = ij[:, 0] * self.shape[1] + ij[:, 1]
-        self.zmin = float(y[:, 2].min())
-        self.width = float(y[:, 2].max()) - self.zmin + 1.0  # > the z span: keys of columns never overlap
+        self.zmin = float(ylo[2])
+        self.width = float(yhi[2]) - self.zmin + 1.0  # > the z span: keys of columns never overlap
         key = col * self.width + (y[:, 2] - self.zmin)
         self.order = np.argsort(key, kind="stable")
         self.key = key[self.order]
@@ -58,20 +59,19 @@ class _Columns:
         return np.searchsorted(self.key, lo, "left"), np.searchsorted(self.key, hi, "right")
 
 
-def _cell_size(ext: np.ndarray, y: np.ndarray) -> float:
-    """Cell size for boxes whose bounding boxes in frame ``y`` have full cross extents ``ext`` (B, 2):
-    a third of their mean narrower extent, but at least enough for about 16 columns per box."""
-    return max(
-        float(ext.min(axis=1).mean()) / 3.0, float(np.sqrt((ext[:, 0] * ext[:, 1]).mean() / 16.0)), 1e-4
-    )
+def _cell_size(ext: np.ndarray) -> float:
+    """Cell size for boxes whose bounding boxes in the grid frame have full cross extents ``ext``
+    (B, 2): a third of their mean narrower extent, but at least enough for about 16 columns per box."""
+    narrow = float(np.minimum(ext[:, 0], ext[:, 1]).mean())
+    return max(narrow / 3.0, float(np.sqrt((ext[:, 0] * ext[:, 1]).mean() / 16.0)), 1e-4)
 
 
-def _grow(s: float, y: np.ndarray) -> float:
-    """``s`` doubled until a grid over the points ``y`` has at most ``_MAX_COLUMNS`` columns."""
-    span = y[:, :2].max(axis=0) - y[:, :2].min(axis=0)
+def _columns(y: np.ndarray, s: float, ylo: np.ndarray, yhi: np.ndarray) -> _Columns:
+    """Columns of cell size ``s``, doubled until the grid has at most ``_MAX_COLUMNS`` columns."""
+    span = yhi[:2] - ylo[:2]
     while np.prod(np.floor(span / s) + 1) > _MAX_COLUMNS:
         s *= 2.0
-    return s
+    return _Columns(y, s, ylo, yhi)
 
 
 def _frame_boxes(A, b, lo, hi) -> tuple[np.ndarray, np.ndarray]:
@@ -157,16 +157,17 @@ def _choose_columns(y: np.ndarray, s: float, boxes: tuple, sample: int = 48) -> 
     """Columns of cell size ``s``, or ``s / 2`` (``2 s``) when that costs less (:meth:`_Plan.cost`) on
     ``sample`` evenly spread boxes and ``s`` gives far more candidates (entries) than entries
     (candidates); ``s`` itself for few boxes."""
-    cols = _Columns(y, _grow(s, y))
+    ylo, yhi = y.min(axis=0), y.max(axis=0)
+    cols = _columns(y, s, ylo, yhi)
     if len(boxes[0]) <= 2 * sample:
         return cols
     idx = np.linspace(0, len(boxes[0]) - 1, sample).astype(int)
     part = tuple(x[idx] for x in boxes)
     plan = _plan(cols, *part)
     if plan.candidates > 4 * plan.entries:
-        other = _Columns(y, _grow(s / 2, y))
+        other = _columns(y, s / 2, ylo, yhi)
     elif 2 * plan.candidates < plan.entries:
-        other = _Columns(y, _grow(2 * s, y))
+        other = _columns(y, 2 * s, ylo, yhi)
     else:
         return cols
     return other if _plan(other, *part).cost() < plan.cost() else cols
@@ -213,7 +214,7 @@ def _pairs(points, M, o, lo, hi, padv) -> tuple[np.ndarray, np.ndarray, np.ndarr
     b = np.einsum("cij,cj->ci", M, orf - o)
     centre, ext = _frame_boxes(A, b, lo_p, hi_p)
     boxes = (A, b, lo_p, hi_p, centre, ext)
-    plan = _plan(_choose_columns(y, _cell_size(2.0 * ext[:, :2], y), boxes), *boxes)
+    plan = _plan(_choose_columns(y, _cell_size(2.0 * ext[:, :2]), boxes), *boxes)
     cols, cc, start, end = plan.cols, plan.cc, plan.start, plan.end
     count = np.maximum(end - start, 0)
     ci = np.repeat(cc, count)

@@ -72,10 +72,11 @@ def reduce_patch(local_xy: np.ndarray, max_points: int) -> np.ndarray:
         return np.arange(len(local_xy))
     centred = local_xy - local_xy.mean(axis=0)
     scores = centred @ _EXTREME_DIRECTIONS[: max(max_points, 1)].T  # (k, m)
+    best = np.argmax(scores, axis=0)  # the extreme point of each direction
+    far = np.linalg.norm(centred[best], axis=1) > 1e-6
     chosen: list[int] = []
-    for j in range(scores.shape[1]):
-        i = int(np.argmax(scores[:, j]))
-        if i not in chosen and np.linalg.norm(centred[i]) > 1e-6:
+    for i, ok in zip(best.tolist(), far.tolist(), strict=True):
+        if ok and i not in chosen:
             chosen.append(i)
         if len(chosen) >= max_points:
             break
