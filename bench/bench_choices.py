@@ -65,7 +65,7 @@ def render_views(path: Path, count: int) -> Path:
         depths.append((depth, train.camera))
     for i in range(n_prim):
         mesh = primitive_mesh(KINDS[i % len(KINDS)], rng)
-        prim = cast(ObjectLike, _MeshObject(mesh, f"prim-{i}"))  # render_view reads mesh, mass, name only
+        prim = cast("ObjectLike", _MeshObject(mesh, f"prim-{i}"))  # render_view reads mesh, mass, name only
         depth, _ = render_view(prim, np.asarray(mesh.convex_hull.vertices), train, PoseSamplerConfig(),
                                np.random.default_rng([i, 2]))
         depths.append((depth, train.camera))
