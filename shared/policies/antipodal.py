@@ -18,6 +18,9 @@ sits at the depth where the outline is.
   centimetre between the GCP depth and the contacts' depth, minus ``tilt_weight`` per degree of approach
   tilt away from the viewing ray; ``-inf`` when the object fills the opening, misses the line, or the
   approach is tilted more than ``max_tilt_deg``.
+
+``SilhouetteScorer.bind(depth)`` computes the outline once for the several sets of poses a request scores
+on one image (on the object's bounding box: the same values as on the whole image).
 """
 
 from __future__ import annotations

@@ -9,6 +9,8 @@ the surface slopes along and across the closing axis (:func:`depth_slopes`). Dep
 bilinearly with normalised weights, so invalid pixels never blend into valid ones.
 The network also sees the grasp's rotation in the crop frame (GCP y and z axes, 6 numbers) and its depth
 offset from the Z-compensation target (1 number), and outputs one logit of P(force closure after AVPP).
+Without autograd (inference, validation) the forward pass gives the same logits, bit for bit, faster on
+the CPU (:meth:`QualityNet._conv_no_grad`); training runs the plain layers.
 """
 
 from __future__ import annotations
