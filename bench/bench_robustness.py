@@ -49,7 +49,11 @@ def bench_object(path: Path, hand, grasps: int, n: int, quality: bool) -> dict:
 
     obj = import_mesh(path)
     planned = get_planner("antipodal").run(obj, hand, grasps, np.random.default_rng(0)).grasps
-    old_s, new_s, old_cpu, new_cpu, agree, fc = [], [], [], [], 0, []
+    old_s: list[float] = []
+    new_s: list[float] = []
+    old_cpu: list[float] = []
+    new_cpu: list[float] = []
+    agree, fc = 0, []
     for i, g in enumerate(planned):
         for fn, acc, cpu in (
             (robust_force_closure_reference, old_s, old_cpu),

@@ -168,7 +168,9 @@ def _nearest_contact(obj, hand, T, q, links, query) -> tuple[np.ndarray, np.ndar
 def _gather(obj, hand, T, closing: ClosingResult, pads, patches, query) -> Contacts:
     """Contacts of one closed copy from its ``pads`` and their touching areas ``patches`` (pad index
     -> (points, normals), for the pads of touching fingers), in finger then pad order."""
-    points, normals, links = [], [], []
+    point_parts: list[np.ndarray] = []
+    normal_parts: list[np.ndarray] = []
+    links: list[str] = []
     for k, finger in enumerate(hand.fingers):
         if not closing.touching[k]:
             continue
@@ -177,8 +179,8 @@ def _gather(obj, hand, T, closing: ClosingResult, pads, patches, query) -> Conta
             if pad.finger != finger.name:
                 continue
             p, n = patches[j]
-            points.append(p)
-            normals.append(n)
+            point_parts.append(p)
+            normal_parts.append(n)
             links.extend([pad.link] * len(p))
             found += len(p)
         if found == 0:
@@ -186,12 +188,12 @@ def _gather(obj, hand, T, closing: ClosingResult, pads, patches, query) -> Conta
                 obj, hand, T, closing.q, list(finger.contact_links) or list(finger.links), query
             )
             if near is not None:
-                points.append(near[0])
-                normals.append(near[1])
+                point_parts.append(near[0])
+                normal_parts.append(near[1])
                 links.append(near[2])
-    if not points:
+    if not point_parts:
         return Contacts.empty()
-    points, normals = np.concatenate(points), np.concatenate(normals)
+    points, normals = np.concatenate(point_parts), np.concatenate(normal_parts)
     keep = np.linalg.norm(normals, axis=1) > 0.5  # degenerate faces carry zero normals: no contact there
     if not keep.all():
         links = [x for x, k in zip(links, keep, strict=True) if k]
