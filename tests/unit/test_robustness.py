@@ -160,3 +160,19 @@ def test_grouped_ray_casts_and_prism_vertices_match_one_by_one():
         i1, l1 = points_in_box_frame(q, T[g], lo, hi)
         np.testing.assert_array_equal(idx[gi == g], i1)
         np.testing.assert_array_equal(local[gi == g], l1)
+
+
+def test_batched_path_matches_reference_on_a_dense_mesh_with_many_copies(panda):
+    """150 copies on a 5,120-face bumpy sphere: the culling grids choose their cells from samples of
+    the boxes (more than 96 boxes per pass), and the result stays the reference's bit for bit."""
+    mesh = trimesh.creation.icosphere(4, 0.03)
+    mesh.vertices *= 1.0 + 0.05 * np.sin(25 * mesh.vertices[:, :1]) * np.cos(31 * mesh.vertices[:, 1:2])
+    obj = _model(mesh, "dense_bumpy")
+    co = obj.collision_object()
+    fingers = linear_fingers(panda)
+    poses = perturbed_poses(GRASPS[0], 150, 0.01, np.deg2rad(5), np.random.default_rng(7))
+    a = _copies_batched(obj, panda, fingers, poses, CFG, co, False)
+    b = _copies_one_by_one(obj, panda, poses, CFG, co, False)
+    assert a[0].sum() > 50 and a[1].sum() > 0  # many valid copies, some force closure
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
