@@ -135,3 +135,21 @@ def test_damaged_shards_are_found_and_invalidated(store_url_factory):
     assert sorted(invalidate_damaged_shards(url)) == [0, 1]
     assert writer.completed_shards(loc, 2) == []
     assert invalidate_damaged_shards(url) == {}
+
+
+def test_markers_are_written_atomically_and_their_temporary_names_belong_to_the_store(tmp_path):
+    from shared.fileio import temporary_sibling
+
+    loc = StoreLocation.parse(str(tmp_path / "m.zarr"))
+    writer.write_marker(loc, 3, {"count": 4, "digest": "00ff00ff"})
+    assert os.listdir(loc.join(schema.MARKER_PREFIX)) == ["000003.json"]  # no temporary file left
+    assert writer.read_marker(loc, 3) == {"count": 4, "digest": "00ff00ff"}
+    tmp = temporary_sibling(loc.join(schema.marker_key(3))).name
+    assert schema.is_marker_name(tmp) and schema.is_marker_name("000003.json.tmp123")
+    assert not schema.is_marker_name(".notes.txt") and not schema.is_marker_name("000003.json.bak")
+    # a store's verify and the digest it checks agree with the in-place CRC of the writer
+    data = {"a": np.arange(12, dtype=np.float32).reshape(3, 4), "b": np.zeros(0, dtype=np.int32)}
+    import zlib
+
+    want = zlib.crc32(data["a"].tobytes())
+    assert writer.shard_digest(data) == f"{want:08x}"
