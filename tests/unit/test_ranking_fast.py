@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 from scipy import ndimage
 
 from shared.errors import InvalidInput
@@ -22,9 +23,10 @@ from shared.policies.candidates import CandidateGrid, apply_params, grid_params,
 from shared.policies.faces import FaceConfig, best_face_grasp
 from shared.policies.labels import avpp_on_depth
 from shared.policies.ranking import RankedPolicy, WeightedScorer, bind_scorer, object_face_grasp
-from training.quality.net import QualityNet, _pool2, grasp_crops
+from training.quality.net import CropConfig, QualityNet, _pool2, grasp_crops
 
 CAMERA = CameraIntrinsics()
+INTRINSICS = (CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy)
 
 
 def _whole_image_outline(depth: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -137,6 +139,62 @@ def test_quality_net_no_grad_forward_is_bit_identical_to_atens_layers():
     with torch.enable_grad():
         assert torch.equal(fast, net(crops, feats).detach())
     assert "_onednn" not in "".join(net.state_dict())  # the state dict is unchanged
+
+
+def _reference_crops(image: torch.Tensor, poses: torch.Tensor, fx, fy, cx, cy, crop=CropConfig()):
+    """Crops and features of one image as ``grasp_crops`` computed them before the latency work."""
+    from training.quality.net import Z_TARGET, crop_frames
+
+    h, w = image.shape
+    p = poses[:, :3, 3]
+    z = p[:, 2].clamp(min=1e-3)
+    u, v = fx * p[:, 0] / z + cx, fy * p[:, 1] / z + cy
+    psi, R_crop = crop_frames(poses)
+    r_u, r_v = crop.half_width_m * fx / z, crop.half_width_m * fy / z
+    c, s = torch.cos(psi), torch.sin(psi)
+    theta = torch.zeros(len(poses), 2, 3)
+    theta[:, 0, 0], theta[:, 0, 1] = r_u * c * 2 / w, -r_u * s * 2 / w
+    theta[:, 1, 0], theta[:, 1, 1] = r_v * s * 2 / h, r_v * c * 2 / h
+    theta[:, 0, 2], theta[:, 1, 2] = (u + 0.5) * 2 / w - 1, (v + 0.5) * 2 / h - 1
+    grid = F.affine_grid(theta, [len(poses), 1, crop.size, crop.size], align_corners=False)
+    valid_px = (image > 0).float()
+    src = torch.stack([image * valid_px, valid_px])[None]
+    sampled = F.grid_sample(src, grid.clone().reshape(1, -1, crop.size, 2), mode="bilinear",
+                            padding_mode="zeros", align_corners=False)
+    both = sampled[0].reshape(2, len(poses), crop.size, crop.size).transpose(0, 1).contiguous()
+    weight = both[:, 1:2]
+    valid = (weight > 0.5).float()
+    d = both[:, 0:1] / weight.clamp(min=1e-6)
+    rel = ((d - z[:, None, None, None]) / crop.depth_scale_m).clamp(-2.0, 2.0)
+    rel = torch.where(valid > 0, rel, torch.full_like(rel, 2.0))
+    cell = 2 * crop.half_width_m / crop.size
+    pd, pv = F.pad(d, (1, 1, 1, 1), mode="replicate"), F.pad(valid, (1, 1, 1, 1))
+    gx = (pd[:, :, 1:-1, 2:] - pd[:, :, 1:-1, :-2]) / (2 * cell)
+    gy = (pd[:, :, 2:, 1:-1] - pd[:, :, :-2, 1:-1]) / (2 * cell)
+    ok_x = pv[:, :, 1:-1, 2:] * pv[:, :, 1:-1, :-2] * valid
+    ok_y = pv[:, :, 2:, 1:-1] * pv[:, :, :-2, 1:-1] * valid
+    slopes = torch.cat([(gx * ok_x).clamp(-3.0, 3.0), (gy * ok_y).clamp(-3.0, 3.0)], dim=1)
+    feats = torch.cat([R_crop[:, :, 1], R_crop[:, :, 2], ((z - Z_TARGET) / crop.depth_scale_m)[:, None]], 1)
+    return torch.cat([rel, valid, slopes], dim=1), feats
+
+
+def test_crops_equal_the_reference_computation():
+    from scipy.spatial.transform import Rotation
+
+    g = torch.Generator().manual_seed(6)
+    images = torch.from_numpy(np.stack([_blob(seed=1), _blob(box=(0, 60, 100, 200), seed=2)]))
+    poses = torch.eye(4).repeat(40, 1, 1)
+    poses[:, :3, :3] = torch.from_numpy(Rotation.random(40, random_state=7).as_matrix().astype(np.float32))
+    poses[:, :3, 3] = torch.tensor([0.0, 0.0, 0.41]) + 0.03 * torch.randn(40, 3, generator=g)
+    index = torch.randint(0, 2, (40,), generator=g)
+    for i in (0, 1):
+        crops, feats = grasp_crops(images[i], poses, *INTRINSICS)
+        ref_crops, ref_feats = _reference_crops(images[i], poses, *INTRINSICS)
+        assert torch.equal(crops, ref_crops) and torch.equal(feats, ref_feats)
+    crops, _ = grasp_crops(images, poses, *INTRINSICS, image_index=index)
+    for i in (0, 1):
+        sel = index == i
+        assert torch.equal(crops[sel], _reference_crops(images[i], poses[sel], *INTRINSICS)[0])
 
 
 @pytest.mark.parametrize("shape", [(5, 3, 12, 12), (2, 8, 7, 9), (1, 1, 2, 2)])

@@ -73,10 +73,11 @@ def grasp_crops(images: torch.Tensor, poses: torch.Tensor, fx: float, fy: float,
     grid = F.affine_grid(theta, [n, 1, crop.size, crop.size], align_corners=False)
     both = _sample_per_image(images, grid, image_index)
     weight = both[:, 1:2]
-    valid = (weight > 0.5).to(images.dtype)
+    ok = weight > 0.5
+    valid = ok.to(images.dtype)
     d = both[:, 0:1] / weight.clamp(min=1e-6)  # normalised interpolation: invalid pixels do not bleed in
-    rel = ((d - z[:, None, None, None]) / crop.depth_scale_m).clamp(-2.0, 2.0)
-    rel = torch.where(valid > 0, rel, torch.full_like(rel, 2.0))
+    # (d - z) / scale clipped to +-2, invalid pixels 2 (in place on one new tensor)
+    rel = (d - z[:, None, None, None]).div_(crop.depth_scale_m).clamp_(-2.0, 2.0).masked_fill_(~ok, 2.0)
     slopes = depth_slopes(d, valid, 2 * crop.half_width_m / crop.size)
     feats = torch.cat([R_crop[:, :, 1], R_crop[:, :, 2], ((z - Z_TARGET) / crop.depth_scale_m)[:, None]], 1)
     return torch.cat([rel, valid, slopes], dim=1), feats
@@ -109,11 +110,11 @@ def depth_slopes(d: torch.Tensor, valid: torch.Tensor, cell_m: float, limit: flo
     """Surface slopes (N, 2, S, S) ``dz/dx, dz/dy`` (central differences over ``cell_m`` metre cells, in the
     crop frame; x = closing axis) of crop depths ``d`` (N, 1, S, S) m; 0 where a neighbour is invalid."""
     pad_d, pad_v = F.pad(d, (1, 1, 1, 1), mode="replicate"), F.pad(valid, (1, 1, 1, 1))
-    gx = (pad_d[:, :, 1:-1, 2:] - pad_d[:, :, 1:-1, :-2]) / (2 * cell_m)
-    gy = (pad_d[:, :, 2:, 1:-1] - pad_d[:, :, :-2, 1:-1]) / (2 * cell_m)
-    ok_x = pad_v[:, :, 1:-1, 2:] * pad_v[:, :, 1:-1, :-2] * valid
-    ok_y = pad_v[:, :, 2:, 1:-1] * pad_v[:, :, :-2, 1:-1] * valid
-    return torch.cat([(gx * ok_x).clamp(-limit, limit), (gy * ok_y).clamp(-limit, limit)], dim=1)
+    gx = (pad_d[:, :, 1:-1, 2:] - pad_d[:, :, 1:-1, :-2]).div_(2 * cell_m)
+    gy = (pad_d[:, :, 2:, 1:-1] - pad_d[:, :, :-2, 1:-1]).div_(2 * cell_m)
+    gx.mul_(pad_v[:, :, 1:-1, 2:] * pad_v[:, :, 1:-1, :-2] * valid).clamp_(-limit, limit)
+    gy.mul_(pad_v[:, :, 2:, 1:-1] * pad_v[:, :, :-2, 1:-1] * valid).clamp_(-limit, limit)
+    return torch.cat([gx, gy], dim=1)
 
 
 class QualityNet(nn.Module):
