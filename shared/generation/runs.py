@@ -463,13 +463,16 @@ def reconcile_run(runs: RunStore, run_id: str, send: Send, stale_after_s: float 
         return now - max([times.get(n, 0.0) for n in names] + [record.created_at]) > stale_after_s
 
     idle = stale("active", "started")  # no task of the run started or ended for stale_after_s
+    overtaken = _overtaken(times, now, lease)
 
     def lost(what: str) -> bool:
-        """Started and its lease expired (its worker died), or sent, never started and the run idle."""
-        started = times.get(f"start:{what}")
-        if started is not None and started >= times.get(f"sent:{what}", 0.0):
+        """Started and its lease expired (its worker died); or sent and never started while a task of its
+        queue sent after it started over a lease ago (queues are FIFO: a worker took this one and died
+        before it could record the start); or sent, never started and the whole run idle (a lost queue)."""
+        started, sent_at = times.get(f"start:{what}"), times.get(f"sent:{what}", 0.0)
+        if started is not None and started >= sent_at:
             return now - max(started, times.get(f"beat:{what}", 0.0)) > lease
-        return idle and stale(f"sent:{what}")
+        return sent_at < overtaken.get(what.split(":", 1)[0], 0.0) or (idle and stale(f"sent:{what}"))
 
     sent: list[str] = []
     if record.num_shards == 0:  # the start task never ran (or was lost, or its worker died)
@@ -495,6 +498,21 @@ def reconcile_run(runs: RunStore, run_id: str, send: Send, stale_after_s: float 
                   f"shard:{s}")
             sent.append(f"shard:{s}")
     return {"run_id": run_id, "sent": sent}
+
+
+def _overtaken(times: dict[str, float], now: float, lease: float) -> dict[str, float]:
+    """Per task kind (``plan``, ``shard``): the latest sent time of a task that started (after it was sent)
+    more than ``lease`` s ago; a task of that kind sent before it and never started was lost."""
+    out: dict[str, float] = {}
+    for name, sent_at in times.items():
+        if not name.startswith("sent:"):
+            continue
+        what = name[len("sent:"):]
+        started = times.get(f"start:{what}")
+        if started is not None and started >= sent_at and now - started > lease:
+            kind = what.split(":", 1)[0]
+            out[kind] = max(out.get(kind, 0.0), sent_at)
+    return out
 
 
 def reconcile_all(runs: RunStore, send: Send, stale_after_s: float = 600.0,

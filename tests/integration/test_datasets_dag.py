@@ -187,10 +187,12 @@ def test_a_busy_queue_is_not_flooded_but_a_dead_workers_shard_is_resent(home, tm
     runs.set_time(rec.id, "active", now)
     assert R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 50)["sent"] == []
     # shard 1 started (after it was sent) and never finished while others kept the run active: its worker
-    # died, it alone is sent again
+    # died, it is sent again; so is shard 0, sent before it and never started (queues are FIFO: a worker
+    # took it and died before recording its start); shard 2, sent after shard 1, is still queued
     runs.set_time(rec.id, "start:shard:1", now + 1)
     runs.set_time(rec.id, "active", now + 140)
-    assert R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 150)["sent"] == ["shard:1"]
+    assert R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 150)["sent"] == [
+        "shard:0", "shard:1"]
     # nothing at all happens for longer than stale_after_s: the queue lost its tasks, all are sent again
     sent = R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 500)["sent"]
     assert set(sent) == {"shard:0", "shard:1", "shard:2"}
@@ -241,6 +243,28 @@ def test_a_started_task_whose_lease_is_not_renewed_is_sent_again_soon(home, tmp_
     assert R.reconcile_run(runs, rec.id, held.send, now=now + 90, **kw)["sent"] == []  # sent again: waits
     held.run()
     assert runs.status(rec.id) == RunStatus.DONE and verify_store(rec.store, expect_samples=12).ok
+
+
+def test_a_task_taken_off_the_queue_and_lost_before_it_started_is_sent_again(home, tmp_path):
+    """A worker killed after taking a task and before recording its start leaves no trace; a task sent
+    after it (same FIFO queue) that started over a lease ago shows it was taken."""
+    import time
+
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    rec = R.submit_run(runs, spec(seed=16), str(tmp_path / "stores"))
+    held = Inline(runs)
+    R.start_run(runs, rec.id, held.send)
+    while held.queue and held.queue[0][0] == R.PLAN:
+        task, p = held.queue.popleft()
+        R.plan_run_object(runs, p["run_id"], p["object_index"], held.send)
+    now = time.time()
+    runs.set_time(rec.id, "active", now)
+    runs.set_time(rec.id, "start:shard:2", now + 1)  # the last one sent started; shards 0 and 1 never did
+    kw = dict(stale_after_s=600, lease_s=30)
+    runs.set_time(rec.id, "beat:shard:2", now + 20)
+    assert R.reconcile_run(runs, rec.id, held.send, now=now + 20, **kw)["sent"] == []  # within a lease
+    runs.set_time(rec.id, "beat:shard:2", now + 40)
+    assert R.reconcile_run(runs, rec.id, held.send, now=now + 45, **kw)["sent"] == ["shard:0", "shard:1"]
 
 
 def test_a_running_task_renews_its_lease(home, tmp_path):
