@@ -8,11 +8,12 @@ pair costs ``V x C``, while a box holds a few percent of the points. :func:`copy
 1. expresses the points in a reference frame of the boxes (``y = M_r (p - o_r)``, third axis along the
    mean of the boxes' third axes) and sorts them into columns of a 2-D grid over ``y``'s first two
    axes, by ``y_2`` inside a column;
-2. visits, per copy, the columns under its box's bounding box in that frame, and bounds ``y_2`` inside
+2. visits, per box, the columns under its bounding box in that frame, and bounds ``y_2`` inside
    each column by interval arithmetic on the box's three slabs (``y_c = A_c y + b_c``, the cell's
    ``y_0, y_1`` ranges), a conservative interval (margin ``_MARGIN``);
 3. takes each column's points in that ``y_2`` interval by ``searchsorted`` and tests those candidate
-   pairs exactly, one axis at a time, with the same elementwise arithmetic whatever the batch.
+   pairs exactly (the boxes' thinnest axis first), with the same elementwise arithmetic whatever the
+   batch. The cell size is chosen from the boxes' extents, checked on a sample of them.
 
 So the result is exactly the set of pairs a dense test with the same arithmetic finds (the tests compare).
 """
