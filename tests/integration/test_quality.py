@@ -114,6 +114,7 @@ def test_training_writes_a_loadable_scorer_and_a_ranked_predictor(quality_data, 
                                              init=str(tmp_path / "q" / "quality.pt")),
                           tmp_path / "q2", progress=lambda _s: None)
     assert tuned["config"]["init"] == "q/quality.pt" and tuned["config"]["robust_weight"] == 0.5
+    assert tuned["init_record"]["objects"] == record["objects"] == tuned["objects"]
     assert 0.0 <= tuned["metrics"]["top1_robust"] <= tuned["metrics"]["top1_fc"]
     with pytest.raises(InvalidInput, match="width"):
         train_quality(QualityTrainConfig(data=(str(quality_data),), epochs=1, width=8,

@@ -245,13 +245,32 @@ def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict
                    **ranking_metrics(predict_scores(net, val), val), "seconds": time.perf_counter() - t0}
         history.append(metrics)
         progress(json.dumps(metrics))
+    base = _init_record(config)
     record = {"kind": "grasp-quality", "hand": data.hand, "config": config.to_dict(),
               "train_candidates": int(len(train.fc)), "val_candidates": int(len(val.fc)),
               "train_fc_rate": float(train.fc.mean()),
-              "objects": list(data.objects), "metrics": history[-1] if history else {},
+              "objects": sorted(set(data.objects) | set(base.get("objects", []))),
+              "metrics": history[-1] if history else {},
               "history": history, "camera": network_camera(200).to_dict()}
+    if config.init is not None:  # the lineage: what the starting weights were trained on
+        record["init_record"] = {k: base[k] for k in ("config", "objects", "metrics", "init_record")
+                                 if k in base}
     save_quality(net, record, Path(out))
     return record
+
+
+def _init_record(config: QualityTrainConfig) -> dict:
+    """The ``quality.json`` beside ``config.init`` ({} without one): its objects count as training objects
+    of the fine-tuned model."""
+    if config.init is None:
+        return {}
+    path = Path(config.init).parent / QUALITY_RECORD
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InvalidInput(f"--init {Path(config.init).name} needs its {QUALITY_RECORD} beside it (the "
+                           "objects it was trained on are recorded with the new model)") from exc
+    return record if isinstance(record, dict) else {}
 
 
 def _initial_net(config: QualityTrainConfig) -> QualityNet:
