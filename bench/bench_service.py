@@ -191,7 +191,7 @@ def _service_run(env, tmp: Path, args, n_workers: int, tag: str) -> dict:
 
         runs = RedisRunStore(redis.Redis.from_url(REDIS))
         t = runs.times(run_id)
-        created = runs.record(run_id).created_at
+        created = runs.require(run_id).created_at
         shard_cpu = sum(_shard_cpu_s(w) for w in workers)
         return {"workers": n_workers, "seconds": round(t["finished"] - created, 3),
                 "seconds_seen_by_client": round(seconds, 3),
