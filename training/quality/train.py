@@ -292,12 +292,11 @@ def save_quality(net: QualityNet, record: dict, out: Path) -> None:
     ``quality.json`` there is replaced only when ``quality.json`` is a grasp-quality record (ours)."""
     _check_quality_folder(out)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".{QUALITY_MODEL}.tmp"
-    torch.save({"state_dict": net.state_dict(), "crop": net.crop.to_dict(), "width": net.width}, tmp)
-    tmp.replace(out / QUALITY_MODEL)
-    tmp = out / f".{QUALITY_RECORD}.tmp"
-    tmp.write_text(json.dumps(record, indent=2))
-    tmp.replace(out / QUALITY_RECORD)
+    from shared.fileio import atomic_path, atomic_write_text
+
+    with atomic_path(out / QUALITY_MODEL) as tmp:
+        torch.save({"state_dict": net.state_dict(), "crop": net.crop.to_dict(), "width": net.width}, tmp)
+    atomic_write_text(out / QUALITY_RECORD, json.dumps(record, indent=2))
 
 
 def _check_quality_folder(out: Path) -> None:
