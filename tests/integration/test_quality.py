@@ -182,11 +182,18 @@ def test_bundled_quality_network_trained_on_built_in_objects_only(ycb_dir):
     path = PRETRAINED_DIR / "quality.json"
     if not path.is_file():
         pytest.skip("no bundled quality network in training/pretrained/")
-    objects = set(json.loads(path.read_text())["objects"])
+    import re
+
+    from training.quality.primitives import KINDS
+
+    record = json.loads(path.read_text())
+    objects = set(record["objects"])
     train_ids = {e.id for e in builtin_entries() if e.split == "train"}
-    assert objects and objects <= train_ids
+    generated = re.compile(rf"usr-prim-({'|'.join(KINDS)})-\d{{4}}")  # `quality primitives` objects
+    assert objects and all(o in train_ids or generated.fullmatch(o) for o in objects)
+    assert set(record.get("init_record", {}).get("objects", [])) <= objects  # fine-tuned: its lineage too
     ycb_names = {p.stem for p in ycb_dir.glob("*.obj")}
-    assert not objects & ycb_names
+    assert not {o.removeprefix("usr-") for o in objects} & ycb_names
 
 
 
