@@ -225,11 +225,7 @@ def grasp_from_depth(
     timer = timer or _Timer()
     t_start = time.perf_counter() if t_start is None else t_start
     with timer.stage("hand"):
-        if hand is None:
-            hand = resolve_hand(options.hand, hand_name(predictor.hand))
-        elif options.hand and options.hand != hand.name:
-            raise InvalidInput(f"the request names hand {options.hand!r} but the grasp is planned for "
-                               f"{hand.name!r}")
+        hand = _request_hand(options, predictor, hand)
     with timer.stage("intrinsics"):
         h, w = depth.shape
         camera = options.intrinsics(w, h, camera_file)
@@ -239,23 +235,14 @@ def grasp_from_depth(
     plane_cfg = PlaneConfig(enabled=options.plane_removal)
     prepared = prepare_network_input(depth, camera, table, options.segment, predictor.camera, timer, pick,
                                      plane_cfg)
-    obj, res, net_in = prepared.object_depth, prepared.resampled, prepared.network_input
     seg = prepared.segmentation
     plane = None if seg is None or seg.plane is None else seg.plane
     with timer.stage("predict"):
-        g = np.asarray(predictor.predict(net_in), dtype=float).reshape(-1)
+        g = np.asarray(predictor.predict(prepared.network_input), dtype=float).reshape(-1)
     with timer.stage("unresample"):
-        if g.shape != (6,) or not np.isfinite(g).all():
-            raise InvalidInput(f"the network produced an unusable grasp {g.tolist()}", code="model_output")
-        g = g.copy()
-        g[2] += prepared.shift
-        T_cam_net = res.to_camera(pos_rpy_to_pose(g))
+        T_cam_net = _network_grasp_in_camera(g, prepared)
     with timer.stage("avpp"):
-        points, half = depth_primitives(obj, camera)
-        if plane is None:
-            result = avpp(hand, T_cam_net, points, half_sizes=half, config=avpp_cfg)
-        else:
-            result = avpp_on_table(hand, T_cam_net, points, half, avpp_cfg, (plane.normal, plane.offset))
+        points, result = _avpp_stage(hand, T_cam_net, prepared.object_depth, camera, avpp_cfg, plane)
     with timer.stage("checks"):
         warnings = list(seg.warnings) if seg is not None else []
         warnings += check_grasp(T_cam_net, result, points, plane)
@@ -269,10 +256,40 @@ def grasp_from_depth(
         z_compensation_m=float(prepared.shift),
         camera=camera,
         depth=depth,
-        object_depth=obj,
-        network_input=net_in,
-        resampled=res,
+        object_depth=prepared.object_depth,
+        network_input=prepared.network_input,
+        resampled=prepared.resampled,
         timings_ms=timer.timings,
         segmentation=seg,
         warnings=warnings,
     )
+
+
+def _avpp_stage(hand, T_cam_net: np.ndarray, object_depth: np.ndarray, camera, config, plane):
+    """``(points, AvppResult)``: the object's depth primitives (n, 3) m in the camera frame and AVPP of
+    ``T_cam_net`` (4, 4) against them, with the support ``plane`` as an obstacle when one was removed."""
+    points, half = depth_primitives(object_depth, camera)
+    if plane is None:
+        return points, avpp(hand, T_cam_net, points, half_sizes=half, config=config)
+    return points, avpp_on_table(hand, T_cam_net, points, half, config, (plane.normal, plane.offset))
+
+
+def _request_hand(options: GraspOptions, predictor: Predictor, hand):
+    """The hand of a request: ``hand`` when given (``options.hand`` must then name it), else the one
+    ``options.hand`` names, defaulting to the predictor's."""
+    if hand is None:
+        return resolve_hand(options.hand, hand_name(predictor.hand))
+    if options.hand and options.hand != hand.name:
+        raise InvalidInput(f"the request names hand {options.hand!r} but the grasp is planned for "
+                           f"{hand.name!r}")
+    return hand
+
+
+def _network_grasp_in_camera(g: np.ndarray, prepared) -> np.ndarray:
+    """The predictor's ``(x, y, z, roll, pitch, yaw)`` ``g`` (6,) in the Z-compensated network frame ->
+    GCP pose (4, 4) in the upload camera's frame (m); an unusable output is a 422 ``model_output``."""
+    if g.shape != (6,) or not np.isfinite(g).all():
+        raise InvalidInput(f"the network produced an unusable grasp {g.tolist()}", code="model_output")
+    g = g.copy()
+    g[2] += prepared.shift
+    return prepared.resampled.to_camera(pos_rpy_to_pose(g))
