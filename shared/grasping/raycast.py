@@ -328,20 +328,45 @@ def cast_ray_groups(
     cand = _union_candidates(query.face_index, lo, hi)
     if cand.size == 0:
         return dist, face
-    # across/along the ray: basis (a, b, d) per group; face extents vs ray coordinates
+    basis, o_l, olo, ohi = _group_frames(o, d, max_distance)
+    tol = 1e-7
+    gi, fi, tlo, thi = _culled_group_faces(query, cand, d, basis, olo, ohi, tol)
+    if gi.size == 0:
+        return dist, face
+    pi, ri = _rays_in_boxes(o_l[..., :2], gi, tlo, thi)
+    if pi.size == 0:
+        return dist, face
+    g, f = gi[pi], fi[pi]
+    dd = d[g]
+    t = ray_triangle_distance(o[g, ri], dd, query.v0[f], query.e1[f], query.e2[f], max_distance)
+    t = np.where(facing_mask(dd, query.face_normals[f], facing), t, np.inf)
+    _keep_nearest(dist, face, g, ri, f, t)
+    return dist, face
+
+
+def _group_frames(o: np.ndarray, d: np.ndarray, max_distance: float):
+    """Per group a basis (G, 3, 3) with rows ``a, b, d`` (across, across, along the rays), the origins
+    (G, R, 3) in it and the box ``olo``, ``ohi`` (G, 3) of the group's segments in it."""
     a = np.cross(d, np.eye(3)[np.argmin(np.abs(d), axis=1)])
     a /= np.linalg.norm(a, axis=1, keepdims=True)
     basis = np.stack([a, np.cross(d, a), d], axis=1)  # (G, 3, 3) rows a, b, d
     o_l = np.einsum("grj,gij->gri", o, basis)  # (G, R, 3) ray origins in the group basis
     olo, ohi = o_l.min(axis=1), o_l.max(axis=1)
     ohi[:, 2] += max_distance
-    tol = 1e-7
-    # faces whose centroid lies within its radius of the group's ray box (in the group basis)
+    return basis, o_l, olo, ohi
+
+
+def _culled_group_faces(query: MeshQuery, cand: np.ndarray, d: np.ndarray, basis: np.ndarray,
+                        olo: np.ndarray, ohi: np.ndarray, tol: float):
+    """(group, face) pairs (P,) that may hit, with each face's extent ``tlo``, ``thi`` (P, 2) across its
+    group's rays: centroid within its radius of the group's ray box, then the extent along the rays
+    (the thinnest), then across them (all conservative by ``tol`` m)."""
+    G = len(d)
     gi, ki, _ = copy_box_pairs(
         query.centre[cand], basis, np.zeros((G, 3)), olo - tol, ohi + tol, query.radius[cand] + tol
     )
     if gi.size == 0:
-        return dist, face
+        return gi, cand[ki], np.zeros((0, 2)), np.zeros((0, 2))
     fi = cand[ki]
     v0 = query.v0[fi]
     corners = (v0, v0 + query.e1[fi], v0 + query.e2[fi])
@@ -354,14 +379,14 @@ def cast_ray_groups(
     tlo = np.stack([lo_a, lo_b], axis=1) - tol
     thi = np.stack([hi_a, hi_b], axis=1) + tol
     keep = np.all((thi >= olo[gi, :2]) & (tlo <= ohi[gi, :2]), axis=1)
-    gi, fi, tlo, thi = gi[keep], fi[keep], tlo[keep], thi[keep]
-    pi, ri = _rays_in_boxes(o_l[..., :2], gi, tlo, thi)
-    if pi.size == 0:
-        return dist, face
-    g, f = gi[pi], fi[pi]
-    dd = d[g]
-    t = ray_triangle_distance(o[g, ri], dd, query.v0[f], query.e1[f], query.e2[f], max_distance)
-    t = np.where(facing_mask(dd, query.face_normals[f], facing), t, np.inf)
+    return gi[keep], fi[keep], tlo[keep], thi[keep]
+
+
+def _keep_nearest(dist: np.ndarray, face: np.ndarray, g: np.ndarray, ri: np.ndarray, f: np.ndarray,
+                  t: np.ndarray) -> None:
+    """Write into ``dist``, ``face`` (G, R) the nearest finite hit ``t`` of each (group ``g``, ray ``ri``)
+    pair, exact ties to the lowest face index ``f``."""
+    R = dist.shape[1]
     hit = np.isfinite(t)
     g, ri, f, t = g[hit], ri[hit], f[hit], t[hit]
     key = g * R + ri
@@ -371,7 +396,6 @@ def cast_ray_groups(
     first[1:] = key[1:] != key[:-1]
     dist.reshape(-1)[key[first]] = t[first]
     face.reshape(-1)[key[first]] = f[first]
-    return dist, face
 
 
 def points_in_boxes_frame(
