@@ -60,15 +60,7 @@ def render_preview(store, out_png: str | Path, count: int = 16, seed: int = 0,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    done = store.completed_shards()
-    if not done:
-        raise InvalidInput(f"{store.url} has no complete shard to preview")
-    if indices is None:
-        pool = np.concatenate([np.arange(*store.shard_bounds(i)) for i in done])
-        rng = np.random.default_rng(seed)
-        indices = sorted(rng.choice(pool, size=min(count, len(pool)), replace=False).tolist())
-    if not indices:
-        raise InvalidInput("nothing to preview: count must be >= 1")
+    indices = _preview_indices(store, count, seed, indices)
     data = store.read(indices)
     cam = store.camera
     objects = {o["index"]: o["name"] for o in store.objects}
@@ -81,30 +73,8 @@ def render_preview(store, out_png: str | Path, count: int = 16, seed: int = 0,
         ax.axis("off")
     for k, idx in enumerate(indices):
         ax = axes.ravel()[k]
-        depth = data["depth"][k]
-        valid = depth > 0
-        img = np.zeros(depth.shape + (3,))
-        if valid.any():
-            lo, hi = float(depth[valid].min()), float(depth[valid].max())
-            grey = 1.0 - 0.75 * (depth - lo) / max(hi - lo, 1e-6)  # near = bright
-            img[valid] = grey[valid, None]
-        ax.imshow(img, interpolation="nearest")
-        T = np.asarray(data["grasp_pose"][k], dtype=float)
-        if hand is not None:
-            for _, outline, finger in hand_outlines(hand, T, cam):
-                if finger:
-                    ax.fill(outline[:, 0], outline[:, 1], facecolor="#ff3b30", alpha=0.6, edgecolor="#ff3b30",
-                            lw=0.8)
-                else:
-                    closed = np.vstack([outline, outline[:1]])
-                    ax.plot(closed[:, 0], closed[:, 1], "-", color="#ff9500", lw=0.8, alpha=0.8)
-        stem = approach_stem(T)
-        if np.all(stem[:, 2] > 1e-3):
-            uv = cam.project(stem)
-            ax.plot(uv[:, 0], uv[:, 1], "-", color="#ffcc00", lw=1.2)
-            ax.plot(uv[0, 0], uv[0, 1], "o", color="#34c759", ms=3)
-        ax.set_xlim(-0.5, cam.width - 0.5)
-        ax.set_ylim(cam.height - 0.5, -0.5)
+        ax.imshow(_grey(data["depth"][k]), interpolation="nearest")
+        _draw_label(ax, hand, np.asarray(data["grasp_pose"][k], dtype=float), cam)
         name = objects.get(int(data["object_index"][k]), "?")
         ax.set_title(f"#{idx} {name}\npenalty {float(data['penalty'][k]):.2f}", fontsize=7)
     fig.suptitle(f"{store.num_samples} samples, {len(store.objects)} objects, hand {store.attrs.get('hand')}"
@@ -116,3 +86,48 @@ def render_preview(store, out_png: str | Path, count: int = 16, seed: int = 0,
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
     return [int(i) for i in indices]
+
+
+def _preview_indices(store, count: int, seed: int, indices: list[int] | None) -> list[int]:
+    """``indices``, or ``count`` distinct random samples of the complete shards drawn with ``seed``."""
+    done = store.completed_shards()
+    if not done:
+        raise InvalidInput(f"{store.url} has no complete shard to preview")
+    if indices is None:
+        pool = np.concatenate([np.arange(*store.shard_bounds(i)) for i in done])
+        rng = np.random.default_rng(seed)
+        indices = sorted(rng.choice(pool, size=min(count, len(pool)), replace=False).tolist())
+    if not indices:
+        raise InvalidInput("nothing to preview: count must be >= 1")
+    return indices
+
+
+def _grey(depth: np.ndarray) -> np.ndarray:
+    """RGB image (H, W, 3) of a depth image (H, W) m: near = bright, invalid (0) = black."""
+    valid = depth > 0
+    img = np.zeros(depth.shape + (3,))
+    if valid.any():
+        lo, hi = float(depth[valid].min()), float(depth[valid].max())
+        grey = 1.0 - 0.75 * (depth - lo) / max(hi - lo, 1e-6)
+        img[valid] = grey[valid, None]
+    return img
+
+
+def _draw_label(ax, hand, T: np.ndarray, cam) -> None:
+    """The open hand at GCP pose ``T`` (4, 4, camera frame, m) (red fingers, orange palm), the approach
+    (yellow) and the GCP (green), projected with ``cam``; the frame is the image's."""
+    if hand is not None:
+        for _, outline, finger in hand_outlines(hand, T, cam):
+            if finger:
+                ax.fill(outline[:, 0], outline[:, 1], facecolor="#ff3b30", alpha=0.6, edgecolor="#ff3b30",
+                        lw=0.8)
+            else:
+                closed = np.vstack([outline, outline[:1]])
+                ax.plot(closed[:, 0], closed[:, 1], "-", color="#ff9500", lw=0.8, alpha=0.8)
+    stem = approach_stem(T)
+    if np.all(stem[:, 2] > 1e-3):
+        uv = cam.project(stem)
+        ax.plot(uv[:, 0], uv[:, 1], "-", color="#ffcc00", lw=1.2)
+        ax.plot(uv[0, 0], uv[0, 1], "o", color="#34c759", ms=3)
+    ax.set_xlim(-0.5, cam.width - 0.5)
+    ax.set_ylim(cam.height - 0.5, -0.5)
