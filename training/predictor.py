@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from shared.errors import InvalidInput, NotFound
+from shared.fileio import atomic_path, atomic_write_bytes
 from shared.geometry.camera import CameraIntrinsics
 from shared.inference.pipeline import model_hand, network_camera
 from training.nets import output_to_grasp
@@ -200,9 +201,7 @@ def bundle_model(model_id: str, registry: ModelRegistry | None = None, folder: P
     folder.mkdir(parents=True, exist_ok=True)
     record_json = json.dumps(portable_record(json.loads(registry.read_bytes(model_id, RECORD))), indent=2)
     for name, data in ((MODEL, registry.read_bytes(model_id, MODEL)), (RECORD, record_json.encode())):
-        tmp = folder / f".{name}.tmp"
-        tmp.write_bytes(data)
-        tmp.replace(folder / name)
+        atomic_write_bytes(folder / name, data)
     return folder
 
 
@@ -241,9 +240,8 @@ def export_onnx(model_id: str | None, path: str | Path, registry: ModelRegistry 
     path.parent.mkdir(parents=True, exist_ok=True)
     size = net_image_size(net)
     dummy = torch.full((1, 1, size, size), 0.42)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.onnx.export(net, (dummy,), str(tmp), input_names=["depth"], output_names=["output"],
-                      dynamic_axes={"depth": {0: "batch"}, "output": {0: "batch"}}, opset_version=opset,
-                      dynamo=False)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        torch.onnx.export(net, (dummy,), str(tmp), input_names=["depth"], output_names=["output"],
+                          dynamic_axes={"depth": {0: "batch"}, "output": {0: "batch"}}, opset_version=opset,
+                          dynamo=False)
     return path

@@ -18,6 +18,7 @@ from shared.errors import InvalidInput
 from shared.generation.coordinator import create_store, finalize_store, pending_shards
 from shared.generation.shard import generate_shard
 from shared.generation.spec import DatasetSpec
+from shared.home import apply_forwarded_env, forwarded_env
 from shared.store import schema
 from shared.store.location import StoreLocation
 from shared.store.verify import invalidate_damaged_shards
@@ -47,16 +48,10 @@ def _context():
     return mp.get_context("spawn")
 
 
-def _worker_env() -> dict[str, str]:
-    """The settings a worker needs from this process (forkserver children inherit the server's old env)."""
-    return {k: v for k, v in os.environ.items() if k.startswith(("DEPTHGRASP_", "AWS_"))}
-
-
 def _init_worker(env: dict[str, str], owner_pid: int | None = None) -> None:
-    """Pool worker start-up: the owner's settings; exit when the generating process ``owner_pid`` dies."""
-    for key in [k for k in os.environ if k.startswith(("DEPTHGRASP_", "AWS_")) and k not in env]:
-        del os.environ[key]
-    os.environ.update(env)
+    """Pool worker start-up: the owner's settings (:func:`shared.home.forwarded_env`; forkserver children
+    inherit the server's old env); exit when the generating process ``owner_pid`` dies."""
+    apply_forwarded_env(env)
     exit_with_owner(owner_pid)
 
 
@@ -222,7 +217,7 @@ def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress
             bar.advance(sizes[i])
     else:
         with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_context(),
-                                 initializer=_init_worker, initargs=(_worker_env(), os.getpid())) as pool:
+                                 initializer=_init_worker, initargs=(forwarded_env(), os.getpid())) as pool:
             futures = {pool.submit(generate_shard, location.url, i): i for i in pending}
             try:
                 for fut in as_completed(futures):

@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
-from shared.rendering.noise import NoiseConfig
+from shared.rendering.noise import KINECT_NOISE, NoiseConfig
 from shared.rendering.poses import PoseSamplerConfig, TableConfig
 from shared.samples.selection import OMEGA, THETA, default_phi
 
@@ -96,7 +96,7 @@ def shard_seed_sequence(seed: int, shard_index: int) -> np.random.SeedSequence:
 
 #: the ``--noise`` preset of ``depthgrasp generate`` and ``POST /datasets``: Kinect-like axial noise, 1 mm
 #: steps, 1 % dropout, 30 % edge dropout
-NOISE_PRESET = {"axial": True, "quantization": 0.001, "dropout": 0.01, "edge_dropout": 0.3}
+NOISE_PRESET = KINECT_NOISE.model_dump()
 
 
 def spec_from_options(objects: str, samples_per_object: int, hand: str = "panda", planner: str = "approach",
@@ -122,7 +122,7 @@ def spec_from_options(objects: str, samples_per_object: int, hand: str = "panda"
             objects=objects, samples_per_object=samples_per_object, hand=hand, planner=planner,
             grasps_per_object=grasps_per_object, seed=seed, shard_size=shard_size, renderer=renderer,
             pose=PoseSamplerConfig(distance=distance, distance_range=distance_range), k_best=k_best,
-            noise=NoiseConfig(**NOISE_PRESET) if noise else NoiseConfig(), table=TableConfig(enabled=table),
+            noise=KINECT_NOISE if noise else NoiseConfig(), table=TableConfig(enabled=table),
             **extra,
         )
     except (ValidationError, ValueError) as exc:

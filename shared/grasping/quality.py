@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shared.fileio import atomic_write_text
 from shared.grasping.config import EvalConfig
 from shared.grasping.contacts import Contacts
 from shared.grasping.wrench import contact_wrenches, hull_epsilon
@@ -89,9 +90,7 @@ def object_wrench_epsilon(obj, config: EvalConfig | None = None) -> float:
         soft_gamma=config.soft_gamma,
     )
     value = hull_epsilon(w)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"epsilon": value, "spec": spec}))
-    tmp.replace(path)
+    atomic_write_text(path, json.dumps({"epsilon": value, "spec": spec}))
     _OWS_MEMO[memo_key] = value
     return value
 

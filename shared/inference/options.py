@@ -10,7 +10,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from shared.avpp import AvppConfig
-from shared.errors import InvalidInput
+from shared.errors import InvalidInput, invalid_input
 from shared.geometry.camera import CameraIntrinsics
 from shared.inference.depth_io import DEFAULT_DEPTH_SCALE
 from shared.inference.intrinsics import intrinsics_for_image, parse_numbers
@@ -75,9 +75,7 @@ class GraspOptions(BaseModel):
         try:
             return cls(**values)
         except ValidationError as exc:
-            first = exc.errors()[0]
-            where = ".".join(str(x) for x in first.get("loc", ())) or "options"
-            raise InvalidInput(f"{where}: {first.get('msg')}") from None
+            raise invalid_input(exc, limit=1, where="options") from None
 
     def pick(self) -> ObjectPick:
         """The object the request picks (:class:`ObjectPick`)."""
