@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -68,11 +69,13 @@ class QualityData:
     fc: np.ndarray
     hand: str
     objects: tuple[str, ...] = ()
-    robust: np.ndarray | None = None  # None: no robustness labels (all NaN)
+    robust: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.float32))  # empty: all NaN
 
     def __post_init__(self) -> None:
-        if self.robust is None:
+        if len(self.robust) == 0:
             self.robust = np.full(len(self.fc), np.nan, dtype=np.float32)
+        elif len(self.robust) != len(self.fc):
+            raise ValueError(f"robust has {len(self.robust)} labels for {len(self.fc)} candidates")
 
     def subset(self, views: np.ndarray) -> QualityData:
         keep = np.isin(self.view, views)
@@ -92,22 +95,30 @@ def load_quality_data(folders: list[str | Path]) -> QualityData:
     """Every complete part of the dataset folders, concatenated (objects renumbered per dataset)."""
     import zarr
 
-    parts = {k: [] for k in ("depth", "view_object", "view", "pose", "avpp_pose", "fc", "robust")}
-    hands, objects, n_views, n_objects = set(), set(), 0, 0
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("depth", "view_object", "view", "pose", "avpp_pose",
+                                                          "fc", "robust")}
+    hands: set[str] = set()
+    objects: set[str] = set()
+    n_views, n_objects = 0, 0
     for folder in folders:
         for path in sorted(Path(folder).glob("part-*")):
             g = zarr.open_group(str(path), mode="r")
-            if not g.attrs.get("complete"):
+            attrs: dict[str, Any] = dict(g.attrs)
+            if not attrs.get("complete"):
                 continue
-            hands.add(g.attrs["config"]["hand"])
-            objects.update(g.attrs["summary"]["objects"])
-            parts["depth"].append(g["depth"][...].astype(np.float32) * np.float32(1e-4))
-            parts["view_object"].append(g["view_object"][...] + n_objects)
-            parts["view"].append(g["cand_view"][...] + n_views)
-            parts["pose"].append(g["cand_pose"][...])
-            parts["avpp_pose"].append(g["avpp_pose"][...])
-            parts["fc"].append(g["fc"][...])
-            parts["robust"].append(g["robust"][...] if "robust" in g else
+            hands.add(str(attrs["config"]["hand"]))
+            objects.update(str(o) for o in attrs["summary"]["objects"])
+
+            def read(key: str, g=g) -> np.ndarray:
+                return np.asarray(g[key][...])
+
+            parts["depth"].append(read("depth").astype(np.float32) * np.float32(1e-4))
+            parts["view_object"].append(read("view_object") + n_objects)
+            parts["view"].append(read("cand_view") + n_views)
+            parts["pose"].append(read("cand_pose"))
+            parts["avpp_pose"].append(read("avpp_pose"))
+            parts["fc"].append(read("fc"))
+            parts["robust"].append(read("robust") if "robust" in g else
                                    np.full(len(parts["fc"][-1]), np.nan, dtype=np.float32))
             n_views += len(parts["depth"][-1])
         n_objects += 100_000
