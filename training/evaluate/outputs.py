@@ -13,6 +13,7 @@ import csv
 import io
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -119,8 +120,8 @@ def write_grasps(run, out: Path) -> Path:
         import pyarrow.parquet as pq
     except ImportError:
         path = out / "grasps.npz"
-        np.savez_compressed(path, **{k: v.astype(str) if v.dtype.kind in "OU" else v
-                                     for k, v in cols.items()})
+        arrays: dict[str, Any] = {k: v.astype(str) if v.dtype.kind in "OU" else v for k, v in cols.items()}
+        np.savez_compressed(path, **arrays)
         return path
     table = pa.table({k: list(v) if v.ndim > 1 else v for k, v in cols.items()})
     path = out / "grasps.parquet"
