@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from shared.grasping.closing import first_change, unit_steps
 from shared.grasping.config import EvalConfig
 from shared.grasping.sweep import LinearFinger, predict_first_contact
 
@@ -82,21 +83,8 @@ class _FingerTest:
 
 def _old_search(P, n: int, b: int) -> tuple[float, bool]:
     """``close_hand``'s coarse steps and bisection on predicate ``P(t)``: (t, touching)."""
-    lo, hi = 0.0, None
-    for i in range(1, n + 1):
-        if P(i / n):
-            hi = i / n
-            break
-        lo = i / n
-    if hi is None:
-        return 1.0, False
-    for _ in range(b):
-        mid = 0.5 * (lo + hi)
-        if P(mid):
-            hi = mid
-        else:
-            lo = mid
-    return lo, True
+    lo, hi = first_change(P, unit_steps(n), b)
+    return (1.0, False) if hi is None else (lo, True)
 
 
 def _walk_down(P, c: int, n: int, b: int) -> int:
