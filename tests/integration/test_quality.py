@@ -91,6 +91,7 @@ def test_robust_labels_match_the_judge_on_the_same_copies(quality_data):
 
     ref = robust_force_closure(obj, load_hand("panda"), np.eye(4), n=12, rng=np.random.default_rng(3),
                                quality=False).fraction_fc_of_valid
+    assert ref > 0  # the pose holds on some copies, so an equal label is not a trivial zero
     assert np.isnan(out[0]) and out[1] == pytest.approx(ref)
     none = robust_labels(obj, load_hand("panda"), T_cam_obj, Prepared, labels, 0, np.random.default_rng(3))
     assert np.isnan(none).all()

@@ -108,17 +108,13 @@ def load_quality_data(folders: list[str | Path]) -> QualityData:
                 continue
             hands.add(str(attrs["config"]["hand"]))
             objects.update(str(o) for o in attrs["summary"]["objects"])
-
-            def read(key: str, g=g) -> np.ndarray:
-                return np.asarray(g[key][...])
-
-            parts["depth"].append(read("depth").astype(np.float32) * np.float32(1e-4))
-            parts["view_object"].append(read("view_object") + n_objects)
-            parts["view"].append(read("cand_view") + n_views)
-            parts["pose"].append(read("cand_pose"))
-            parts["avpp_pose"].append(read("avpp_pose"))
-            parts["fc"].append(read("fc"))
-            parts["robust"].append(read("robust") if "robust" in g else
+            parts["depth"].append(_read(g, "depth").astype(np.float32) * np.float32(1e-4))
+            parts["view_object"].append(_read(g, "view_object") + n_objects)
+            parts["view"].append(_read(g, "cand_view") + n_views)
+            parts["pose"].append(_read(g, "cand_pose"))
+            parts["avpp_pose"].append(_read(g, "avpp_pose"))
+            parts["fc"].append(_read(g, "fc"))
+            parts["robust"].append(_read(g, "robust") if "robust" in g else
                                    np.full(len(parts["fc"][-1]), np.nan, dtype=np.float32))
             n_views += len(parts["depth"][-1])
         n_objects += 100_000
@@ -126,6 +122,11 @@ def load_quality_data(folders: list[str | Path]) -> QualityData:
         raise InvalidInput(f"quality data needs complete parts for one hand, found hands {sorted(hands)}")
     arrays = {k: np.concatenate(v) for k, v in parts.items()}
     return QualityData(**arrays, hand=hands.pop(), objects=tuple(sorted(objects)))
+
+
+def _read(group: Any, key: str) -> np.ndarray:
+    """The whole array ``key`` of a Zarr group as a numpy array."""
+    return np.asarray(group[key][...])
 
 
 def split_by_object(data: QualityData, every_nth: int) -> tuple[QualityData, QualityData]:
