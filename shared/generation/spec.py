@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
+from shared.geometry.pose import as_rigid
 from shared.rendering.noise import KINECT_NOISE, NoiseConfig
 from shared.rendering.poses import PoseSamplerConfig, TableConfig
 from shared.samples.selection import OMEGA, THETA, default_phi
@@ -65,13 +66,7 @@ class DatasetSpec(BaseModel):
     @field_validator("phi")
     @classmethod
     def _check_phi(cls, v: list[list[float]]) -> list[list[float]]:
-        T = np.asarray(v, dtype=float)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise InvalidInput(f"phi must be a finite 4 x 4 pose, got shape {T.shape}")
-        R = T[:3, :3]
-        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0 or \
-                not np.allclose(T[3], [0, 0, 0, 1]):
-            raise InvalidInput("phi must be a rigid transform (orthonormal rotation, last row 0 0 0 1)")
+        as_rigid(v, "phi")  # np.allclose's tolerances on R^T R and on the last row
         return v
 
     def phi_matrix(self) -> np.ndarray:

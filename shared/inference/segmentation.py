@@ -29,6 +29,7 @@ from scipy.sparse.csgraph import connected_components
 
 from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
+from shared.geometry.pose import as_rigid
 
 
 @dataclass(frozen=True)
@@ -48,15 +49,8 @@ class TableSpec:
         if not np.isfinite(self.height) or not np.isfinite(self.margin) or self.margin < 0:
             raise InvalidInput("table height and margin must be finite (margin >= 0)")
         if self.T_table_cam is not None:
-            T = np.asarray(self.T_table_cam, dtype=float)
-            if T.shape != (4, 4) or not np.isfinite(T).all():
-                raise InvalidInput("table transform must be a finite 4 x 4 matrix (16 numbers, row-major)")
-            R = T[:3, :3]
-            rigid = np.allclose(T[3], [0, 0, 0, 1], atol=1e-6) and np.allclose(R @ R.T, np.eye(3), atol=1e-3)
-            if not rigid:
-                raise InvalidInput("table transform must be rigid: orthonormal rotation, last row 0 0 0 1")
-            if np.linalg.det(R) < 0:
-                raise InvalidInput("table transform rotation must have determinant +1 (no reflection)")
+            # a hand-typed transform: R^T R = I within 1e-3, the last row within 1e-6
+            T = as_rigid(self.T_table_cam, "table transform", atol=1e-3, row_atol=1e-6)
             object.__setattr__(self, "T_table_cam", T)
 
 

@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from shared.errors import DepthgraspError
-from shared.geometry.pose import pose_to_pos_rpy
+from shared.geometry.pose import not_rigid, pos_rpy_to_pose, pose_to_pos_rpy
 from shared.store import schema
 from shared.store.location import StoreLocation
 from shared.store.writer import shard_digest
@@ -38,12 +38,11 @@ class VerifyReport:
 
 
 def _rigid_problems(T: np.ndarray, what: str, start: int) -> list[str]:
-    T = np.asarray(T, dtype=np.float64)
-    bad = ~np.all(np.isfinite(T), axis=(1, 2))
-    R = np.where(bad[:, None, None], np.eye(3), T[:, :3, :3])
-    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2))
-    bad |= (err > _RIGID_TOL) | (np.linalg.det(R) < 0)
-    bad |= np.abs(np.where(bad[:, None], 0.0, T[:, 3]) - [0, 0, 0, 1]).max(axis=1) > 0
+    """At most five problems for the samples of ``T`` (n, 4, 4) that are not rigid transforms.
+
+    Strict mode of :func:`not_rigid`: max |R^T R - I| <= ``_RIGID_TOL`` and a last row of exactly 0 0 0 1.
+    """
+    bad = not_rigid(T, _RIGID_TOL, rtol=0.0, row_atol=0.0)
     return [f"sample {start + i}: {what} is not a rigid transform" for i in np.nonzero(bad)[0][:5]]
 
 
@@ -70,8 +69,6 @@ def check_shard_arrays(data: dict, start: int, num_objects: int, camera_shape: t
         ang = back[:, 3:] - g[:, 3:]
         ang_err = np.abs((ang + np.pi) % (2 * np.pi) - np.pi).max(axis=1)
         # rpy is ambiguous at pitch = +-90 deg: compare the poses they decode to instead
-        from shared.geometry.pose import pos_rpy_to_pose
-
         mat_err = np.abs(pos_rpy_to_pose(g)[:, :3, :3] - gp[:, :3, :3]).max(axis=(1, 2))
         bad = np.nonzero((pos_err > 1e-5) | ((ang_err > 1e-3) & (mat_err > 1e-3)))[0]
         problems += [f"sample {start + i}: grasp does not match grasp_pose" for i in bad[:5]]

@@ -107,3 +107,8 @@ def test_bad_table_transform_rejected():
         TableSpec(T_table_cam=np.diag([2.0, 1.0, 1.0, 1.0]))
     with pytest.raises(InvalidInput, match="4 x 4"):
         TableSpec(T_table_cam=np.eye(3))
+    with pytest.raises(InvalidInput, match="rigid"):  # a reflection
+        TableSpec(T_table_cam=np.diag([1.0, 1.0, -1.0, 1.0]))
+    tilted = np.eye(4)
+    tilted[:3, :3] += 4e-4  # hand-typed numbers: R^T R within 1e-3 of I passes
+    assert TableSpec(T_table_cam=tilted).T_table_cam.dtype == np.float64
