@@ -10,11 +10,14 @@ from __future__ import annotations
 import logging
 import threading
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from shared.contract import TASK_QUEUES
 from shared.generation.runstate import RunStore
 from shared.generation.settings import GenerationSettings
+
+if TYPE_CHECKING:
+    from services.api.state import ApiState
 
 log = logging.getLogger("depthgrasp.api")
 
@@ -82,21 +85,21 @@ def build_backend(settings: GenerationSettings | None = None) -> RunsBackend:
     return RunsBackend(settings=s, runs=runs, celery=app)
 
 
-def get_backend(state, coordinate: bool = False) -> RunsBackend:
-    """The app's backend (``state.extra["runs"]``), built on first use; ``coordinate``: also make sure the
+def get_backend(state: ApiState, coordinate: bool = False) -> RunsBackend:
+    """The app's backend (``state.runs``), built on first use; ``coordinate``: also make sure the
     coordinator loop runs (``POST /datasets`` does; an app that never launches a run starts no thread)."""
-    backend = state.extra.get("runs")
+    backend = state.runs
     if backend is None:
         with _LOCK:
-            backend = state.extra.get("runs")
+            backend = state.runs
             if backend is None:
-                backend = state.extra["runs"] = build_backend()
+                backend = state.runs = build_backend()
     if coordinate:
         backend.start_coordinator(state.settings.coordinator_interval_s)
     return backend
 
 
-def startup(state) -> None:
+def startup(state: ApiState) -> None:
     """At API start: build the backend; start the coordinator loop when runs are active (they survive an
     API restart)."""
     if state.settings.coordinator_interval_s <= 0:
@@ -109,7 +112,7 @@ def startup(state) -> None:
         log.warning("generation service unavailable: %s: %s", type(exc).__name__, exc)
 
 
-def shutdown(state) -> None:
-    backend = state.extra.pop("runs", None)
+def shutdown(state: ApiState) -> None:
+    backend, state.runs = state.runs, None
     if backend is not None:
         backend.close()

@@ -6,8 +6,8 @@ from __future__ import annotations
 import asyncio
 import functools
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
-from typing import Annotated
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Annotated
 
 from fastapi import Depends, Request
 
@@ -15,6 +15,9 @@ from services.api.metrics import ApiMetrics
 from services.api.settings import ApiSettings
 from shared.inference.depth_io import DepthLimits
 from training.inference import PredictorCache
+
+if TYPE_CHECKING:
+    from services.api.runs_backend import RunsBackend
 
 
 @dataclass
@@ -24,7 +27,9 @@ class ApiState:
     metrics: ApiMetrics
     limits: DepthLimits
     load_error: str | None = None
-    extra: dict = field(default_factory=dict)
+    #: the generation service's side (run store, task sending), built on first use by
+    #: ``services.api.runs_backend.get_backend``; None until then and after shutdown
+    runs: RunsBackend | None = None
     executor: ThreadPoolExecutor | None = None
 
     def start_executor(self) -> ThreadPoolExecutor:

@@ -35,7 +35,7 @@ def api(tmp_path):
     backend = RunsBackend(settings=GenerationSettings(broker_url="redis://fake:6379/0",
                                                       store_root=str(tmp_path / "stores")),
                           runs=RedisRunStore(redis), celery=SentTasks())
-    app.state.depthgrasp.extra["runs"] = backend
+    app.state.depthgrasp.runs = backend
     with TestClient(app) as client:
         client.headers["X-API-Key"] = KEY
         yield client, backend, redis

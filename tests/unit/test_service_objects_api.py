@@ -34,7 +34,7 @@ class SentTasks:
 @pytest.fixture
 def client(tmp_path):
     app = create_app(ApiSettings(load_model_on_startup=False, coordinator_interval_s=0, key=KEY))
-    app.state.depthgrasp.extra["runs"] = RunsBackend(
+    app.state.depthgrasp.runs = RunsBackend(
         settings=GenerationSettings(store_root=str(tmp_path)), runs=RedisRunStore(fakeredis.FakeRedis()),
         celery=SentTasks())
     with TestClient(app) as c:
@@ -67,7 +67,7 @@ def test_upload_lists_and_is_checked(client):
 def test_training_run_is_validated_then_enqueued(client):
     r = client.post("/training-runs", json={"config": {"data": ["/nowhere"], "epochs": -1}})
     assert r.status_code == 422 and "epochs" in r.json()["error"]["message"]
-    backend = client.app.state.depthgrasp.extra["runs"]
+    backend = client.app.state.depthgrasp.runs
     assert backend.celery.sent == []
     r = client.post("/training-runs", json={"config": {"data": ["/some/store"], "epochs": 1}})
     assert r.status_code == 202, r.text
@@ -80,7 +80,7 @@ def test_training_run_state_from_the_embedded_result_backend(tmp_path):
     from services.api.runs_backend import build_backend
 
     app = create_app(ApiSettings(load_model_on_startup=False, coordinator_interval_s=0))
-    app.state.depthgrasp.extra["runs"] = build_backend(GenerationSettings(store_root=str(tmp_path)))
+    app.state.depthgrasp.runs = build_backend(GenerationSettings(store_root=str(tmp_path)))
     with TestClient(app) as c:
         r = c.get("/training-runs/0f3c9a2e-0000-4000-8000-000000000002")
         assert r.status_code == 200 and r.json()["status"] == "PENDING"
