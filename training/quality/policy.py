@@ -20,6 +20,7 @@ from shared.inference.pipeline import network_camera
 from shared.policies.antipodal import SilhouetteScorer
 from shared.policies.candidates import CandidateGrid
 from shared.policies.ranking import RankedPolicy, RankingConfig, Scorer, WeightedScorer
+from training.heap import retain_freed_memory
 from training.quality.net import QualityNet, flip_jaws
 from training.quality.train import load_quality
 
@@ -115,6 +116,7 @@ def load_ranked_predictor(folder: Path, seeder, hand_name: str | None = None,
     loaded = load_quality(folder)
     if loaded is None:
         return None
+    retain_freed_memory()  # a request's crops and activations stay in the heap (training/heap.py)
     net, record = loaded
     spec = spec or PolicySpec.from_record(record)
     recorded = record.get("camera")
