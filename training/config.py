@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from shared.errors import invalid_input
 from shared.rendering.noise import KINECT_NOISE, NoiseConfig
@@ -31,6 +31,11 @@ class TrainConfig(BaseModel):
     registry root (folder or URL; None = ``DEPTHGRASP_HOME/models``). ``model_id``:
     the run's id (None = generated). ``resume``: continue the run ``model_id`` (or
     the newest unfinished run in ``out``) from its last checkpoint.
+
+    Targets (issue 10): ``position`` "camera" (the paper's: the grasp centre in the camera frame) or
+    "centroid" (x and y relative to the centroid of the object's back-projected points,
+    :mod:`shared.inference.anchor`); ``jaw_symmetric``: the rotation term takes the nearer of the label
+    and its jaw flip (a parallel gripper's two equal grasps; needs ``rotation="6d"``).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -39,6 +44,8 @@ class TrainConfig(BaseModel):
     arch: Literal["paper", "lite"] = "lite"
     net_kwargs: dict[str, Any] = Field(default_factory=dict)
     rotation: Literal["rpy", "6d"] = "rpy"
+    position: Literal["camera", "centroid"] = "camera"
+    jaw_symmetric: bool = False
     epochs: int = Field(10, gt=0)
     batch_size: int = Field(128, gt=0)
     lr: float = Field(1e-3, gt=0.0)
@@ -70,6 +77,12 @@ class TrainConfig(BaseModel):
         if not v or any(not str(u).strip() for u in v):
             raise ValueError("at least one non-empty store URL is needed")
         return tuple(str(u).strip() for u in v)
+
+    @model_validator(mode="after")
+    def _check_symmetric(self) -> TrainConfig:
+        if self.jaw_symmetric and self.rotation != "6d":
+            raise ValueError("jaw_symmetric needs rotation='6d' (the geodesic rotation loss)")
+        return self
 
     @field_validator("model_id")
     @classmethod

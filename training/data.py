@@ -35,6 +35,7 @@ from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from shared.errors import InvalidInput, StoreError
 from shared.home import apply_forwarded_env, forwarded_env
+from shared.inference.anchor import POSITIONS, position_offset
 from shared.inference.zcomp import Z_TARGET_M, z_compensate
 from shared.rendering.noise import apply_noise
 from shared.store import schema
@@ -170,7 +171,8 @@ class StoreDataset(IterableDataset):
     "train" and "val" with the same arguments). ``seed`` + the epoch (see
     :meth:`set_epoch`) fix the shuffle and the noise. ``noise`` (never on "val") adds
     sensor noise (``shared.rendering.noise``). ``check`` (default) refuses damaged stores first
-    (:func:`check_stores`).
+    (:func:`check_stores`). ``position`` "centroid": the label's x, y relative to the centroid of the
+    (Z-compensated) object points (:mod:`shared.inference.anchor`; "camera", the default, as in the paper).
     Yields ``(depth (1, H, W) float32, grasp (6,) float32)``; samples
     without a valid pixel are skipped.
     """
@@ -187,6 +189,7 @@ class StoreDataset(IterableDataset):
         noise: AugmentConfig | None = None,
         z_target: float = Z_TARGET_M,
         check: bool = True,
+        position: str = "camera",
     ):
         self.urls = _check_urls(urls)
         if split not in ("train", "val", "all"):
@@ -216,6 +219,10 @@ class StoreDataset(IterableDataset):
                       for plan in _shard_plans(s, store, keys_per_store[s], wanted)]
         self.num_samples = int(sum(p.keep.size for p in self.plans))
         self.height, self.width = (int(v) for v in stores[0].array(schema.DEPTH).shape[1:])
+        self.position = position
+        self.camera = stores[0].camera  # every store of a run has the network's camera
+        if position not in POSITIONS:
+            raise InvalidInput(f"unknown position target {position!r}; choose one of {', '.join(POSITIONS)}")
 
     def __len__(self) -> int:
         return self.num_samples
@@ -272,10 +279,18 @@ class StoreDataset(IterableDataset):
             depth = apply_noise(depth, self.noise.sensor, rng)
         if not (depth > 0).any():
             return None
+        shifted, label = self.target(depth, grasp)
+        return torch.from_numpy(shifted[None]), torch.from_numpy(label.astype(np.float32))
+
+    def target(self, depth: np.ndarray, grasp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The network's input (H, W) float32 and label (6,) float64 of a depth (H, W) m with a valid
+        pixel and its grasp (6,): Z-compensated, the position relative to :attr:`position`'s origin."""
         shifted, shift = z_compensate(depth, self.z_target)
-        label = grasp.astype(np.float32, copy=True)
-        label[2] -= np.float32(shift)
-        return torch.from_numpy(shifted[None]), torch.from_numpy(label)
+        label = np.asarray(grasp, dtype=np.float64).copy()
+        label[2] -= shift
+        if self.position != "camera":
+            label[:3] -= position_offset(shifted, self.camera, self.position)
+        return shifted, label
 
 
 def _read_shard(store: SampleStore, shard: int) -> dict:
@@ -308,10 +323,7 @@ def label_statistics(dataset: StoreDataset, max_samples: int = 2048, seed: int =
             depth = schema.decode_depth(data[schema.DEPTH][i])
             if not (depth > 0).any():
                 continue
-            _, shift = z_compensate(depth, dataset.z_target)
-            g = np.asarray(data[schema.GRASP][i], dtype=np.float64)
-            g[2] -= shift
-            total += g
+            total += dataset.target(depth, data[schema.GRASP][i])[1]
             count += 1
         budget -= take.size
         if budget <= 0:

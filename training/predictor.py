@@ -23,6 +23,7 @@ import torch
 from shared.errors import InvalidInput, NotFound
 from shared.fileio import atomic_path, atomic_write_bytes
 from shared.geometry.camera import CameraIntrinsics
+from shared.inference.anchor import position_offset
 from shared.inference.pipeline import model_hand, network_camera
 from training.nets import output_to_grasp
 from training.registry import MODEL, RECORD, ModelRecord, ModelRegistry, module_from_state
@@ -73,6 +74,7 @@ class NetworkPredictor:
         self.image_size = net_image_size(net)
         self.camera = recorded_camera(record, self.image_size)
         self.hand = model_hand(record) or LEGACY_HAND
+        self.position = str(record.config.get("position", "camera"))  # what the output is relative to
         self._lock = threading.Lock()
 
     @property
@@ -97,7 +99,10 @@ class NetworkPredictor:
             raise InvalidInput(f"predict_batch takes (B, H, W) depth, got shape {depth.shape}")
         with self._lock, torch.inference_mode():
             out = self.net(torch.from_numpy(np.ascontiguousarray(depth[:, None])).to(self.device))
-            return output_to_grasp(out, cast(str, self.rotation)).cpu().numpy().astype(np.float64)
+            grasp = output_to_grasp(out, cast(str, self.rotation)).cpu().numpy().astype(np.float64)
+        if self.position != "camera":
+            grasp[:, :3] += np.stack([position_offset(d, self.camera, self.position) for d in depth])
+        return grasp
 
     def predict(self, depth: np.ndarray) -> np.ndarray:
         """(H, W) float32 metres, Z-compensated -> (6,) ``(x, y, z, roll, pitch, yaw)``, camera frame."""

@@ -67,7 +67,8 @@ def seed_everything(seed: int) -> None:
 
 def _loss_fn(config: TrainConfig) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
     if config.rotation == "6d":
-        return lambda pred, target: geodesic_loss(pred, target, config.theta, config.omega)
+        return lambda pred, target: geodesic_loss(pred, target, config.theta, config.omega,
+                                                  config.jaw_symmetric)
     return lambda pred, target: paper_loss(pred, target, config.theta, config.omega, config.wrap_angles)
 
 
@@ -100,11 +101,11 @@ def evaluate(
         out = net(depth)
         b = grasp.shape[0]
         loss_sum += float(loss_fn(out, grasp_to_target(grasp, config.rotation))) * b
-        pos, rot = grasp_errors(output_to_grasp(out, config.rotation), grasp)
+        pos, rot = grasp_errors(output_to_grasp(out, config.rotation), grasp, config.jaw_symmetric)
         pos_sum += float(pos.sum())
         rot_sum += float(rot.sum())
         if label_mean is not None:
-            bpos, brot = grasp_errors(label_mean.to(device).expand(b, 6), grasp)
+            bpos, brot = grasp_errors(label_mean.to(device).expand(b, 6), grasp, config.jaw_symmetric)
             bpos_sum += float(bpos.sum())
             brot_sum += float(brot.sum())
         n += b
@@ -201,15 +202,18 @@ def train(config: TrainConfig, progress: Progress | None = None) -> TrainResult:
 def _datasets(config: TrainConfig) -> tuple[StoreDataset, StoreDataset]:
     """The training and validation sides of ``config.data``; InvalidInput when training has no sample."""
     train_ds = StoreDataset(config.data, "train", config.val_fraction, config.split_seed, config.seed,
-                            shuffle_shards=config.shuffle_shards, noise=config.noise)
-    val_ds = StoreDataset(config.data, "val", config.val_fraction, config.split_seed, config.seed)
+                            shuffle_shards=config.shuffle_shards, noise=config.noise,
+                            position=config.position)
+    val_ds = StoreDataset(config.data, "val", config.val_fraction, config.split_seed, config.seed,
+                          position=config.position)
     if len(train_ds) == 0:
         raise InvalidInput("the training split is empty (every object was held out for validation?)")
     return train_ds, val_ds
 
 
 #: settings a resumed run must share with the run that wrote the checkpoint
-_RESUME_FIXED = ("arch", "rotation", "net_kwargs", "data", "seed", "split_seed", "val_fraction", "batch_size")
+_RESUME_FIXED = ("arch", "rotation", "net_kwargs", "data", "seed", "split_seed", "val_fraction", "batch_size",
+                 "position", "jaw_symmetric")
 
 
 def _resolve_run(registry: ModelRegistry, config: TrainConfig) -> tuple[str, dict | None, ModelRecord | None]:

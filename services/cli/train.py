@@ -74,6 +74,13 @@ def train(
         "Wrap rpy differences." + default_note("wrap-angles" if _WRAP_DEFAULT else "no-wrap-angles"))] = None,
     val_fraction: Annotated[float | None, _field(
         "--val-fraction", "Share of objects held out.", "val_fraction")] = None,
+    position: Annotated[str | None, _field(
+        "--position", "Position target: camera (paper) or centroid (relative to the object points).",
+        "position")] = None,
+    jaw_symmetric: Annotated[bool | None, _field(
+        "--jaw-symmetric/--no-jaw-symmetric",
+        "Rotation loss to the nearer jaw flip of the label (needs --rotation 6d)."
+        + default_note("no-jaw-symmetric"))] = None,
     noise: Annotated[bool | None, _field(
         "--noise/--no-noise", "Sensor-noise augmentation of training." + default_note("no-noise"))] = None,
     config: Annotated[Path | None, typer.Option(
@@ -86,7 +93,8 @@ def train(
 
     given = {"data": data, "arch": arch, "epochs": epochs, "batch_size": batch_size, "out": out,
              "model_id": model_id, "device": device, "seed": seed, "workers": workers, "threads": threads,
-             "lr": lr, "rotation": rotation, "wrap_angles": wrap_angles, "val_fraction": val_fraction}
+             "lr": lr, "rotation": rotation, "wrap_angles": wrap_angles, "val_fraction": val_fraction,
+             "position": position, "jaw_symmetric": jaw_symmetric}
     cfg = _train_config(config, given, resume, noise)
     with _ProgressView(progress and not as_json) as view:
         result = run_train(cfg, progress=view.update)

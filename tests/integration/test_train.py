@@ -374,3 +374,34 @@ def test_train_from_s3_store_into_s3_registry(s3_store_env, tmp_path):
     assert [r.id for r in reg.list()] == [result.model_id]
     net, rec = reg.load(result.model_id)
     assert rec.status == "complete" and rec.datasets[0]["url"] == url
+
+
+def test_centroid_targets_round_trip_through_the_predictor(tiny_store, tmp_path):
+    from shared.inference.anchor import position_offset
+    from training.nets import output_to_grasp
+    from training.predictor import load_predictor
+
+    plain = StoreDataset([tiny_store], "all", shuffle=False)
+    centred = StoreDataset([tiny_store], "all", shuffle=False, position="centroid")
+    for i, ((d0, g0), (d1, g1)) in enumerate(zip(plain, centred, strict=False)):
+        if i >= 8:
+            break
+        assert torch.equal(d0, d1)
+        offset = position_offset(d1.numpy()[0], centred.camera, "centroid")
+        assert abs(offset[:2]).max() > 0 and offset[2] == 0
+        np.testing.assert_allclose(g1.numpy()[:3] + offset, g0.numpy()[:3], atol=1e-6)
+        np.testing.assert_array_equal(g1.numpy()[3:], g0.numpy()[3:])
+    with pytest.raises(InvalidInput, match="jaw_symmetric needs rotation"):
+        small_config(tiny_store, tmp_path, jaw_symmetric=True)
+    result = train(small_config(tiny_store, tmp_path, epochs=1, rotation="6d", position="centroid",
+                                jaw_symmetric=True))
+    rec = ModelRegistry(tmp_path / "models").get(result.model_id)
+    assert rec.config["position"] == "centroid" and rec.config["jaw_symmetric"] is True
+    predictor = load_predictor(result.model_id, ModelRegistry(tmp_path / "models"))
+    depth = d1.numpy()[0]
+    with torch.no_grad():
+        raw = output_to_grasp(predictor.net(torch.from_numpy(depth[None, None])), "6d").numpy()[0]
+    got = predictor.predict(depth)
+    offset = position_offset(depth, predictor.camera, "centroid")
+    np.testing.assert_allclose(got[:3] - raw[:3], offset, atol=1e-6)
+    np.testing.assert_allclose(got[3:], raw[3:], atol=1e-6)
