@@ -13,7 +13,7 @@ view by view and ``--repeats`` times, so both see the same load; per view the fa
 
 Reported: how many views give the same choice (``RankedChoice`` pose, score, seed), the same pipeline
 grasp (network frame and after AVPP) and the same warnings, or the same 422; the median over views of each
-stage and of ``choose`` (``RankedPolicy.choose`` alone), old and new, wall and this thread's CPU time
+stage and of ``choose`` (``RankedPolicy.choose`` alone), old and new, wall and the worker process's CPU time
 (``*_cpu_ms``: what the code costs, less inflated by other processes on a busy machine); the per-view
 new/old ratios of the totals; the split of ``choose`` into its steps where the code reports it
 (``RankedChoice.timings_ms``).
@@ -115,19 +115,19 @@ def worker(views: Path, weights: Path) -> None:
         fx, fy, cx, cy = (float(x) for x in data[f"camera_{i}"])
         depth = data[f"depth_{i}"]
         row: dict = {}
-        t0, c0 = time.perf_counter(), time.thread_time()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             res = grasp_from_depth(depth, GraspOptions(fx=fx, fy=fy, cx=cx, cy=cy), policy)
         except DepthgraspError as exc:
             row["error"] = f"{exc.code}: {exc.message}"
         else:
             row["total_ms"] = (time.perf_counter() - t0) * 1e3
-            row["total_cpu_ms"] = (time.thread_time() - c0) * 1e3  # this thread's CPU: less load-bound
+            row["total_cpu_ms"] = (time.process_time() - c0) * 1e3  # the process: helper threads too
             row.update({f"stage_{k}": v for k, v in res.timings_ms.items()})
-            t0, c0 = time.perf_counter(), time.thread_time()
+            t0, c0 = time.perf_counter(), time.process_time()
             choice = policy.choose(res.network_input)
             row["choose_ms"] = (time.perf_counter() - t0) * 1e3
-            row["choose_cpu_ms"] = (time.thread_time() - c0) * 1e3
+            row["choose_cpu_ms"] = (time.process_time() - c0) * 1e3
             row.update({f"choose_{k}": v for k, v in (getattr(choice, "timings_ms", None) or {}).items()})
             row.update(T=np.asarray(choice.T).tolist(), score=float(choice.score), seed=int(choice.seed),
                        network_pose=res.T_cam_gcp_network.tolist(), pose=res.T_cam_gcp.tolist(),
@@ -256,11 +256,9 @@ def main(argv: list[str] | None = None) -> dict:
         ap.error("--ref-root is required")
     work = args.work or Path(tempfile.mkdtemp(prefix="dg-bench-choices-"))
     os.environ.setdefault("DEPTHGRASP_HOME", str(work / "home"))
-    results = compare(args.ref_root.resolve(), args.views, args.repeats, work)
-    print(json.dumps(results, indent=2))
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=2))
-    return results
+    from bench.common import emit  # here: a --worker process imports another checkout's code
+
+    return emit(compare(args.ref_root.resolve(), args.views, args.repeats, work), args.json)
 
 
 if __name__ == "__main__":

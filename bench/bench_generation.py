@@ -19,13 +19,14 @@ Uses a temporary DEPTHGRASP_HOME unless ``--home`` is given.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from bench.common import emit
 
 
 def _du(path: Path) -> int:
@@ -154,10 +155,7 @@ def main(argv: list[str] | None = None) -> dict:
     results["read_samples_per_s_one_core"] = round(_read_back(str(tmp / "w1.zarr")), 1)
     results["profile_ms_per_sample"] = _profile(spec, str(tmp / "w1.zarr"))
     results["loadavg_after"] = os.getloadavg()
-    print(json.dumps(results, indent=2))
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=2))
-    return results
+    return emit(results, args.json)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import shutil
@@ -34,43 +35,26 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
+from tests.process_support import REPO, ServerProcess, free_port
+
 MIB = 1024 * 1024
 
 
 # ---------------------------------------------------------------- server and /proc
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+class Server(ServerProcess):
+    """``python -m services.cli.main serve`` on a free port with its own DEPTHGRASP_HOME (removed by stop)."""
 
-
-class Server:
-    """``python -m services.cli.main serve`` on a free port with its own DEPTHGRASP_HOME."""
+    name = "depthgrasp serve"
+    stop_timeout = 15.0
 
     def __init__(self, env: dict | None = None):
         import httpx
 
         self.home = Path(tempfile.mkdtemp(prefix="dg-bench-home-"))
-        self.port = _free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
         full = dict(os.environ, DEPTHGRASP_HOME=str(self.home), **(env or {}))
-        self.log = open(self.home / "serve.log", "wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "services.cli.main", "serve", "--port", str(self.port), "--log-level",
-             "warning"], cwd=REPO, env=full, stdout=self.log, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"server exited: {(self.home / 'serve.log').read_text()[-2000:]}")
-            try:
-                if httpx.get(self.url + "/healthz", timeout=1).status_code == 200:
-                    httpx.get(self.url + "/readyz", timeout=10)
-                    return
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.2)
-        raise RuntimeError("server did not start")
+        super().__init__(["services.cli.main", "serve", "--port", "{port}", "--log-level", "warning"], full,
+                         self.home / "serve.log", cwd=REPO, ready="/healthz", timeout=90)
+        httpx.get(self.url + "/readyz", timeout=10)  # loads the model (a 503 is an answer too)
 
     def status(self) -> dict:
         out = {}
@@ -84,13 +68,7 @@ class Server:
         return out
 
     def stop(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(15)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(5)
-        self.log.close()
+        super().stop()
         shutil.rmtree(self.home, ignore_errors=True)
 
 
@@ -101,7 +79,7 @@ class Nginx:
         exe = shutil.which("nginx") or "/usr/sbin/nginx"
         self.prefix = Path(tempfile.mkdtemp(prefix="dg-bench-nginx-"))
         self.prefix.chmod(0o755)  # nginx workers run as an unprivileged user: they write body temp files here
-        self.port = _free_port()
+        self.port = free_port()
         conf = (REPO / "deploy" / "nginx" / "depthgrasp.conf").read_text()
         conf = conf.replace("listen 80;", f"listen 127.0.0.1:{self.port};")
         conf = conf.replace("server 127.0.0.1:8000", f"server 127.0.0.1:{server.port}")
@@ -212,6 +190,25 @@ def _pct(values, q) -> float | None:
     return float(np.percentile(np.asarray(values) * 1e3, q))
 
 
+def _at_once(srv: Server, png: bytes, form: dict, n: int = 8) -> dict:
+    """``n`` uploads at once, one thread each: statuses, wall and slowest milliseconds, server peaks."""
+    sampler = PeakSampler(srv)
+    results: list = [None] * n
+
+    def run(i):
+        results[i] = _post(srv.url, png, form)
+
+    t0 = time.perf_counter()
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - t0
+    return {"statuses": sorted(str(r[0]) for r in results), "wall_ms": round(wall * 1e3),
+            "max_ms": round(max(r[1] for r in results) * 1e3), **sampler.stop()}
+
+
 # ---------------------------------------------------------------- probes
 def probe_big(env) -> dict:
     png, form = big_png()
@@ -221,21 +218,7 @@ def probe_big(env) -> dict:
         code, dt, text = _post(srv.url, png, form)
         one = {"status": code, "ms": round(dt * 1e3, 1), **sampler.stop(), "png_kib": round(len(png) / 1024)}
         time.sleep(0.5)
-        sampler = PeakSampler(srv)
-        results: list = [None] * 8
-        t0 = time.perf_counter()
-
-        def run(i):
-            results[i] = _post(srv.url, png, form)
-
-        threads = [threading.Thread(target=run, args=(i,)) for i in range(8)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        wall = time.perf_counter() - t0
-        eight = {"statuses": sorted(str(r[0]) for r in results), "wall_ms": round(wall * 1e3),
-                 "max_ms": round(max(r[1] for r in results) * 1e3), **sampler.stop()}
+        eight = _at_once(srv, png, form)
         seq = _sequential(srv.url, png, form, 20)
         return {"one": one, "message": text[:160], "eight": eight, "keepalive_x20": seq}
     finally:
@@ -282,20 +265,7 @@ def probe_max(env, width: int, height: int) -> dict:
         one = {"size": f"{width}x{height}", "png_kib": round(len(png) / 1024), "status": code,
                "ms": round(dt * 1e3, 1), **sampler.stop(), "message": text[:160]}
         time.sleep(0.5)
-        sampler = PeakSampler(srv)
-        results: list = [None] * 8
-
-        def run(i):
-            results[i] = _post(srv.url, png, form)
-
-        t0 = time.perf_counter()
-        threads = [threading.Thread(target=run, args=(i,)) for i in range(8)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        one["eight"] = {"statuses": sorted(str(r[0]) for r in results),
-                        "wall_ms": round((time.perf_counter() - t0) * 1e3), **sampler.stop()}
+        one["eight"] = _at_once(srv, png, form)
         return one
     finally:
         srv.stop()
@@ -426,11 +396,33 @@ def _watch_close(srv: Server, socks: list[socket.socket], limit_s: float) -> dic
             "server_rss_at_2s_mib": round(status_mid["VmRSS"]), "healthz_ms_while_open": health_mid}
 
 
-def probe_slowloris(env, n: int, limit_s: float, nginx: bool = False) -> dict:
+@contextlib.contextmanager
+def _served(env, nginx: bool):
+    """A fresh server, behind nginx when ``nginx``: ``(server, the port to connect to)``; stopped after."""
     srv = Server(env)
     proxy = Nginx(srv) if nginx else None
-    port = proxy.port if proxy else srv.port
     try:
+        yield srv, proxy.port if proxy else srv.port
+    finally:
+        if proxy:
+            proxy.stop()
+        srv.stop()
+
+
+def _closing(out: dict, srv: Server, socks: list[socket.socket], limit_s: float, sampler: PeakSampler,
+             nginx: bool) -> dict:
+    """``out`` with how the server closed ``socks`` (:func:`_watch_close`), its peaks and its fds after."""
+    out.update(_watch_close(srv, socks, limit_s))
+    out.update(sampler.stop())
+    time.sleep(0.5)
+    after = srv.status()
+    out["server_fds_after"], out["server_rss_after_mib"] = after["fds"], round(after["VmRSS"])
+    out["through_nginx"] = nginx
+    return out
+
+
+def probe_slowloris(env, n: int, limit_s: float, nginx: bool = False) -> dict:
+    with _served(env, nginx) as (srv, port):
         base = srv.status()
         sampler = PeakSampler(srv)
         socks, refused = [], 0
@@ -446,23 +438,11 @@ def probe_slowloris(env, n: int, limit_s: float, nginx: bool = False) -> dict:
                 s.close()
         out = {"connections": n, "connect_refused": refused, "open_s": round(time.perf_counter() - t0, 1),
                "server_fds_before": base["fds"]}
-        out.update(_watch_close(srv, socks, limit_s))
-        out.update(sampler.stop())
-        time.sleep(0.5)
-        out["server_fds_after"] = srv.status()["fds"]
-        out["through_nginx"] = nginx
-        return out
-    finally:
-        if proxy:
-            proxy.stop()
-        srv.stop()
+        return _closing(out, srv, socks, limit_s, sampler, nginx)
 
 
 def probe_bodies(env, n: int, limit_s: float, nginx: bool = False) -> dict:
-    srv = Server(env)
-    proxy = Nginx(srv) if nginx else None
-    port = proxy.port if proxy else srv.port
-    try:
+    with _served(env, nginx) as (srv, port):
         base = srv.status()
         sampler = PeakSampler(srv)
         declared = 15 * MIB
@@ -494,16 +474,7 @@ def probe_bodies(env, n: int, limit_s: float, nginx: bool = False) -> dict:
             t.join(30)
         out = {"bodies": n, "declared_mib": 15, "send_errors": send_err,
                "sent_s": round(time.perf_counter() - t0, 1), "server_fds_before": base["fds"]}
-        out.update(_watch_close(srv, socks, limit_s))
-        out.update(sampler.stop())
-        time.sleep(0.5)
-        out["server_rss_after_mib"] = round(srv.status()["VmRSS"])
-        out["through_nginx"] = nginx
-        return out
-    finally:
-        if proxy:
-            proxy.stop()
-        srv.stop()
+        return _closing(out, srv, socks, limit_s, sampler, nginx)
 
 
 def _hung_listener() -> tuple[socket.socket, int]:

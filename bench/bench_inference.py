@@ -26,11 +26,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import json
 import os
-import socket
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -38,13 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from bench.common import emit
+from tests.integration.test_api_support import LiveServer
 
 
 def _percentiles(ms: list[float]) -> dict:
@@ -88,41 +79,14 @@ def _model_setup(home: Path) -> str:
     return f"untrained LiteNet {rec.id} (no bundled model yet; same network, same compute)"
 
 
-class Server:
-    """uvicorn serving the code of ``root`` (default: this checkout; another: e.g. a worktree of old code)."""
-
-    def __init__(self, home: Path, root: Path = REPO):
-        import httpx
-
-        self.port = _free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        env = dict(os.environ, DEPTHGRASP_HOME=str(home))
-        if root != REPO:
-            env["PYTHONPATH"] = str(root)
-        self.log = open(home / f"uvicorn-{self.port}.log", "wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "uvicorn", "services.api.app:create_app", "--factory",
-             "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning", "--no-access-log"],
-            cwd=root, env=env, stdout=self.log, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise SystemExit(f"uvicorn exited: {Path(self.log.name).read_text()[-2000:]}")
-            try:
-                if httpx.get(self.url + "/readyz", timeout=1).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.2)
-        raise SystemExit("uvicorn did not become ready")
-
-    def stop(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-        self.log.close()
+def _cpu_s(server: LiveServer) -> float:
+    """CPU seconds the server process has used so far, all its threads (Linux ``schedstat``, ns; nan
+    elsewhere): per request it is what the code costs, less inflated by load than the wall time."""
+    try:
+        tasks = Path(f"/proc/{server.proc.pid}/task").iterdir()
+        return sum(int((t / "schedstat").read_text().split()[0]) for t in tasks) * 1e-9
+    except (OSError, ValueError):
+        return float("nan")
 
 
 def _form(camera) -> dict:
@@ -148,13 +112,16 @@ def _run_sequential(url: str, png: bytes, form: dict, n: int, warmup: int = 20) 
     return _percentiles(lat), {k: float(np.median(v)) for k, v in stages.items()}
 
 
-def _run_interleaved(urls: dict[str, str], png: bytes, form: dict, n: int, block: int = 10,
+def _run_interleaved(servers: dict[str, LiveServer], png: bytes, form: dict, n: int, block: int = 10,
                      warmup: int = 20) -> dict:
-    """``n`` sequential requests to each server of ``urls`` (label -> url), in alternating blocks of
-    ``block``, so that both see the same load; percentiles and median stage times per label."""
+    """``n`` sequential requests to each of ``servers`` (label -> server), in alternating blocks of
+    ``block``, so that both see the same load; percentiles, the server's CPU per request (``cpu_ms``) and
+    median stage times per label."""
     import httpx
 
+    urls = {k: s.url for k, s in servers.items()}
     lat: dict[str, list[float]] = {k: [] for k in urls}
+    cpu: dict[str, float] = {k: 0.0 for k in urls}
     stages: dict[str, dict[str, list[float]]] = {k: {} for k in urls}
     clients = {k: httpx.Client(base_url=u, timeout=30) for k, u in urls.items()}
     try:
@@ -163,6 +130,7 @@ def _run_interleaved(urls: dict[str, str], png: bytes, form: dict, n: int, block
                 client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
         while any(len(v) < n for v in lat.values()):
             for label, client in clients.items():
+                cpu0 = _cpu_s(servers[label])
                 for _ in range(min(block, n - len(lat[label]))):
                     t0 = time.perf_counter()
                     r = client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
@@ -172,10 +140,11 @@ def _run_interleaved(urls: dict[str, str], png: bytes, form: dict, n: int, block
                     lat[label].append(dt)
                     for k, v in r.json()["timings_ms"].items():
                         stages[label].setdefault(k, []).append(v)
+                cpu[label] += _cpu_s(servers[label]) - cpu0
     finally:
         for client in clients.values():
             client.close()
-    return {label: {**_percentiles(lat[label]),
+    return {label: {**_percentiles(lat[label]), "cpu_ms": cpu[label] * 1e3 / max(1, len(lat[label])),
                     "stages_median_ms": {k: round(float(np.median(v)), 3) for k, v in stages[label].items()}}
             for label in urls}
 
@@ -296,7 +265,7 @@ def main(argv: list[str] | None = None) -> dict:
                      "object_pixels_640": int((d640 > 0).sum())}
     if args.ref_root is not None:
         return _main_interleaved(args, home, results, (cam200, png200), (cam640, png640))
-    server = Server(home)
+    server = LiveServer(home)
     try:
         results["grasp_200_1client"], results["stages_200_median_ms"] = _run_sequential(
             server.url, png200, _form(cam200), args.requests)
@@ -311,30 +280,24 @@ def main(argv: list[str] | None = None) -> dict:
         server.stop()
     results["avpp_alone_200"] = _avpp_bench(obj, T_cam_obj, cam200, d200, args.avpp_repeats)
     results["load_after"] = os.getloadavg()
-    print(json.dumps(results, indent=2))
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=2))
-    return results
+    return emit(results, args.json)
 
 
 def _main_interleaved(args, home: Path, results: dict, view200, view640) -> dict:
     """The default policy served by this checkout ("new") and by ``args.ref_root`` ("old"), timed in
     alternating blocks of requests (the same load for both)."""
-    servers = {"new": Server(home), "old": Server(home, args.ref_root.resolve())}
+    servers = {"new": LiveServer(home, log_name="uvicorn-new.log"),
+               "old": LiveServer(home, root=args.ref_root.resolve(), log_name="uvicorn-old.log")}
     try:
         (cam200, png200), (cam640, png640) = view200, view640
-        urls = {k: s.url for k, s in servers.items()}
-        results["grasp_200_1client"] = _run_interleaved(urls, png200, _form(cam200), args.requests)
-        results["grasp_640x480_1client"] = _run_interleaved(urls, png640, _form(cam640),
+        results["grasp_200_1client"] = _run_interleaved(servers, png200, _form(cam200), args.requests)
+        results["grasp_640x480_1client"] = _run_interleaved(servers, png640, _form(cam640),
                                                             max(50, args.requests // 3))
     finally:
         for server in servers.values():
             server.stop()
     results["load_after"] = os.getloadavg()
-    print(json.dumps(results, indent=2))
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=2))
-    return results
+    return emit(results, args.json)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,10 @@ import tempfile
 import time
 from pathlib import Path
 
+if not __package__:  # run as a script (python bench/probe_data_safety.py): the repo root holds tests/
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.process_support import session_processes  # noqa: E402
+
 GEN = ["generate", "--objects", "pbox,pcyl", "--samples-per-object", "8", "--shard-size", "8",
        "--grasps-per-object", "16", "--no-progress"]
 TIME = shutil.which("time") if Path("/usr/bin/time").exists() else None
@@ -131,20 +135,6 @@ def probe_train(p: Probe) -> None:
         p.add(f"train on a store with a {name} shard file", r, what)
 
 
-def _session(sid: int) -> list[tuple[int, int]]:
-    """(pid, rss kB) of live processes in session ``sid``."""
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[3]) == sid and fields[0] != "Z":
-                out.append((int(entry.name), int(fields[21]) * os.sysconf("SC_PAGE_SIZE") // 1024))
-    return out
-
-
 def probe_signals(p: Probe) -> None:
     for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGKILL):
         out = p.work / f"F{sig.name}"
@@ -157,9 +147,9 @@ def probe_signals(p: Probe) -> None:
         t0 = time.perf_counter()
         proc.send_signal(sig)
         proc.wait()
-        while _session(proc.pid) and time.perf_counter() - t0 < 10:
+        while session_processes(proc.pid) and time.perf_counter() - t0 < 10:
             time.sleep(0.05)
-        left = _session(proc.pid)
+        left = session_processes(proc.pid)
         r = {"rc": proc.returncode, "wall_s": round(time.perf_counter() - t0, 2),
              "peak_mb": round(sum(k for _, k in left) / 1024)}
         p.add(f"generate --workers 2, {sig.name} to the main process", r,

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import httpx
 
-from tests.integration.test_api_support import REPO, free_port
+from tests.process_support import REPO, ServerProcess, free_port, stop_process  # noqa: F401 - free_port
 
 TINY_CAMERA = {"width": 64, "height": 64, "fx": 150.0, "fy": 150.0, "cx": 31.5, "cy": 31.5}
 
@@ -74,46 +74,24 @@ class Worker:
         self.proc.wait()
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        stop_process(self.proc, 20)
         self.fh.close()
 
 
-class Server:
+class Server(ServerProcess):
     """``depthgrasp serve`` on a free port (with its embedded worker when no broker is configured)."""
 
+    name = "depthgrasp serve"
+    stop_timeout = 30.0
+
     def __init__(self, env: dict, log: Path, workers: int = 1):
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.fh = open(log, "w")  # noqa: SIM115 - closed in stop()
-        self.proc = subprocess.Popen([sys.executable, "-m", "services.cli.main", "serve", "--port",
-                                      str(self.port), "--workers", str(workers), "--log-level", "warning"],
-                                     env=env, cwd=REPO, stdout=self.fh, stderr=subprocess.STDOUT)
+        super().__init__(["services.cli.main", "serve", "--port", "{port}", "--workers", str(workers),
+                          "--log-level", "warning"], env, log, ready="/healthz")
         self.client = httpx.Client(base_url=self.url, timeout=30)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            try:
-                if self.client.get("/healthz").status_code == 200:
-                    return
-            except httpx.HTTPError:
-                time.sleep(0.3)
-        raise RuntimeError(f"the server did not start: {log.read_text()[-2000:]}")
 
     def stop(self) -> None:
         self.client.close()
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.fh.close()
+        super().stop()
 
 
 def wait_for(get, until, timeout_s: float, what: str, step_s: float = 0.3):

@@ -4,10 +4,6 @@ from __future__ import annotations
 
 import io
 import os
-import socket
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +11,8 @@ import numpy as np
 from shared.geometry.camera import CameraIntrinsics
 from shared.geometry.pose import make_pose
 from shared.inference.depth_io import encode_png16
+from tests.process_support import REPO, ServerProcess, free_port  # noqa: F401 - free_port: re-exported
 
-REPO = Path(__file__).resolve().parents[2]
 KINECT = CameraIntrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
 
 
@@ -69,56 +65,20 @@ def intrinsics_form(camera: CameraIntrinsics = CameraIntrinsics()) -> dict:
     return {"fx": str(camera.fx), "fy": str(camera.fy), "cx": str(camera.cx), "cy": str(camera.cy)}
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+class LiveServer(ServerProcess):
+    """``python -m uvicorn services.api.app:create_app --factory`` in a subprocess on a free port.
 
+    ``root``: the checkout whose code it serves (another one, e.g. a worktree of older code, goes on
+    ``PYTHONPATH``); the log is ``home / log_name``.
+    """
 
-class LiveServer:
-    """``python -m uvicorn services.api.app:create_app --factory`` in a subprocess on a free port."""
+    name = "uvicorn"
 
-    def __init__(self, home: Path, env: dict | None = None, timeout: float = 60.0):
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
+    def __init__(self, home: Path, env: dict | None = None, timeout: float = 60.0, root: Path = REPO,
+                 log_name: str = "uvicorn.log"):
         full_env = dict(os.environ, DEPTHGRASP_HOME=str(home), **(env or {}))
-        self.log = open(home / "uvicorn.log", "wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "uvicorn", "services.api.app:create_app", "--factory",
-             "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning", "--no-access-log"],
-            cwd=REPO, env=full_env, stdout=self.log, stderr=subprocess.STDOUT,
-        )
-        self._wait(timeout)
-
-    def _wait(self, timeout: float) -> None:
-        import httpx
-
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"uvicorn exited with {self.proc.returncode}: {self.read_log()}")
-            try:
-                if httpx.get(self.url + "/readyz", timeout=1.0).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.2)
-        self.stop()
-        raise RuntimeError(f"uvicorn not ready after {timeout} s: {self.read_log()}")
-
-    def read_log(self) -> str:
-        self.log.flush()
-        return Path(self.log.name).read_text(errors="replace")[-3000:]
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        self.log.close()
+        if root != REPO:
+            full_env["PYTHONPATH"] = str(root)
+        super().__init__(["uvicorn", "services.api.app:create_app", "--factory", "--host", "127.0.0.1",
+                          "--port", "{port}", "--log-level", "warning", "--no-access-log"],
+                         full_env, home / log_name, cwd=root, timeout=timeout)

@@ -15,7 +15,7 @@ import trimesh
 
 from shared.generation import runs as R
 from shared.generation.local import generate_local
-from shared.generation.runstate import RunStatus, SqliteRunStore
+from shared.generation.runstate import RunRecord, RunStatus, SqliteRunStore
 from shared.generation.spec import DatasetSpec
 from shared.store.reader import SampleStore
 from shared.store.verify import verify_store
@@ -63,6 +63,12 @@ class Inline:
             return
         self.queue.append((task, payload))
 
+    def plan(self) -> None:
+        """Run the plan tasks at the head of the queue; the render tasks they send stay queued."""
+        while self.queue and self.queue[0][0] == R.PLAN:
+            _, p = self.queue.popleft()
+            R.plan_run_object(self.runs, p["run_id"], p["object_index"], self.send)
+
     def run(self, order=None) -> None:
         while self.queue:
             task, p = self.queue.pop() if order == "lifo" else self.queue.popleft()
@@ -75,6 +81,16 @@ class Inline:
                 R.render_run_shard(self.runs, p["run_id"], p["shard_index"], self.send)
             elif task == R.FINALIZE:
                 R.finalize_run(self.runs, p["run_id"])
+
+
+def started_run(tmp_path, seed: int, drop: dict | None = None) -> tuple[SqliteRunStore, RunRecord, Inline]:
+    """A run of ``spec(seed=seed)`` (run store ``tmp_path/runs.sqlite``) whose start task ran: the run
+    store, its record and the queue that holds the tasks it sent (``drop``: see :class:`Inline`)."""
+    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
+    rec = R.submit_run(runs, spec(seed=seed), str(tmp_path / "stores"))
+    queue = Inline(runs, drop)
+    R.start_run(runs, rec.id, queue.send)
+    return runs, rec, queue
 
 
 def arrays(url: str) -> dict:
@@ -136,10 +152,7 @@ def test_lost_tasks_are_sent_again_and_the_run_completes(home, tmp_path):
 
 
 def test_cancel_stops_every_later_task(home, tmp_path):
-    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
-    rec = R.submit_run(runs, spec(seed=8), str(tmp_path / "stores"))
-    ex = Inline(runs)
-    R.start_run(runs, rec.id, ex.send)
+    runs, rec, ex = started_run(tmp_path, seed=8)
     R.cancel_run(runs, rec.id)
     ex.run()
     assert ex.log.count(R.RENDER) == 0 and runs.status(rec.id) == RunStatus.CANCELLED
@@ -173,13 +186,8 @@ def test_a_fresh_plan_equals_the_cached_plan_exactly(home, tmp_path):
 def test_a_busy_queue_is_not_flooded_but_a_dead_workers_shard_is_resent(home, tmp_path):
     import time
 
-    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
-    rec = R.submit_run(runs, spec(seed=11), str(tmp_path / "stores"))
-    held = Inline(runs)
-    R.start_run(runs, rec.id, held.send)
-    while held.queue and held.queue[0][0] == R.PLAN:
-        task, p = held.queue.popleft()
-        R.plan_run_object(runs, p["run_id"], p["object_index"], held.send)
+    runs, rec, held = started_run(tmp_path, seed=11)
+    held.plan()
     renders = [p for t, p in held.queue if t == R.RENDER]
     assert len(renders) == 3
     now = time.time()
@@ -224,13 +232,8 @@ def test_a_run_into_a_given_store_renders_its_damaged_shard_again(home, tmp_path
 def test_a_started_task_whose_lease_is_not_renewed_is_sent_again_soon(home, tmp_path):
     import time
 
-    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
-    rec = R.submit_run(runs, spec(seed=12), str(tmp_path / "stores"))
-    held = Inline(runs)
-    R.start_run(runs, rec.id, held.send)
-    while held.queue and held.queue[0][0] == R.PLAN:
-        task, p = held.queue.popleft()
-        R.plan_run_object(runs, p["run_id"], p["object_index"], held.send)
+    runs, rec, held = started_run(tmp_path, seed=12)
+    held.plan()
     now = time.time()
     runs.set_time(rec.id, "active", now)
     runs.set_time(rec.id, "start:shard:0", now)  # a worker took shard 0 ...
@@ -250,13 +253,8 @@ def test_a_task_taken_off_the_queue_and_lost_before_it_started_is_sent_again(hom
     after it (same FIFO queue) that started over a lease ago shows it was taken."""
     import time
 
-    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
-    rec = R.submit_run(runs, spec(seed=16), str(tmp_path / "stores"))
-    held = Inline(runs)
-    R.start_run(runs, rec.id, held.send)
-    while held.queue and held.queue[0][0] == R.PLAN:
-        task, p = held.queue.popleft()
-        R.plan_run_object(runs, p["run_id"], p["object_index"], held.send)
+    runs, rec, held = started_run(tmp_path, seed=16)
+    held.plan()
     now = time.time()
     runs.set_time(rec.id, "active", now)
     runs.set_time(rec.id, "start:shard:2", now + 1)  # the last one sent started; shards 0 and 1 never did
@@ -292,10 +290,7 @@ def test_render_tasks_verify_their_own_shard_and_finalize_reads_only_the_markers
     calls = []
     real = V.verify_shard
     monkeypatch.setattr(V, "verify_shard", lambda store, i: calls.append(i) or real(store, i))
-    runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
-    rec = R.submit_run(runs, spec(seed=14), str(tmp_path / "stores"))
-    ex = Inline(runs, drop={R.FINALIZE: 1})
-    R.start_run(runs, rec.id, ex.send)
+    runs, rec, ex = started_run(tmp_path, seed=14, drop={R.FINALIZE: 1})
     ex.run()
     assert sorted(calls) == [0, 1, 2] and runs.members(rec.id, VERIFIED) == {0, 1, 2}
     assert R.finalize_run(runs, rec.id)["ok"] and sorted(calls) == [0, 1, 2]  # finalize: markers only

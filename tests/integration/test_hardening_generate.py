@@ -17,6 +17,7 @@ from shared.store import schema
 from shared.store.location import StoreLocation
 from shared.store.verify import verify_store
 from tests.integration.test_generate import _all_arrays, _cli, _spec, home, planned_home  # noqa: F401
+from tests.process_support import session_processes
 
 GEN = ["generate", "--objects", "genbox,gencyl", "--samples-per-object", "8", "--shard-size", "8",
        "--grasps-per-object", "16", "--seed", "11", "--no-progress"]
@@ -73,16 +74,7 @@ def test_rerun_regenerates_a_corrupted_shard(store_url_factory):
 
 def _session(sid: int) -> list[int]:
     """Pids of live (not zombie) processes in session ``sid``."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[3]) == sid and fields[0] != "Z":
-                pids.append(int(entry.name))
-    return pids
+    return [pid for pid, _ in session_processes(sid)]
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc to list processes")
