@@ -8,36 +8,22 @@ from __future__ import annotations
 
 import fakeredis
 import pytest
-from fastapi.testclient import TestClient
 
-from services.api.app import create_app
 from services.api.runs_backend import RunsBackend
-from services.api.settings import ApiSettings
 from shared.generation.runstate import SHARDS, RedisRunStore, RunStatus
 from shared.generation.settings import GenerationSettings
+from tests.unit.api_support import SentTasks, backend_client
 
 KEY = "s3cret-key"
 
 
-class SentTasks:
-    def __init__(self):
-        self.sent = []
-
-    def send_task(self, name, args, queue):
-        self.sent.append((name, args[0], queue))
-
-
 @pytest.fixture
 def api(tmp_path):
-    settings = ApiSettings(load_model_on_startup=False, coordinator_interval_s=0, key=KEY)
-    app = create_app(settings)
     redis = fakeredis.FakeRedis()
     backend = RunsBackend(settings=GenerationSettings(broker_url="redis://fake:6379/0",
                                                       store_root=str(tmp_path / "stores")),
                           runs=RedisRunStore(redis), celery=SentTasks())
-    app.state.depthgrasp.runs = backend
-    with TestClient(app) as client:
-        client.headers["X-API-Key"] = KEY
+    with backend_client(backend, KEY) as client:
         yield client, backend, redis
 
 
@@ -116,22 +102,6 @@ def test_unknown_hand_or_object_lists_the_known_names(api):
     assert r.status_code == 422 and "pb-duck" in r.json()["error"]["message"]
 
 
-class RecordedCelery(SentTasks):
-    """Sent tasks get ids (as Celery's AsyncResult), revokes are recorded."""
-
-    def __init__(self):
-        super().__init__()
-        self.revoked: list[list[str]] = []
-        self.control = self
-
-    def send_task(self, name, args, queue):
-        super().send_task(name, args, queue)
-        return type("AsyncResult", (), {"id": f"task-{len(self.sent)}"})()
-
-    def revoke(self, task_ids):
-        self.revoked.append(list(task_ids))
-
-
 def test_cancel_revokes_the_pending_tasks_and_a_late_one_does_nothing(api, tmp_path):
     import trimesh
 
@@ -141,7 +111,7 @@ def test_cancel_revokes_the_pending_tasks_and_a_late_one_does_nothing(api, tmp_p
     from shared.store.writer import read_marker
 
     client, backend, redis = api
-    backend.celery = celery = RecordedCelery()
+    backend.celery = celery = SentTasks(task_id="task-{n}")  # ids as Celery's AsyncResult
     trimesh.creation.box(extents=(0.05, 0.035, 0.09)).export(tmp_path / "cbox.stl")
     Catalogue().add(tmp_path / "cbox.stl", name="cbox", split="unit")
     body = {"objects": "cbox", "samples_per_object": 8, "shard_size": 4, "planner": "antipodal",

@@ -14,31 +14,17 @@ from services.api.runs_backend import RunsBackend
 from services.api.settings import ApiSettings
 from shared.generation.runstate import RedisRunStore
 from shared.generation.settings import GenerationSettings
+from tests.unit.api_support import SentTasks, backend_client
 
 KEY = "k3y"
 
 
-class SentTasks:
-    def __init__(self):
-        self.sent = []
-
-    def send_task(self, name, args, queue):
-        self.sent.append((name, args[0], queue))
-
-        class Result:
-            id = "0f3c9a2e-0000-4000-8000-000000000001"
-
-        return Result()
-
-
 @pytest.fixture
 def client(tmp_path):
-    app = create_app(ApiSettings(load_model_on_startup=False, coordinator_interval_s=0, key=KEY))
-    app.state.depthgrasp.runs = RunsBackend(
-        settings=GenerationSettings(store_root=str(tmp_path)), runs=RedisRunStore(fakeredis.FakeRedis()),
-        celery=SentTasks())
-    with TestClient(app) as c:
-        c.headers["X-API-Key"] = KEY
+    backend = RunsBackend(settings=GenerationSettings(store_root=str(tmp_path)),
+                          runs=RedisRunStore(fakeredis.FakeRedis()),
+                          celery=SentTasks(task_id="0f3c9a2e-0000-4000-8000-000000000001"))
+    with backend_client(backend, KEY) as c:
         yield c
 
 
