@@ -32,6 +32,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -168,7 +169,7 @@ def scene_png() -> tuple[bytes, dict]:
 
     cam = CameraIntrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
     mesh = trimesh.creation.capsule(height=0.07, radius=0.025)
-    depth = PyBulletRenderer(cam).render(mesh, make_pose(np.eye(3), (0.02, -0.01, 0.45)))
+    depth = PyBulletRenderer(cam).render(mesh, make_pose(np.eye(3), np.array([0.02, -0.01, 0.45])))
     return _png(depth), {"fx": "525", "fy": "525", "cx": "319.5", "cy": "239.5"}
 
 
@@ -243,7 +244,8 @@ def _sequential(url: str, png: bytes, form: dict, n: int) -> dict:
     import httpx
 
     s0, c0 = _server_seconds(url)
-    times, codes = [], {}
+    times: list[float] = []
+    codes: dict[str, int] = {}
     with httpx.Client(base_url=url, timeout=120) as client:
         for _ in range(n):
             t0 = time.perf_counter()
@@ -376,7 +378,7 @@ def _watch_close(srv: Server, socks: list[socket.socket], limit_s: float) -> dic
     while open_n and time.perf_counter() - t0 < limit_s:
         for key, _ in sel.select(timeout=0.5):
             try:
-                data = key.fileobj.recv(65536)
+                data = cast(socket.socket, key.fileobj).recv(65536)
             except OSError:
                 data = b""
             if data:
@@ -509,7 +511,8 @@ def probe_errors(env) -> dict:
     srv = Server(s3env)
     try:
         before = srv.status()["Threads"]
-        times, codes = [], []
+        times: list[float] = []
+        codes: list[int | str] = []
         for _ in range(3):
             t0 = time.perf_counter()
             try:

@@ -79,16 +79,6 @@ def _model_setup(home: Path) -> str:
     return f"untrained LiteNet {rec.id} (no bundled model yet; same network, same compute)"
 
 
-def _cpu_s(server: LiveServer) -> float:
-    """CPU seconds the server process has used so far, all its threads (Linux ``schedstat``, ns; nan
-    elsewhere): per request it is what the code costs, less inflated by load than the wall time."""
-    try:
-        tasks = Path(f"/proc/{server.proc.pid}/task").iterdir()
-        return sum(int((t / "schedstat").read_text().split()[0]) for t in tasks) * 1e-9
-    except (OSError, ValueError):
-        return float("nan")
-
-
 def _form(camera) -> dict:
     return {"fx": str(camera.fx), "fy": str(camera.fy), "cx": str(camera.cx), "cy": str(camera.cy)}
 
@@ -130,7 +120,7 @@ def _run_interleaved(servers: dict[str, LiveServer], png: bytes, form: dict, n: 
                 client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
         while any(len(v) < n for v in lat.values()):
             for label, client in clients.items():
-                cpu0 = _cpu_s(servers[label])
+                cpu0 = servers[label].cpu_s()
                 for _ in range(min(block, n - len(lat[label]))):
                     t0 = time.perf_counter()
                     r = client.post("/grasp", files={"depth": ("d.png", png, "image/png")}, data=form)
@@ -140,7 +130,7 @@ def _run_interleaved(servers: dict[str, LiveServer], png: bytes, form: dict, n: 
                     lat[label].append(dt)
                     for k, v in r.json()["timings_ms"].items():
                         stages[label].setdefault(k, []).append(v)
-                cpu[label] += _cpu_s(servers[label]) - cpu0
+                cpu[label] += servers[label].cpu_s() - cpu0
     finally:
         for client in clients.values():
             client.close()

@@ -28,6 +28,13 @@ def _random_poses(rng, n):
     return make_pose(random_rotation(rng, n), rng.uniform(-0.3, 0.6, (n, 3)))
 
 
+def _grasps_and_phi(seed, n):
+    """The generator of ``seed`` and, drawn from it in this order, ``n`` grasp poses and a Phi pose."""
+    rng = np.random.default_rng(seed)
+    G = _random_poses(rng, n)
+    return rng, G, _random_poses(rng, 1)[0]
+
+
 def test_paper_values_and_default_phi():
     assert THETA == 0.04 and OMEGA == pytest.approx(math.pi / 16)
     phi = default_phi()
@@ -47,9 +54,7 @@ def test_known_penalties():
 @given(seeds)
 @settings(max_examples=40, deadline=None)
 def test_penalty_matches_definition(seed):
-    rng = np.random.default_rng(seed)
-    G = _random_poses(rng, 20)
-    phi = _random_poses(rng, 1)[0]
+    rng, G, phi = _grasps_and_phi(seed, 20)
     theta, omega = rng.uniform(0.01, 0.1), rng.uniform(0.05, 1.0)
     _, angle = axis_angle_difference(np.broadcast_to(phi, G.shape), G)
     expected = np.linalg.norm(G[:, :3, 3] - phi[:3, 3], axis=1) / theta + angle / omega
@@ -59,9 +64,7 @@ def test_penalty_matches_definition(seed):
 @given(seeds)
 @settings(max_examples=40, deadline=None)
 def test_penalty_is_invariant_to_moving_grasps_and_phi_together(seed):
-    rng = np.random.default_rng(seed)
-    G = _random_poses(rng, 15)
-    phi = _random_poses(rng, 1)[0]
+    rng, G, phi = _grasps_and_phi(seed, 15)
     T = _random_poses(rng, 1)[0]
     np.testing.assert_allclose(penalties(grasps_in_camera(T, G), T @ phi), penalties(G, phi), atol=1e-6)
 
