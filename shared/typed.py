@@ -24,6 +24,8 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeAlias, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from shared.progress import Progress  # the progress callback: ``progress(done, total, **info)``
+
 if TYPE_CHECKING:
     import trimesh
 
@@ -194,12 +196,6 @@ class StoreLike(Protocol):
 
     def read(self, indices: Sequence[int] | NDArray[Any], names: tuple[str, ...] | None = None,
              raw_depth: bool = False) -> dict[str, Any]: ...
-
-
-class Progress(Protocol):
-    """A progress callback: ``progress(done, total)``."""
-
-    def __call__(self, done: int, total: int) -> Any: ...
 
 
 if TYPE_CHECKING:  # the concrete classes satisfy the protocols (checked by mypy, never run)

@@ -1,12 +1,15 @@
 """Progress bars of the long commands (generate, plan, evaluate, demo, store verify --repair).
 
-The library reports progress through callbacks and prints nothing (``shared/`` never imports rich): the
-planners call ``progress(found, wanted)``, :func:`shared.generation.local.generate_local` sends
-``planning`` / ``planned`` / ``samples`` events, :func:`training.evaluate.run.run_evaluation` calls
-``progress(views_done, total)``. These classes turn them into rich bars on stderr.
+The library reports progress through one callback convention, ``progress(done, total, **info)``
+(:mod:`shared.progress`), and prints nothing (``shared/`` never imports rich): the planners report grasps
+found of wanted, :func:`shared.generation.local.generate_local` its ``planning`` / ``planned`` / ``samples``
+stages, :func:`training.evaluate.run.run_evaluation` views done of total. These classes turn the reports into
+rich bars on stderr (``services/cli/train.py`` draws training's).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from services.cli.common import console
 
@@ -67,13 +70,14 @@ class _Bars:
 
 
 class CountProgress(_Bars):
-    """One bar: call it with ``(done, total)`` (a planner's ``(found, wanted)``, evaluation's views)."""
+    """One bar: a :class:`shared.progress.Progress` (a planner's grasps found of wanted, evaluation's
+    views)."""
 
     def __init__(self, description: str, unit: str, enabled: bool = True, transient: bool = False):
         super().__init__(enabled, transient)
         self.description, self.unit, self.task = description, unit, None
 
-    def __call__(self, done: int, total: int) -> None:
+    def __call__(self, done: int, total: int, /, **_info: Any) -> None:
         if self.bar is None:
             return
         if self.task is None:
@@ -83,30 +87,30 @@ class CountProgress(_Bars):
 
 
 class GenerationProgress(_Bars):
-    """The bars of :func:`shared.generation.local.generate_local`'s events: planning each object (grasps
-    found of wanted), then samples (done of total, samples/s, ETA)."""
+    """The bars of :func:`shared.generation.local.generate_local`'s reports (a
+    :class:`shared.progress.Progress`): planning each object (grasps found of wanted), then samples (done of
+    total, samples/s, ETA)."""
 
     def __init__(self, enabled: bool = True):
         super().__init__(enabled)
         self.planning = self.samples = None
 
-    def __call__(self, event: dict) -> None:
+    def __call__(self, done: int, total: int, /, **info: Any) -> None:
         if self.bar is None:
             return
-        kind = event["event"]
-        if kind == "planning":
-            label = f"planning {event['object']} ({event['index'] + 1}/{event['objects']})"
+        stage = info.get("stage")
+        if stage == "planning":
+            label = f"planning {info['object']} ({info['index'] + 1}/{info['objects']})"
             if self.planning is None:
-                self.planning = self.bar.add_task(label, total=event["wanted"], unit="grasps")
-            self.bar.update(self.planning, description=label, completed=event["found"], total=event["wanted"])
-        elif kind == "planned" and self.planning is not None:  # planned now (a plan-cache hit is silent)
+                self.planning = self.bar.add_task(label, total=total, unit="grasps")
+            self.bar.update(self.planning, description=label, completed=done, total=total)
+        elif stage == "planned" and self.planning is not None:  # planned now (a plan-cache hit is silent)
             self.bar.remove_task(self.planning)
             self.planning = None
-            self.bar.console.print(f"planned {event['object']}: {event['grasps']} grasps "
-                                   f"({event['index'] + 1}/{event['objects']} objects)", highlight=False)
-        elif kind == "samples":
+            self.bar.console.print(f"planned {info['object']}: {info['grasps']} grasps "
+                                   f"({done}/{total} objects)", highlight=False)
+        elif stage == "samples":
             if self.samples is None:
-                self.samples = self.bar.add_task("generating", total=event["total"], completed=event["done"],
-                                                 unit="samples")
+                self.samples = self.bar.add_task("generating", total=total, completed=done, unit="samples")
             else:
-                self.bar.update(self.samples, completed=event["done"], total=event["total"])
+                self.bar.update(self.samples, completed=done, total=total)

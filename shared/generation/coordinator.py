@@ -2,8 +2,9 @@
 
 Two orders, one set of functions:
 
-* :func:`create_store` (``depthgrasp generate``): :func:`prepare_store`, then every object planned in this
-  process, then the ``planning`` group written; shards follow.
+* :func:`build_store` (``depthgrasp generate``; :func:`create_store` returns its attributes as a dict):
+  :func:`prepare_store`, then every object planned in this process, then the ``planning`` group written;
+  shards follow.
 * the generation service (:mod:`shared.generation.runs`): :func:`prepare_store` only; each object is planned
   by its own task (:func:`shared.generation.planning.store_object_grasps`, through the shared plan cache) and
   its shards render as soon as it is planned; :func:`finalize_store` writes the ``planning`` group at the end.
@@ -15,10 +16,12 @@ the arrays are bit-identical whatever the order, the worker count and a cold or 
 from __future__ import annotations
 
 from shared.errors import InvalidInput, StoreError
-from shared.generation.planning import complete_planning, object_of, plan_poses, write_planning
+from shared.generation.planning import complete_planning, object_of, plan_poses, store_spec, write_planning
 from shared.generation.spec import DatasetSpec
+from shared.progress import Progress, report
 from shared.store import schema
 from shared.store.location import StoreLocation
+from shared.store.schema import ObjectRecord, StoreAttrs
 from shared.store.writer import create_store_arrays
 
 
@@ -40,111 +43,136 @@ def plan_grasps(obj, hand, spec: DatasetSpec, cache_url: str | None = None):
     return plan_poses(obj, spec, cache_url)
 
 
-def _read_attrs(location: StoreLocation) -> dict:
+def _open(location: StoreLocation):
     try:
-        return dict(schema.open_group(location).attrs)
+        return schema.open_group(location)
     except Exception as exc:
         raise StoreError(f"{location.url} exists but is not a readable sample store: {exc}") from exc
 
 
+def read_attrs(url: str | StoreLocation) -> StoreAttrs:
+    """The typed attributes of the store at ``url`` (:class:`StoreError`: unreadable, foreign or bad)."""
+    location = StoreLocation.of(url)
+    return StoreAttrs.read(_open(location), location.url)
+
+
+def _existing(location: StoreLocation) -> StoreAttrs | None:
+    """The attributes of the store already at ``location``; None when they do not make a sample store (its
+    creation was interrupted, or it is something else: :mod:`shared.store.safety` decides what to do)."""
+    group = _open(location)
+    try:
+        return StoreAttrs.read(group, location.url)
+    except StoreError:
+        return None
+
+
+def _new_attrs(spec: DatasetSpec, entries: list, plan_cache: str, run_id: str | None) -> StoreAttrs:
+    """The attributes of a new store for ``spec`` over catalogue ``entries`` (grasps not yet planned)."""
+    objects = [ObjectRecord(index=i, id=e.id, name=e.name, source=e.source, split=e.split, path=str(e.path),
+                            scale=e.scale, num_grasps=None) for i, e in enumerate(entries)]
+    fields = {"schema_version": schema.SCHEMA_VERSION, "num_samples": len(entries) * spec.samples_per_object,
+              "shard_size": spec.shard_size, "camera": spec.camera.model_dump(mode="json"),
+              "depth_unit": schema.DEPTH_UNIT, "hand": spec.hand, "phi": spec.phi, "theta": spec.theta,
+              "omega": spec.omega, "objects": objects, "generator": spec.to_json_dict(), "seed": spec.seed,
+              "k_best": spec.k_best, "plan_cache": plan_cache, "planning_complete": False}
+    if run_id is not None:  # the key exists only in a run's store
+        fields["run_id"] = run_id
+    return StoreAttrs.model_validate(fields)
+
+
 def prepare_store(spec: DatasetSpec, url: str | StoreLocation, overwrite: bool = False,
-                  plan_cache: str | None = None, extra_attrs: dict | None = None) -> dict:
+                  plan_cache: str | None = None, run_id: str | None = None) -> StoreAttrs:
     """Create the pre-sized store for ``spec`` at ``url`` (objects recorded, grasps not yet planned).
 
     An existing created store made from the same spec is kept (resume) and its attributes returned; one made
     from another spec raises :class:`StoreError` unless ``overwrite``. ``plan_cache``: the plan cache URL the
     store's tasks use (None: the default, see :func:`shared.grasping.cache.default_cache_url`).
-    ``extra_attrs`` (for example the run id) are stored with the attributes.
+    ``run_id``: the generation run that makes the store (recorded as its ``run_id`` attribute).
     """
     from shared.grasping.cache import default_cache_url
     from shared.hands import load_hand
 
     location = StoreLocation.of(url)
     if location.exists() and not overwrite:
-        attrs = _read_attrs(location)
-        if attrs.get("created"):
-            if attrs.get("generator") != spec.to_json_dict():
+        existing = _existing(location)
+        if existing is not None and existing.created:
+            if existing.generator != spec.to_json_dict():
                 raise StoreError(f"{location.url} already holds a dataset made from another spec "
                                  "(use another --out, or overwrite it)")
-            return attrs
+            return existing
         overwrite = True  # the coordinator itself was interrupted: start again
     load_hand(spec.hand)  # an unknown hand fails here, before anything is written
-    entries = resolve_objects(spec)
-    objects = [{"index": i, "id": e.id, "name": e.name, "source": e.source, "split": e.split,
-                "path": str(e.path), "scale": e.scale, "num_grasps": None} for i, e in enumerate(entries)]
+    cache = StoreLocation.parse(plan_cache or default_cache_url()).url
+    attrs = _new_attrs(spec, resolve_objects(spec), cache, run_id)
     cam = spec.camera
-    attrs = {
-        "schema_version": schema.SCHEMA_VERSION,
-        "num_samples": len(entries) * spec.samples_per_object,
-        "shard_size": spec.shard_size,
-        "camera": cam.model_dump(mode="json"),
-        "depth_unit": schema.DEPTH_UNIT,
-        "hand": spec.hand,
-        "phi": spec.phi,
-        "theta": spec.theta,
-        "omega": spec.omega,
-        "objects": objects,
-        "generator": spec.to_json_dict(),
-        "seed": spec.seed,
-        "k_best": spec.k_best,
-        "plan_cache": StoreLocation.parse(plan_cache or default_cache_url()).url,
-        "planning_complete": False,
-        **(extra_attrs or {}),
-    }
     group = create_store_arrays(location, attrs, cam.height, cam.width, planning=None, k_best=spec.k_best,
                                 overwrite=overwrite)
-    group.attrs["created"] = True  # written last: a store without it is rebuilt by the next run
-    return dict(group.attrs)
+    created = StoreAttrs.read(group, location.url).replace(created=True)
+    created.write(group, ("created",))  # written last: a store without it is rebuilt by the next run
+    return created
 
 
-def create_store(spec: DatasetSpec, url: str | StoreLocation, overwrite: bool = False, progress=None,
-                 plan_cache: str | None = None) -> dict:
-    """Create the store for ``spec`` at ``url``, plan every object here and write its ``planning`` group.
+def build_store(spec: DatasetSpec, url: str | StoreLocation, overwrite: bool = False,
+                progress: Progress | None = None, plan_cache: str | None = None) -> StoreAttrs:
+    """Create the store for ``spec`` at ``url``, plan every object here and write its ``planning`` group;
+    its attributes.
 
-    Resume and overwrite as :func:`prepare_store`. ``progress(event)`` (may be None) gets
-    ``{"event": "planning", "object": name, "index": i, "objects": n, "found": k, "wanted": m}`` while object
-    ``i`` (0-based) is planned (``found`` of ``wanted`` grasps; none on a plan-cache hit) and
-    ``{"event": "planned", "object": name, "index": i, "objects": n, "grasps": k}`` after each object.
+    Resume and overwrite as :func:`prepare_store`. ``progress`` (:mod:`shared.progress`, may be None):
+    ``progress(found, wanted, stage="planning", object=name, index=i, objects=n)`` while object ``i``
+    (0-based) is planned (none on a plan-cache hit), ``progress(i + 1, n, stage="planned", object=name,
+    index=i, grasps=k)`` after each object.
     """
     location = StoreLocation.of(url)
     attrs = prepare_store(spec, location, overwrite=overwrite, plan_cache=plan_cache)
-    if attrs.get("planning_complete", True):
+    if attrs.planning_complete:
         return attrs
-    poses, n = [], len(attrs["objects"])
-    for i, record in enumerate(attrs["objects"]):
+    poses, n = [], len(attrs.objects)
+    for i, record in enumerate(attrs.objects):
         obj, _ = object_of(record)
-        poses.append(plan_poses(obj, spec, attrs["plan_cache"], _planning_report(progress, obj.name, i, n)))
-        if progress is not None:
-            progress({"event": "planned", "object": obj.name, "index": i, "objects": n,
-                      "grasps": len(poses[-1])})
+        poses.append(plan_poses(obj, spec, attrs.plan_cache, _planning_report(progress, obj.name, i, n)))
+        report(progress, i + 1, n, stage="planned", object=obj.name, index=i, grasps=len(poses[-1]))
     return write_planning(location, poses)
 
 
-def _planning_report(progress, name: str, index: int, objects: int):
-    """The planner's ``(found, wanted)`` callback as a ``planning`` event of :func:`create_store`."""
+def create_store(spec: DatasetSpec, url: str | StoreLocation, overwrite: bool = False,
+                 progress: Progress | None = None, plan_cache: str | None = None) -> dict:
+    """:func:`build_store`, returning the attributes as written (a plain dict, the on-disk keys)."""
+    return build_store(spec, url, overwrite, progress, plan_cache).to_attrs()
+
+
+def _planning_report(progress: Progress | None, name: str, index: int, objects: int) -> Progress | None:
+    """The planner's ``(found, wanted)`` reports as :func:`build_store`'s ``planning`` stage."""
     if progress is None:
         return None
-    return lambda found, wanted: progress({"event": "planning", "object": name, "index": index,
-                                           "objects": objects, "found": found, "wanted": wanted})
+
+    def planning(found: int, wanted: int, /, **_info) -> None:
+        progress(found, wanted, stage="planning", object=name, index=index, objects=objects)
+
+    return planning
 
 
-def num_shards_of(attrs: dict) -> int:
-    return schema.num_shards_for(int(attrs["num_samples"]), int(attrs["shard_size"]))
+def num_shards_of(attrs: StoreAttrs) -> int:
+    return attrs.shards
 
 
-def shard_objects(attrs: dict, shard_index: int) -> range:
+def objects_of_shard(num_samples: int, shard_size: int, samples_per_object: int, shard_index: int) -> range:
     """Indices of the objects whose samples shard ``shard_index`` holds (samples are object-major)."""
-    n, size = int(attrs["num_samples"]), int(attrs["shard_size"])
-    spo = int(attrs["generator"]["samples_per_object"])
-    start, stop = schema.shard_bounds(shard_index, size, n)
-    return range(start // spo, (stop - 1) // spo + 1)
+    start, stop = schema.shard_bounds(shard_index, shard_size, num_samples)
+    return range(start // samples_per_object, (stop - 1) // samples_per_object + 1)
 
 
-def shards_by_last_object(attrs: dict) -> list[list[int]]:
+def shard_objects(attrs: StoreAttrs, shard_index: int) -> range:
+    """Indices of the objects whose samples shard ``shard_index`` of the store holds."""
+    return objects_of_shard(attrs.num_samples, attrs.shard_size, store_spec(attrs).samples_per_object,
+                            shard_index)
+
+
+def shards_by_last_object(attrs: StoreAttrs) -> list[list[int]]:
     """For each object ``i``: the shards whose last object is ``i`` (renderable once ``i`` is planned)."""
-    owners: list[list[int]] = [[] for _ in attrs["objects"]]
-    for s in range(num_shards_of(attrs)):
-        owners[shard_objects(attrs, s)[-1]].append(s)
+    spo = store_spec(attrs).samples_per_object
+    owners: list[list[int]] = [[] for _ in attrs.objects]
+    for s in range(attrs.shards):
+        owners[objects_of_shard(attrs.num_samples, attrs.shard_size, spo, s)[-1]].append(s)
     return owners
 
 
@@ -153,7 +181,7 @@ def pending_shards(url: str | StoreLocation) -> list[int]:
     from shared.store.writer import completed_shards
 
     location = StoreLocation.of(url)
-    num_shards = num_shards_of(_read_attrs(location))
+    num_shards = read_attrs(location).shards
     done = set(completed_shards(location, num_shards))
     return [i for i in range(num_shards) if i not in done]
 
@@ -163,5 +191,5 @@ def finalize_store(url: str | StoreLocation) -> dict:
     from shared.store.writer import finalize
 
     location = StoreLocation.of(url)
-    complete_planning(location, _read_attrs(location))
+    complete_planning(location, read_attrs(location))
     return finalize(location)

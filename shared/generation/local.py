@@ -15,10 +15,12 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from shared.errors import InvalidInput
-from shared.generation.coordinator import create_store, finalize_store, pending_shards
+from shared.generation.coordinator import build_store, finalize_store, pending_shards
+from shared.generation.planning import store_spec
 from shared.generation.shard import generate_shard
 from shared.generation.spec import DatasetSpec
 from shared.home import apply_forwarded_env, forwarded_env
+from shared.progress import Progress, report
 from shared.store import schema
 from shared.store.location import StoreLocation
 from shared.store.verify import invalidate_damaged_shards
@@ -157,7 +159,7 @@ def _stop_pool(pool: ProcessPoolExecutor, futures) -> None:
                 p.kill()
 
 
-def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress=None,
+def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress: Progress | bool | None = None,
                    overwrite: bool = False) -> dict:
     """Create (or resume) the store at ``url`` and generate every missing shard with ``workers`` processes.
 
@@ -168,10 +170,11 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress=None,
     (``repaired_shards``). SIGTERM and SIGHUP stop the run like Ctrl-C (:class:`GenerationInterrupted`):
     queued shards are cancelled, pool workers ended; a pool worker also exits when this process dies.
 
-    ``progress(event)`` (None, or a bool as before: no reports): the planning events of
-    :func:`shared.generation.coordinator.create_store`, then ``{"event": "samples", "done": k, "total": n}``
-    once before the first shard (``done``: samples already in the store), after each shard, and with one
-    worker (shards generated in this process) after each sample.
+    ``progress`` (:mod:`shared.progress`; None, or a bool as before: no reports): the ``planning`` and
+    ``planned`` reports of :func:`shared.generation.coordinator.build_store`, then
+    ``progress(done, num_samples, stage="samples")`` once before the first shard (``done``: samples already
+    in the store), after each shard, and with one worker (shards generated in this process) after each
+    sample.
     """
     if workers < 1:
         raise InvalidInput(f"workers must be >= 1, got {workers}")
@@ -180,7 +183,7 @@ def generate_local(spec: DatasetSpec, url: str, workers: int = 1, progress=None,
         return _generate(spec, location, workers, progress, overwrite)
 
 
-def repair_local(url: str, workers: int = 1, progress=None) -> dict:
+def repair_local(url: str, workers: int = 1, progress: Progress | None = None) -> dict:
     """Regenerate the damaged and missing shards of the generated store at ``url`` from its own spec.
 
     The store's ``generator`` attribute is its :class:`DatasetSpec`; :func:`generate_local` then invalidates
@@ -190,30 +193,29 @@ def repair_local(url: str, workers: int = 1, progress=None) -> dict:
     from shared.errors import StoreError
     from shared.store.reader import SampleStore
 
-    attrs = SampleStore(url).attrs
-    if not attrs.get("created") or not isinstance(attrs.get("generator"), dict):
+    attrs = SampleStore(url).meta
+    if not attrs.generated:
         raise StoreError(f"{url} was not made by depthgrasp generate: it cannot be regenerated")
-    return generate_local(DatasetSpec.from_json_dict(attrs["generator"]), url, workers=workers,
-                          progress=progress)
+    return generate_local(store_spec(attrs), url, workers=workers, progress=progress)
 
 
-def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress,
+def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress: Progress | bool | None,
               overwrite: bool) -> dict:
-    report = progress if callable(progress) else None
-    attrs = create_store(spec, location, overwrite=overwrite, progress=report)
+    reports = progress if callable(progress) else None
+    attrs = build_store(spec, location, overwrite=overwrite, progress=reports)
     repaired = invalidate_damaged_shards(location)  # a rerun checks the digests of what it would skip
-    n, size = int(attrs["num_samples"]), int(attrs["shard_size"])
+    n, size = attrs.num_samples, attrs.shard_size
     num_shards = schema.num_shards_for(n, size)
     pending = pending_shards(location)
     done = set(range(num_shards)) - set(pending)
     sizes = {i: (lambda b: b[1] - b[0])(schema.shard_bounds(i, size, n)) for i in pending}
     total_pending = sum(sizes.values())
     t0 = time.perf_counter()
-    bar = _SampleReports(report, n, n - total_pending)
+    bar = _SampleReports(reports, n, n - total_pending)
     cpu = 0.0
     if workers == 1 or len(pending) <= 1:
         for i in pending:  # in this process: a report after every sample
-            cpu += generate_shard(location, i, bar.within(sizes[i]) if report else None).cpu_seconds
+            cpu += generate_shard(location, i, bar.within(sizes[i]) if reports else None).cpu_seconds
             bar.advance(sizes[i])
     else:
         with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_context(),
@@ -243,23 +245,22 @@ def _generate(spec: DatasetSpec, location: StoreLocation, workers: int, progress
 
 
 class _SampleReports:
-    """``samples`` events to ``report`` (None: nothing): the store's samples done of ``total``."""
+    """``samples`` reports to ``progress`` (None: nothing): the store's samples done of ``total``."""
 
-    def __init__(self, report, total: int, done: int):
-        self.report, self.total, self.done = report, total, done
-        self._send()
+    def __init__(self, progress: Progress | None, total: int, done: int):
+        self.progress, self.total, self.done = progress, total, done
+        self._send(self.done)
 
-    def _send(self) -> None:
-        if self.report is not None:
-            self.report({"event": "samples", "done": self.done, "total": self.total})
+    def _send(self, done: int) -> None:
+        report(self.progress, done, self.total, stage="samples")
 
     def advance(self, k: int) -> None:
         self.done += k
-        self._send()
+        self._send(self.done)
 
-    def within(self, size: int):
+    def within(self, size: int) -> Progress:
         """A ``progress(done, count)`` for :func:`generate_shard` of a shard of ``size`` samples."""
-        def report(done: int, count: int) -> None:
+        def shard_progress(done: int, count: int, /, **_info) -> None:
             if done < count:  # the last one is :meth:`advance`'s
-                self.report({"event": "samples", "done": self.done + done, "total": self.total})
-        return report
+                self._send(self.done + done)
+        return shard_progress

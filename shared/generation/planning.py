@@ -1,7 +1,7 @@
 """Planned grasps of a store's objects: planned on demand through the plan cache, written to ``planning``.
 
 A store created by :func:`shared.generation.coordinator.prepare_store` records its objects and the plan cache
-URL (``plan_cache`` attribute) but not yet their grasps, so that rendering can start while later objects are
+URL (``StoreAttrs.plan_cache``) but not yet their grasps, so that rendering can start while later objects are
 still being planned. :func:`store_object_grasps` gives the grasps of one object (read from the cache, planned
 and cached when missing: the same deterministic call as the coordinator's); :func:`write_planning` copies
 every object's grasps into the store's ``planning`` group once they are all known.
@@ -9,39 +9,50 @@ every object's grasps into the store's ``planning`` group once they are all know
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
 from shared.errors import InvalidInput
 from shared.generation.spec import DatasetSpec
+from shared.progress import Progress
 from shared.store import schema
 from shared.store.location import StoreLocation
+from shared.store.schema import ObjectRecord, StoreAttrs
 
 _OBJECTS: dict[str, tuple] = {}  # object id -> (ObjectModel, hull vertices (n, 3))
 
 
-def object_of(record: dict):
-    """(ObjectModel, hull vertices (n, 3) m) of an ``objects`` record: by catalogue id, else its file."""
-    hit = _OBJECTS.get(record["id"])
+def object_of(record: ObjectRecord | Mapping[str, Any]):
+    """(ObjectModel, hull vertices (n, 3) m) of an ``objects`` record (or its stored dict): by catalogue id,
+    else its file."""
+    if not isinstance(record, ObjectRecord):
+        record = ObjectRecord.model_validate(dict(record))
+    hit = _OBJECTS.get(record.id)
     if hit is None:
         from shared.errors import NotFound
         from shared.objects.catalogue import Catalogue, ObjectEntry
 
         catalogue = Catalogue()
         try:
-            entry = catalogue.get(record["id"])
+            entry = catalogue.get(record.id)
         except NotFound:  # an ad-hoc folder object: load it from the recorded file
-            entry = ObjectEntry(id=record["id"], name=record["name"], source=record["source"],
-                                split=record.get("split", "test"), path=record["path"],
-                                scale=record.get("scale", 1.0))
+            if record.path is None:
+                raise
+            entry = ObjectEntry(id=record.id, name=record.name, source=record.source,
+                                split=record.split or "test", path=record.path,
+                                scale=1.0 if record.scale is None else record.scale)
         obj = catalogue.load(entry)
         hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
-        hit = _OBJECTS[record["id"]] = (obj, hull)
+        hit = _OBJECTS[record.id] = (obj, hull)
     return hit
 
 
-def plan_poses(obj, spec: DatasetSpec, cache_url: str | None = None, progress=None) -> np.ndarray:
+def plan_poses(obj, spec: DatasetSpec, cache_url: str | None = None,
+               progress: Progress | None = None) -> np.ndarray:
     """Planned grasps ``T_obj_gcp`` (n, 4, 4) float64 of ``obj`` for ``spec`` (through the plan cache);
-    ``progress(found, wanted)`` while planning (not on a cache hit)."""
+    ``progress(found, wanted)`` (:mod:`shared.progress`) while planning (not on a cache hit)."""
     from shared.grasping.cache import planned_grasps
     from shared.hands import load_hand
 
@@ -54,16 +65,26 @@ def plan_poses(obj, spec: DatasetSpec, cache_url: str | None = None, progress=No
     return poses
 
 
-def store_object_grasps(attrs: dict, object_index: int) -> np.ndarray:
-    """Grasps ``T_obj_gcp`` (n, 4, 4) of object ``object_index`` of the store with attributes ``attrs``."""
-    objects = attrs["objects"]
+def store_spec(attrs: StoreAttrs) -> DatasetSpec:
+    """The :class:`DatasetSpec` a generated store was made from (its ``generator`` attribute)."""
+    if attrs.generator is None:
+        from shared.errors import StoreError
+
+        raise StoreError("the store records no generator spec: it was not made by depthgrasp generate")
+    return DatasetSpec.from_json_dict(attrs.generator)
+
+
+def store_object_grasps(attrs: StoreAttrs, object_index: int, progress: Progress | None = None) -> np.ndarray:
+    """Grasps ``T_obj_gcp`` (n, 4, 4) of object ``object_index`` of the store with attributes ``attrs``;
+    ``progress(found, wanted)`` while planning (:mod:`shared.progress`; not on a cache hit)."""
+    objects = attrs.objects
     if not 0 <= object_index < len(objects):
         raise InvalidInput(f"object index {object_index} out of range: the store has {len(objects)} objects")
     obj, _ = object_of(objects[object_index])
-    return plan_poses(obj, DatasetSpec.from_json_dict(attrs["generator"]), attrs.get("plan_cache"))
+    return plan_poses(obj, store_spec(attrs), attrs.plan_cache, progress)
 
 
-def write_planning(location: StoreLocation, poses: list[np.ndarray]) -> dict:
+def write_planning(location: StoreLocation, poses: list[np.ndarray]) -> StoreAttrs:
     """Write the ``planning`` group (every object's grasps, in object order) and ``num_grasps``; new attrs."""
     group = schema.open_group(location, "r+")
     offsets = np.concatenate([[0], np.cumsum([len(p) for p in poses])]).astype(np.int64)
@@ -74,14 +95,17 @@ def write_planning(location: StoreLocation, poses: list[np.ndarray]) -> dict:
         arr = sub.create_array(name, shape=values.shape, dtype=values.dtype, chunks=values.shape,
                                compressors=schema.label_compressors(), fill_value=0, overwrite=True)
         arr[...] = values
-    objects = [dict(o, num_grasps=int(len(p))) for o, p in zip(group.attrs["objects"], poses, strict=True)]
-    group.attrs.update({"objects": objects, "planning_complete": True})
-    return dict(group.attrs)
+    attrs = StoreAttrs.read(group, location.url)
+    objects = [o.model_copy(update={"num_grasps": int(len(p))})
+               for o, p in zip(attrs.objects, poses, strict=True)]
+    new = attrs.replace(objects=objects, planning_complete=True)
+    new.write(group, ("objects", "planning_complete"))
+    return new
 
 
-def complete_planning(location: StoreLocation, attrs: dict) -> dict:
+def complete_planning(location: StoreLocation, attrs: StoreAttrs) -> StoreAttrs:
     """Plan (or read) every object of the store and write its ``planning`` group unless already there."""
-    if attrs.get("planning_complete", True):
+    if attrs.planning_complete:
         return attrs
-    poses = [store_object_grasps(attrs, i) for i in range(len(attrs["objects"]))]
+    poses = [store_object_grasps(attrs, i) for i in range(len(attrs.objects))]
     return write_planning(location, poses)

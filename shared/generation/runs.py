@@ -35,11 +35,11 @@ from shared.contract import TASK_FINALIZE_RUN, TASK_GENERATE_SHARD, TASK_PLAN_RU
 from shared.errors import DepthgraspError, InvalidInput, StoreError
 from shared.generation.coordinator import (
     finalize_store,
-    num_shards_of,
+    objects_of_shard,
     pending_shards,
     prepare_store,
+    read_attrs,
     resolve_objects,
-    shard_objects,
     shards_by_last_object,
 )
 from shared.generation.runstate import (
@@ -57,6 +57,7 @@ from shared.generation.runstate import (
 from shared.generation.spec import DatasetSpec
 from shared.store import schema
 from shared.store.location import StoreLocation
+from shared.store.schema import RunMark, StoreAttrs, StoreHeader
 from shared.store.verify import invalidate_damaged_shards
 
 START, PLAN, RENDER, FINALIZE = TASK_START_RUN, TASK_PLAN_RUN_OBJECT, TASK_GENERATE_SHARD, TASK_FINALIZE_RUN
@@ -193,8 +194,8 @@ def _location(url: str) -> StoreLocation:
     return StoreLocation.parse(url)
 
 
-def _attrs(record: RunRecord) -> dict:
-    return dict(schema.open_group(_location(record.store)).attrs)
+def _attrs(record: RunRecord) -> StoreAttrs:
+    return read_attrs(_location(record.store))
 
 
 def _skip(runs: RunStore, run_id: str) -> dict | None:
@@ -218,13 +219,11 @@ def start_run(runs: RunStore, run_id: str, send: Send, lease_s: float = LEASE_S)
 def _start(runs: RunStore, record: RunRecord, send: Send) -> dict:
     run_id = record.id
     runs.set_status(run_id, RunStatus.PLANNING, only_from=frozenset({RunStatus.QUEUED}))
-    attrs = prepare_store(record.spec, _location(record.store), plan_cache=record.plan_cache,
-                          extra_attrs={"run_id": run_id})
-    if attrs.get("run_id") != run_id and record.store_owned:
-        raise StoreError(f"{record.store} belongs to another run ({attrs.get('run_id')})")
-    record = record.model_copy(update={"num_objects": len(attrs["objects"]),
-                                       "num_shards": num_shards_of(attrs),
-                                       "num_samples": int(attrs["num_samples"])})
+    attrs = prepare_store(record.spec, _location(record.store), plan_cache=record.plan_cache, run_id=run_id)
+    if attrs.run_id != run_id and record.store_owned:
+        raise StoreError(f"{record.store} belongs to another run ({attrs.run_id})")
+    record = record.model_copy(update={"num_objects": len(attrs.objects), "num_shards": attrs.shards,
+                                       "num_samples": attrs.num_samples})
     runs.update(record)
     repaired = invalidate_damaged_shards(_location(record.store))  # a resumed store: damaged shards again
     runs.set_time(run_id, "started", time.time(), only_if_missing=True)
@@ -342,9 +341,8 @@ def _shard_done(runs: RunStore, record: RunRecord, shard_index: int, send: Send)
 
 
 def _shard_objects(record: RunRecord, shard_index: int) -> range:
-    fake = {"num_samples": record.num_samples, "shard_size": record.spec.shard_size,
-            "generator": {"samples_per_object": record.spec.samples_per_object}}
-    return shard_objects(fake, shard_index)
+    return objects_of_shard(record.num_samples, record.spec.shard_size, record.spec.samples_per_object,
+                            shard_index)
 
 
 def finalize_run(runs: RunStore, run_id: str, lease_s: float = LEASE_S) -> dict:
@@ -371,7 +369,8 @@ def _finalize(runs: RunStore, record: RunRecord) -> dict:
         fail_run(runs, run_id, FINALIZE, "store verify failed: " + "; ".join(report.problems[:5]))
         return {"run_id": run_id, "finalized": final["finalized"], "ok": False}
     group = schema.open_group(_location(record.store), "r+")
-    group.attrs["run"] = {"id": run_id, "status": RunStatus.DONE.value, "samples": report.verified_samples}
+    done = RunMark(id=run_id, status=RunStatus.DONE.value, samples=report.verified_samples)
+    StoreAttrs.read(group, record.store).replace(run=done).write(group, ("run",))
     runs.set_time(run_id, "finished", time.time(), only_if_missing=True)
     runs.set_status(run_id, RunStatus.DONE)
     return {"run_id": run_id, "finalized": True, "ok": True, "samples": report.verified_samples}
@@ -591,7 +590,7 @@ def delete_run_store(runs: RunStore, run_id: str, store_root: str, confirm: str)
         from shared.store import remove_store
 
         try:
-            owner = _attrs(record).get("run_id")
+            owner = StoreHeader.read(schema.open_group(_location(record.store)), record.store).run_id
         except Exception as exc:
             raise StoreError(f"cannot read {record.store}'s attributes ({exc}): not deleted") from exc
         if owner != run_id:

@@ -9,20 +9,24 @@ Per-process caches: loaded objects and their hull vertices, the planned grasps o
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
 from shared.errors import StoreError
-from shared.generation.planning import object_of, store_object_grasps
+from shared.generation.planning import object_of, store_object_grasps, store_spec
 from shared.generation.spec import DatasetSpec, shard_seed_sequence
 from shared.geometry.pose import pose_to_pos_rpy
+from shared.progress import Progress, report
 from shared.rendering import get_renderer
 from shared.rendering.noise import apply_noise
 from shared.rendering.views import render_view
 from shared.samples.selection import grasps_in_camera, select_k_best
 from shared.store import schema
 from shared.store.location import StoreLocation
+from shared.store.schema import ObjectRecord, StoreAttrs
 from shared.store.writer import read_marker, write_shard
 
 
@@ -47,7 +51,7 @@ _GRASPS: dict[tuple[str, int], np.ndarray] = {}  # (store url, object index) -> 
 _RENDERERS: dict[tuple, object] = {}
 
 
-def _object(record: dict):
+def _object(record: ObjectRecord | Mapping[str, Any]):
     """(ObjectModel, hull vertices) of an ``objects`` attribute record (see ``planning.object_of``)."""
     return object_of(record)
 
@@ -60,12 +64,12 @@ def _renderer(spec: DatasetSpec):
     return r
 
 
-def _grasps(group, url: str, attrs: dict, object_index: int) -> np.ndarray:
+def _grasps(group, url: str, attrs: StoreAttrs, object_index: int) -> np.ndarray:
     """Grasps of one object: from the store's ``planning`` group, else (planning still running) the cache."""
     key = (url, object_index)
     g = _GRASPS.get(key)
     if g is None:
-        if schema.PLANNING_GROUP in group and attrs.get("planning_complete", True):
+        if schema.PLANNING_GROUP in group and attrs.planning_complete:
             sub = group[schema.PLANNING_GROUP]
             offsets = np.asarray(sub[schema.PLANNING_OFFSETS][...])
             allg = np.asarray(sub[schema.PLANNING_GRASP_POSE][...])
@@ -87,22 +91,23 @@ def render_sample(obj, hull: np.ndarray, T_obj_grasps: np.ndarray, spec: Dataset
     return {"depth": depth, "T_cam_obj": T_cam_obj, "T_cam_grasps": G[idx], "penalties": pen}
 
 
-def generate_shard(url: str | StoreLocation, shard_index: int, progress=None) -> ShardResult:
+def generate_shard(url: str | StoreLocation, shard_index: int,
+                   progress: Progress | None = None) -> ShardResult:
     """Generate and write shard ``shard_index`` of the store at ``url``; a no-op if it is complete.
 
-    ``progress(done, count)`` (may be None) after each of the shard's ``count`` samples is rendered.
+    ``progress(done, count)`` (:mod:`shared.progress`, may be None) after each of the shard's ``count``
+    samples is rendered.
     """
     t0, c0 = time.perf_counter(), time.process_time()
     location = StoreLocation.of(url)
     try:
         group = schema.open_group(location)
-        attrs = dict(group.attrs)
     except Exception as exc:
         raise StoreError(f"cannot open sample store {location.url}: {exc}") from exc
-    if not attrs.get("created"):
+    attrs = StoreAttrs.read(group, location.url)
+    if not attrs.created:
         raise StoreError(f"{location.url} is not a created sample store (run create_store first)")
-    n, size = int(attrs["num_samples"]), int(attrs["shard_size"])
-    num_shards = schema.num_shards_for(n, size)
+    n, size, num_shards = attrs.num_samples, attrs.shard_size, attrs.shards
     if not 0 <= shard_index < num_shards:
         raise StoreError(f"shard {shard_index} out of range: the store has {num_shards} shards")
     start, stop = schema.shard_bounds(shard_index, size, n)
@@ -110,8 +115,7 @@ def generate_shard(url: str | StoreLocation, shard_index: int, progress=None) ->
     if marker is not None and marker.get("count") == stop - start:
         return ShardResult(shard_index, start, stop, stop - start, True, time.perf_counter() - t0,
                            marker.get("digest"), time.process_time() - c0)
-    spec = DatasetSpec.from_json_dict(attrs["generator"])
-    objects = attrs["objects"]
+    spec, objects = store_spec(attrs), attrs.objects
     renderer = _renderer(spec)
     rng = np.random.default_rng(shard_seed_sequence(spec.seed, shard_index))
     count, cam = stop - start, spec.camera
@@ -131,8 +135,7 @@ def generate_shard(url: str | StoreLocation, shard_index: int, progress=None) ->
         grasp_pose[j, :k] = sample["T_cam_grasps"]
         grasp_pose[j, k:] = np.nan
         penalty[j, :k] = sample["penalties"]
-        if progress is not None:
-            progress(j + 1, count)
+        report(progress, j + 1, count)
     arrays: dict[str, np.ndarray] = {
         schema.DEPTH: depth,
         schema.GRASP: pose_to_pos_rpy(grasp_pose[:, 0]).astype(np.float32),

@@ -63,8 +63,8 @@ def render_preview(store, out_png: str | Path, count: int = 16, seed: int = 0,
     indices = _preview_indices(store, count, seed, indices)
     data = store.read(indices)
     cam = store.camera
-    objects = {o["index"]: o["name"] for o in store.objects}
-    hand = _hand(store.attrs.get("hand"))
+    objects = {o.index: o.name for o in store.meta.objects}
+    hand = _hand(store.meta.hand)
     n = len(indices)
     cols = columns or int(math.ceil(math.sqrt(n)))
     rows = int(math.ceil(n / cols))
@@ -77,7 +77,7 @@ def render_preview(store, out_png: str | Path, count: int = 16, seed: int = 0,
         _draw_label(ax, hand, np.asarray(data["grasp_pose"][k], dtype=float), cam)
         name = objects.get(int(data["object_index"][k]), "?")
         ax.set_title(f"#{idx} {name}\npenalty {float(data['penalty'][k]):.2f}", fontsize=7)
-    fig.suptitle(f"{store.num_samples} samples, {len(store.objects)} objects, hand {store.attrs.get('hand')}"
+    fig.suptitle(f"{store.num_samples} samples, {len(store.objects)} objects, hand {store.meta.hand}"
                  " (label hand pose, open: red fingers, orange palm; green: GCP; yellow: approach)",
                  fontsize=8)
     fig.tight_layout()

@@ -31,17 +31,15 @@ class SampleStore:
             self.group = schema.open_group(self.location, consolidated=True)
         except Exception as exc:  # zarr raises several types for broken metadata
             raise StoreError(f"cannot open sample store {self.url}: {exc}") from exc
-        version = self.attrs.get("schema_version")
-        if version != schema.SCHEMA_VERSION:
-            raise StoreError(f"{self.url}: schema version {version!r}, this depthgrasp reads "
-                             f"{schema.SCHEMA_VERSION}")
+        #: the typed attributes (StoreError here: a foreign store, another version, a bad value)
+        self.meta = schema.StoreAttrs.from_attrs(self.attrs, self.url)
         missing = [n for n in schema.REQUIRED_ARRAYS if n not in self.array_names]
         if missing:
             raise StoreError(f"{self.url}: arrays missing: {missing}")
 
     @cached_property
     def attrs(self) -> dict[str, Any]:
-        """The group attributes (a plain dict copy)."""
+        """The raw group attributes (a plain dict copy); the library reads the typed :attr:`meta`."""
         return dict(self.group.attrs)
 
     @cached_property
@@ -50,11 +48,11 @@ class SampleStore:
 
     @property
     def num_samples(self) -> int:
-        return int(self.attrs["num_samples"])
+        return self.meta.num_samples
 
     @property
     def shard_size(self) -> int:
-        return int(self.attrs["shard_size"])
+        return self.meta.shard_size
 
     @property
     def num_shards(self) -> int:
@@ -62,14 +60,13 @@ class SampleStore:
 
     @property
     def objects(self) -> list[dict]:
-        """The object list: dicts with index, id, name, source."""
-        return list(self.attrs.get("objects", []))
+        """The object list as stored: dicts with index, id, name, source (:attr:`meta` ``.objects`` typed)."""
+        return [o.model_dump(mode="json", exclude_unset=True) for o in self.meta.objects]
 
     @cached_property
     def camera(self):
-        from shared.geometry.camera import CameraIntrinsics
-
-        return CameraIntrinsics(**self.attrs["camera"])
+        """The store's :class:`shared.geometry.camera.CameraIntrinsics`."""
+        return self.meta.intrinsics()
 
     def array(self, name: str):
         """The raw zarr array ``name``."""
@@ -143,23 +140,23 @@ class SampleStore:
     def summary(self) -> dict:
         """A JSON-able summary (used by ``store info``)."""
         done = self.completed_shards()
-        a = self.attrs
+        a = self.meta
         return {
             "url": self.url,
-            "schema_version": a.get("schema_version"),
+            "schema_version": a.schema_version,
             "num_samples": self.num_samples,
             "shard_size": self.shard_size,
             "num_shards": self.num_shards,
             "complete_shards": len(done),
             "complete_samples": int(sum(np.diff(self.shard_bounds(i))[0] for i in done)),
-            "finalized": bool(a.get("finalized", False)),
-            "camera": a.get("camera"),
-            "depth_unit": a.get("depth_unit"),
-            "hand": a.get("hand"),
-            "theta": a.get("theta"),
-            "omega": a.get("omega"),
-            "phi": a.get("phi"),
-            "seed": a.get("seed"),
+            "finalized": a.finalized,
+            "camera": a.camera,
+            "depth_unit": a.depth_unit,
+            "hand": a.hand,
+            "theta": a.theta,
+            "omega": a.omega,
+            "phi": a.phi,
+            "seed": a.seed,
             "num_objects": len(self.objects),
             "objects": self.objects,
             "arrays": {n: {"shape": list(self.array(n).shape), "dtype": str(self.array(n).dtype)}

@@ -27,11 +27,18 @@ The coordinator stores the planned grasps of every object in the sub-group ``pla
 ``planning/grasp_pose`` (G, 4, 4) float64 ``T_obj_gcp`` and ``planning/offsets`` (num_objects + 1,) int64,
 so workers need nothing but the store URL and the object catalogue.
 
-Group attributes (:data:`ATTR_KEYS`): ``schema_version``, ``num_samples``, ``shard_size``, ``num_shards``,
-``camera`` (``CameraIntrinsics`` fields), ``depth_unit`` (metres per count), ``hand``, ``phi`` (4x4 nested
-list, ``T_cam_phi``), ``theta`` (m), ``omega`` (rad), ``objects`` (list of {index, id, name, source}),
-``generator`` (the ``DatasetSpec`` as JSON), ``seed``, ``shard_status`` (``"pending"``/``"complete"`` per
-shard, written by finalize; the markers are authoritative before finalize), ``finalized`` (bool).
+Group attributes, read and written through ONE typed model, :class:`StoreAttrs` (``StoreAttrs.read(group)``,
+``attrs.to_attrs()``, ``attrs.replace(...).write(group, fields)``; :class:`StoreHeader` reads the identifying
+keys of any group, even a half-created one). Always there (:data:`ATTR_KEYS`):
+``schema_version``, ``num_samples``, ``shard_size``, ``num_shards``, ``camera`` (``CameraIntrinsics``
+fields), ``depth_unit`` (metres per count), ``hand``, ``phi`` (4x4 nested list, ``T_cam_phi``), ``theta``
+(m), ``omega`` (rad), ``objects`` (list of :class:`ObjectRecord`: index, id, name, source, and from the
+coordinator split, path, scale, num_grasps), ``generator`` (the ``DatasetSpec`` as JSON), ``seed``,
+``shard_status`` (``"pending"``/``"complete"`` per shard, written by finalize; the markers are authoritative
+before finalize). Written by the coordinator or later: ``finalized`` (bool), ``k_best``, ``plan_cache`` (the
+plan cache URL its tasks use), ``planning_complete`` (False until the ``planning`` group is written; absent
+in stores planned at creation), ``created`` (bool), ``run_id`` (the generation run that made it) and ``run``
+({id, status, samples} once that run is done). Keys the model does not name are kept as they are.
 ``format`` (:data:`FORMAT_NAME`) and ``schema_version`` are written when the group is created, before any
 array, and ``created`` once the coordinator is done: they prove that a location is a depthgrasp store.
 
@@ -45,10 +52,13 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from shared.errors import StoreError
 
 SCHEMA_VERSION = 1
 DEPTH_UNIT = 1e-4  # metres per uint16 count (0.1 mm)
@@ -117,6 +127,183 @@ def is_sample_store(attrs: Mapping[str, Any] | None) -> bool:
         return True
     return (attrs.get("created") is True and isinstance(attrs.get("generator"), dict)
             and isinstance(attrs.get("num_samples"), int) and isinstance(attrs.get("shard_size"), int))
+
+
+class ObjectRecord(BaseModel):
+    """One entry of the ``objects`` attribute: the object behind ``object_index == index``.
+
+    ``id``, ``name``, ``source``: as in the catalogue; ``split``, ``path`` (its mesh file) and ``scale``
+    (metres per mesh unit) let a worker load an object that is not in its own catalogue; ``num_grasps``: the
+    grasps planned for it (None until planned). Stores written by hand or by older versions may lack the
+    optional fields.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+
+    index: int = Field(ge=0)
+    id: str
+    name: str
+    source: str
+    split: str | None = None
+    path: str | None = None
+    scale: float | None = None
+    num_grasps: int | None = None
+
+
+class RunMark(BaseModel):
+    """The ``run`` attribute: the generation run that completed the store, its end status and samples."""
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+
+    id: str
+    status: str
+    samples: int = Field(ge=0)
+
+
+class StoreHeader(BaseModel):
+    """The attributes that say what a group is, readable at every stage of a store's creation (an
+    interrupted one holds only ``format`` and ``schema_version``) and on any group: who made it, whether the
+    coordinator finished, whether it is a sample store at all (:attr:`is_store`)."""
+
+    model_config = ConfigDict(frozen=True, extra="ignore")
+
+    format: str | None = None
+    schema_version: int | None = None
+    created: bool = False
+    run_id: str | None = None
+    is_store: bool = False
+
+    @classmethod
+    def from_attrs(cls, attrs: Mapping[str, Any] | None, where: str = "the store") -> StoreHeader:
+        """The header of raw root attributes ``attrs`` (any group's); :class:`StoreError` when a header key
+        has a bad value."""
+        raw = dict(attrs) if isinstance(attrs, Mapping) else {}
+        try:
+            return cls.model_validate({**raw, "is_store": is_sample_store(raw)})
+        except ValidationError as exc:
+            raise StoreError(f"{where} has bad sample store attributes: {_problems(exc)}") from None
+
+    @classmethod
+    def read(cls, group: Any, where: str | None = None) -> StoreHeader:
+        """The header of an open zarr ``group``."""
+        return cls.from_attrs(dict(group.attrs), where or "the store")
+
+
+class StoreAttrs(BaseModel):
+    """The root group attributes of a sample store, typed (frozen; see the module docstring for each key).
+
+    :meth:`from_attrs` validates a raw attribute dict (a foreign or damaged one raises
+    :class:`shared.errors.StoreError`); :meth:`to_attrs` gives back the dict to write, with the same on-disk
+    keys: only the keys that were read or set (a store that lacked ``k_best`` still lacks it), plus any key
+    the model does not name. :meth:`replace` returns a validated copy with some fields changed.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+
+    format: str | None = None
+    schema_version: int
+    num_samples: int = Field(ge=0)
+    shard_size: int = Field(ge=1)
+    num_shards: int | None = Field(default=None, ge=0)
+    camera: dict[str, Any] | None = None
+    depth_unit: float = DEPTH_UNIT
+    hand: str | None = None
+    phi: list[list[float]] | None = None
+    theta: float | None = None
+    omega: float | None = None
+    objects: tuple[ObjectRecord, ...] = ()
+    generator: dict[str, Any] | None = None
+    seed: int | None = None
+    k_best: int = Field(default=1, ge=1)
+    plan_cache: str | None = None
+    #: absent in stores planned at creation: planned
+    planning_complete: bool = True
+    created: bool = False
+    shard_status: list[Literal["pending", "complete"]] | None = None
+    finalized: bool = False
+    run_id: str | None = None
+    run: RunMark | None = None
+
+    @classmethod
+    def from_attrs(cls, attrs: Mapping[str, Any] | None, where: str = "the store") -> StoreAttrs:
+        """The typed attributes of raw root attributes ``attrs`` of the store at ``where`` (for messages).
+
+        Raises :class:`StoreError` when ``attrs`` do not prove a depthgrasp sample store
+        (:func:`is_sample_store`: a foreign group, another schema version) or a key has a bad value.
+        """
+        if not isinstance(attrs, Mapping):
+            raise StoreError(f"{where} is not a depthgrasp sample store: it has no group attributes")
+        version = attrs.get("schema_version")
+        if version is not None and version != SCHEMA_VERSION:
+            raise StoreError(f"{where}: schema version {version!r}, this depthgrasp reads {SCHEMA_VERSION}")
+        if not is_sample_store(attrs):
+            raise StoreError(f"{where} is not a depthgrasp sample store: its attributes have no "
+                             f"{FORMAT_ATTR}={FORMAT_NAME!r} and schema_version {SCHEMA_VERSION}")
+        try:
+            return cls.model_validate(dict(attrs))
+        except ValidationError as exc:
+            raise StoreError(f"{where} has bad sample store attributes: {_problems(exc)}") from None
+
+    @classmethod
+    def read(cls, group: Any, where: str | None = None) -> StoreAttrs:
+        """The typed attributes of an open zarr ``group`` (see :func:`open_group`)."""
+        return cls.from_attrs(dict(group.attrs), where or "the store")
+
+    def to_attrs(self, fields: Iterable[str] | None = None) -> dict[str, Any]:
+        """The JSON-able attribute dict to write: every key read or set (or only ``fields``)."""
+        out = self.model_dump(mode="json", exclude_unset=True)
+        if fields is not None:
+            wanted = set(fields)
+            unknown = wanted - set(out)
+            if unknown:
+                raise ValueError(f"not set on these attributes: {sorted(unknown)}")
+            out = {k: v for k, v in out.items() if k in wanted}
+        return out
+
+    def replace(self, **changes: Any) -> StoreAttrs:
+        """A validated copy with ``changes`` (field name -> value; models or plain values)."""
+        plain = {k: _plain(v) for k, v in changes.items()}
+        unknown = set(plain) - set(type(self).model_fields)
+        if unknown:
+            raise ValueError(f"StoreAttrs has no field {sorted(unknown)}")
+        return type(self).model_validate({**self.to_attrs(), **plain})
+
+    def write(self, group: Any, fields: Iterable[str] | None = None) -> None:
+        """Write these attributes (or only ``fields``) into the zarr ``group`` (opened ``"r+"``)."""
+        group.attrs.update(self.to_attrs(fields))
+
+    @property
+    def shards(self) -> int:
+        """Number of shards (``num_shards`` when recorded, else from ``num_samples`` and ``shard_size``)."""
+        return self.num_shards if self.num_shards is not None else num_shards_for(self.num_samples,
+                                                                                   self.shard_size)
+
+    def intrinsics(self) -> Any:
+        """The camera as :class:`shared.geometry.camera.CameraIntrinsics` (StoreError when absent)."""
+        from shared.geometry.camera import CameraIntrinsics
+
+        if self.camera is None:
+            raise StoreError("the store records no camera")
+        return CameraIntrinsics(**self.camera)
+
+    @property
+    def generated(self) -> bool:
+        """True for a store that ``depthgrasp generate`` (or the service) made: created, with its spec."""
+        return self.created and isinstance(self.generator, dict)
+
+
+def _problems(exc: ValidationError) -> str:
+    """The first five problems of a validation error, as ``key: message``."""
+    return "; ".join(f"{'.'.join(str(p) for p in e['loc']) or 'attributes'}: {e['msg']}"
+                     for e in exc.errors()[:5])
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, BaseModel):
+        return value.model_dump(mode="json", exclude_unset=True)
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
 
 
 def is_marker_name(name: str) -> bool:

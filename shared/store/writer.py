@@ -22,7 +22,7 @@ from shared.store.location import StoreLocation
 
 def create_store_arrays(
     location: StoreLocation,
-    attrs: Mapping[str, Any],
+    attrs: schema.StoreAttrs | Mapping[str, Any],
     height: int,
     width: int,
     planning: Mapping[str, np.ndarray] | None = None,
@@ -31,7 +31,10 @@ def create_store_arrays(
 ):
     """Create the group, every pre-sized root array, the ``planning`` sub-group and the attributes.
 
-    ``attrs`` must hold ``num_samples`` and ``shard_size``. Returns the zarr group. Only an empty location
+    ``attrs``: the store's attributes (a :class:`shared.store.schema.StoreAttrs`, or its raw dict), at least
+    ``num_samples`` and ``shard_size``; ``format``, ``schema_version``, ``depth_unit``, ``num_shards``,
+    ``shard_status`` and ``finalized`` are filled in (a bad value raises :class:`StoreError` before anything
+    is written). Returns the zarr group. Only an empty location
     is written, or, with ``overwrite``, one that provably holds a sample store (whose own keys are deleted
     first, nothing else); anything else raises :class:`StoreError` (:mod:`shared.store.safety`).
     """
@@ -39,8 +42,8 @@ def create_store_arrays(
 
     from shared.store.safety import prepare_target
 
-    num_samples = int(attrs["num_samples"])
-    shard_size = int(attrs["shard_size"])
+    full = _full_attrs(location, attrs)
+    num_samples, shard_size = full.num_samples, full.shard_size
     state = prepare_target(location, overwrite)
     leftovers = state.kind == "store"  # a user's file inside the old store stays: append beside it
     store = location.zarr_store()
@@ -69,15 +72,18 @@ def create_store_arrays(
             arr = sub.create_array(name, shape=data.shape, dtype=data.dtype, chunks=data.shape or (1,),
                                    compressors=schema.label_compressors(), fill_value=0)
             arr[...] = data
-    full = dict(attrs)
-    full.setdefault("schema_version", schema.SCHEMA_VERSION)
-    full.setdefault("depth_unit", schema.DEPTH_UNIT)
-    full[schema.FORMAT_ATTR] = schema.FORMAT_NAME
-    full["num_shards"] = schema.num_shards_for(num_samples, shard_size)
-    full["shard_status"] = ["pending"] * full["num_shards"]
-    full["finalized"] = False
-    group.attrs.update(full)
+    full.write(group)
     return group
+
+
+def _full_attrs(location: StoreLocation, attrs: schema.StoreAttrs | Mapping[str, Any]) -> schema.StoreAttrs:
+    """``attrs`` validated, with the keys the writer owns filled in (defaults kept where given)."""
+    given = attrs.to_attrs() if isinstance(attrs, schema.StoreAttrs) else dict(attrs)
+    defaults = {"schema_version": schema.SCHEMA_VERSION, "depth_unit": schema.DEPTH_UNIT}
+    base = schema.StoreAttrs.from_attrs({**defaults, **given, schema.FORMAT_ATTR: schema.FORMAT_NAME},
+                                        location.url)
+    num_shards = schema.num_shards_for(base.num_samples, base.shard_size)
+    return base.replace(num_shards=num_shards, shard_status=["pending"] * num_shards, finalized=False)
 
 
 def shard_digest(arrays: Mapping[str, np.ndarray]) -> str:
@@ -96,8 +102,8 @@ def write_shard(location: StoreLocation, shard_index: int, arrays: Mapping[str, 
     ``arrays`` maps array names to the shard's samples in storage dtype (``depth`` already uint16).
     """
     group = schema.open_group(location, "r+")
-    n = int(group.attrs["num_samples"])
-    size = int(group.attrs["shard_size"])
+    attrs = schema.StoreAttrs.read(group, location.url)
+    n, size = attrs.num_samples, attrs.shard_size
     start, stop = schema.shard_bounds(shard_index, size, n)
     if start >= n or shard_index < 0:
         raise StoreError(f"shard {shard_index} is out of range (store has {schema.num_shards_for(n, size)})")
@@ -187,11 +193,12 @@ def finalize(location: StoreLocation) -> dict:
     import zarr
 
     group = schema.open_group(location, "r+")
-    num_shards = int(group.attrs["num_shards"])
+    attrs = schema.StoreAttrs.read(group, location.url)
+    num_shards = attrs.shards
     done = set(completed_shards(location, num_shards))
     status = ["complete" if i in done else "pending" for i in range(num_shards)]
     finalized = len(done) == num_shards
-    group.attrs.update({"shard_status": status, "finalized": finalized})
+    attrs.replace(shard_status=status, finalized=finalized).write(group, ("shard_status", "finalized"))
     if finalized:
         import warnings
 

@@ -17,6 +17,7 @@ from shared.grasping.config import EvalConfig
 from shared.grasping.planners import get_planner
 from shared.hands import load_hand
 from shared.objects.model import ObjectModel, mass_properties
+from shared.progress import events_to
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 
@@ -53,7 +54,7 @@ def box_home(isolated_home, tmp_path):
 def test_generate_local_reports_planning_then_samples(box_home, tmp_path):
     spec = DatasetSpec(objects="pbox", samples_per_object=5, shard_size=2, grasps_per_object=6, seed=3)
     events = []
-    generate_local(spec, str(tmp_path / "a.zarr"), workers=1, progress=events.append)
+    generate_local(spec, str(tmp_path / "a.zarr"), workers=1, progress=events_to(events.append))
     kinds = [e["event"] for e in events]
     assert kinds[0] == "planning" and "planned" in kinds
     assert kinds.index("planned") < kinds.index("samples")
@@ -62,7 +63,7 @@ def test_generate_local_reports_planning_then_samples(box_home, tmp_path):
     assert len(done) == 6  # one report before, then one per sample (one worker: in this process)
     # the plan cache answers the second store at once: no planning events, still the samples
     again = []
-    generate_local(spec, str(tmp_path / "b.zarr"), workers=1, progress=again.append)
+    generate_local(spec, str(tmp_path / "b.zarr"), workers=1, progress=events_to(again.append))
     assert [e["event"] for e in again if e["event"] != "samples"] == ["planned"]
     # a bool (the old signature) reports nothing and still works
     assert generate_local(spec, str(tmp_path / "c.zarr"), progress=False)["num_samples"] == 5
@@ -72,17 +73,17 @@ def test_generation_progress_bars_follow_the_events():
     from services.cli.progress import GenerationProgress
 
     with GenerationProgress() as bar:
-        bar({"event": "planning", "object": "pbox", "index": 0, "objects": 2, "found": 0, "wanted": 8})
-        bar({"event": "planning", "object": "pbox", "index": 0, "objects": 2, "found": 5, "wanted": 8})
+        bar(0, 8, stage="planning", object="pbox", index=0, objects=2)
+        bar(5, 8, stage="planning", object="pbox", index=0, objects=2)
         (task,) = bar.bar.tasks
         assert task.completed == 5 and task.total == 8 and "pbox (1/2)" in task.description
-        bar({"event": "planned", "object": "pbox", "index": 0, "objects": 2, "grasps": 8})
-        bar({"event": "samples", "done": 4, "total": 10})
-        bar({"event": "samples", "done": 7, "total": 10})
+        bar(1, 2, stage="planned", object="pbox", index=0, grasps=8)
+        bar(4, 10, stage="samples")
+        bar(7, 10, stage="samples")
         (task,) = bar.bar.tasks
         assert task.completed == 7 and task.total == 10 and task.fields["unit"] == "samples"
     with GenerationProgress(enabled=False) as off:
-        off({"event": "samples", "done": 1, "total": 2})  # a no-op
+        off(1, 2, stage="samples")  # a no-op
 
 
 def test_plan_command_shows_planning_progress(box_home, tmp_path):

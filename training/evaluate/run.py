@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shared.errors import InvalidInput
+from shared.progress import Progress, report
 from training.evaluate.core import HarnessConfig, ObjectResult, ObjectRow, evaluate_object, summarize
 
 _STATE: dict = {}  # per worker process: hand, predictors, renderer
@@ -144,12 +145,12 @@ def _work(obj, config: HarnessConfig) -> ObjectResult:
 
 
 def run_evaluation(objects, hand, specs: list[MethodSpec], config: HarnessConfig, workers: int = 1,
-                   progress=None, predictors: dict | None = None) -> EvaluationRun:
+                   progress: Progress | None = None, predictors: dict | None = None) -> EvaluationRun:
     """Every method of ``specs`` on the same views of every object of ``objects`` (ObjectModels).
 
     ``workers > 1``: a spawn process pool over objects, each worker building its predictors once (results
-    are identical to ``workers=1``). ``progress(views_done, total_views)`` after each view (after each object
-    with a pool). ``predictors``:
+    are identical to ``workers=1``). ``progress(views_done, total_views)`` (:mod:`shared.progress`) after each
+    view (after each object with a pool). ``predictors``:
     ready-made ``{label: predictor}`` for the in-process run (tests), used instead of building ``specs``.
     """
     t0 = time.perf_counter()
@@ -177,7 +178,7 @@ def run_evaluation(objects, hand, specs: list[MethodSpec], config: HarnessConfig
                          max(1, int(workers)))
 
 
-def _pooled(objects, hand, specs, config, workers, progress) -> list[ObjectResult]:
+def _pooled(objects, hand, specs, config, workers, progress: Progress | None) -> list[ObjectResult]:
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -188,7 +189,5 @@ def _pooled(objects, hand, specs, config, workers, progress) -> list[ObjectResul
         futures = {pool.submit(_work, portable(o), config): i for i, o in enumerate(objects)}
         for done, fut in enumerate(as_completed(futures), 1):
             results[futures[fut]] = fut.result()
-            if progress is not None:
-                n = config.samples_per_object
-                progress(done * n, len(objects) * n)
+            report(progress, done * config.samples_per_object, len(objects) * config.samples_per_object)
     return results  # type: ignore[return-value]
