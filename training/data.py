@@ -101,11 +101,7 @@ def check_stores(urls: Sequence[str]) -> None:
 
 def _object_keys(store: SampleStore) -> list[str]:
     """One identity string per object index of ``store``: the catalogue id (same object = same id)."""
-    objs = store.objects
-    keys = []
-    for i, obj in enumerate(objs):
-        keys.append(str(obj.get("id") or obj.get("name") or f"{store.url}#{i}"))
-    return keys
+    return [str(obj.id or obj.name or f"{store.url}#{i}") for i, obj in enumerate(store.meta.objects)]
 
 
 def split_objects(object_ids: Sequence[str], val_fraction: float, seed: int) -> ObjectSplit:
@@ -142,10 +138,10 @@ def _describe_store(store: SampleStore) -> dict:
         "num_samples": store.num_samples,
         "complete_shards": len(done),
         "num_shards": store.num_shards,
-        "seed": store.attrs.get("seed"),
-        "num_objects": len(store.objects),
-        "camera": store.attrs.get("camera"),  # the network's camera (training.predictor)
-        "hand": store.attrs.get("hand"),
+        "seed": store.meta.seed,
+        "num_objects": len(store.meta.objects),
+        "camera": store.meta.camera,  # the network's camera (training.predictor)
+        "hand": store.meta.hand,
     }
 
 

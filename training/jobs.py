@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import cast
 
+from shared.progress import Progress
 from training.config import TrainConfig
 from training.registry import CHECKPOINT, ModelRegistry, new_model_id
-from training.train import Progress, train
+from training.train import train
 
 
 def run_training_job(fields: dict, progress: Progress | None = None, job_id: str | None = None) -> dict:

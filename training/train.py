@@ -1,12 +1,17 @@
 """``train(config) -> TrainResult``: one training run, with validation, checkpoints and the registry.
 
 The CLI (``depthgrasp train``) and the Celery task (``workers.train_task``) both
-call :func:`train`; they render the progress events it sends to ``progress``:
+call :func:`train`; they render what it reports to ``progress`` (:mod:`shared.progress`:
+``progress(done, total, stage=..., **info)``):
 
-* ``{"event": "start", "model_id", "epochs", "steps", "train_samples", "val_samples", "start_epoch"}``
-* ``{"event": "step", "epoch", "step", "steps", "loss", "samples_per_s"}`` every ``log_every`` steps
-* ``{"event": "epoch", "epoch", ...metrics}`` after each epoch's validation and checkpoint
-* ``{"event": "done", "model_id", ...metrics}``
+* ``stage="start"``: epochs done (a resume) / epochs; ``model_id``, ``epochs``, ``steps`` (per epoch),
+  ``train_samples``, ``val_samples``, ``start_epoch``, ``device``, ``root``
+* ``stage="step"`` every ``log_every`` steps: optimiser steps / ``epochs * steps``; ``epoch`` (1-based),
+  ``step`` (within the epoch), ``steps``, ``loss``, ``samples_per_s``
+* ``stage="epoch"`` after each epoch's validation and checkpoint: epochs done / epochs; the metrics
+* ``stage="done"``: epochs / epochs; ``model_id`` and the metrics
+
+(:func:`shared.progress.events_to` turns them into ``{"event": stage, "done", "total", ...}`` dicts.)
 
 Every epoch ends with a checkpoint ``ROOT/ID/checkpoint.pt`` (model, optimizer,
 scheduler, epoch, RNG states, history) written atomically; ``resume`` restores
@@ -30,13 +35,12 @@ import numpy as np
 import torch
 
 from shared.errors import InvalidInput, NotFound
+from shared.progress import Progress, report
 from training.config import TrainConfig
 from training.data import StoreDataset, label_statistics, make_loader, steps_per_epoch
 from training.loss import geodesic_loss, grasp_errors, paper_loss
 from training.nets import build_net, count_parameters, grasp_to_target, output_to_grasp, set_output_bias
 from training.registry import CHECKPOINT, LOG, ModelRecord, ModelRegistry, code_version, new_model_id, now_iso
-
-Progress = Callable[[dict[str, Any]], None]
 
 
 @dataclass
@@ -167,7 +171,6 @@ class _Run:
 
 def train(config: TrainConfig, progress: Progress | None = None) -> TrainResult:
     """Train network ``config.arch`` on ``config.data``; returns the registered model. See the module doc."""
-    emit = progress or (lambda event: None)
     if config.threads:
         torch.set_num_threads(config.threads)
     device = select_device(config.device)
@@ -184,19 +187,19 @@ def train(config: TrainConfig, progress: Progress | None = None) -> TrainResult:
     _to_device(run)
     train_loader = make_loader(train_ds, config.batch_size, config.workers, drop_last=run.drop_last)
     val_loader = make_loader(val_ds, config.batch_size, min(config.workers, 1)) if len(val_ds) else None
-    emit({"event": "start", "model_id": model_id, "epochs": config.epochs, "steps": run.steps,
-          "train_samples": len(train_ds), "val_samples": len(val_ds), "start_epoch": run.start_epoch,
-          "device": str(device), "root": registry.root})
+    report(progress, run.start_epoch, config.epochs, stage="start", model_id=model_id, epochs=config.epochs,
+           steps=run.steps, train_samples=len(train_ds), val_samples=len(val_ds), start_epoch=run.start_epoch,
+           device=str(device), root=registry.root)
     metrics: dict[str, float] = dict(run.history[-1]) if run.history else {}
     for epoch in range(run.start_epoch, config.epochs):
         train_ds.set_epoch(epoch)
-        metrics = _train_epoch(run, train_loader, epoch, emit)
+        metrics = _train_epoch(run, train_loader, epoch, progress)
         if val_loader is not None:
             metrics.update(evaluate(run.net, val_loader, config, device, run.label_mean))
         run.history.append(metrics)
         _save_epoch(run, epoch, metrics)
-        emit({"event": "epoch", **metrics})
-    return _finish(run, metrics, emit)
+        report(progress, epoch + 1, config.epochs, stage="epoch", **metrics)
+    return _finish(run, metrics, progress)
 
 
 def _datasets(config: TrainConfig) -> tuple[StoreDataset, StoreDataset]:
@@ -291,14 +294,15 @@ def _to_device(run: _Run) -> None:
 
 
 def _train_epoch(run: _Run, loader: Iterable[tuple[torch.Tensor, torch.Tensor]], epoch: int,
-                 emit: Progress) -> dict[str, float]:
-    """One pass over ``loader`` (at most ``max_steps_per_epoch`` steps); ``step`` events every
+                 progress: Progress | None) -> dict[str, float]:
+    """One pass over ``loader`` (at most ``max_steps_per_epoch`` steps); ``step`` reports every
     ``log_every`` steps. Returns the epoch's training metrics (epoch, train_loss, samples/s, lr)."""
     config, net, device = run.config, run.net, run.device
     loss_fn = _loss_fn(config)
     net.train()
     t0 = time.perf_counter()
     seen, loss_sum, step = 0, 0.0, 0
+    total_steps = run.steps * config.epochs
     t_window, seen_window = t0, 0
     for depth, grasp in loader:
         if depth.shape[0] < 2:  # BatchNorm cannot train on one sample
@@ -317,8 +321,9 @@ def _train_epoch(run: _Run, loader: Iterable[tuple[torch.Tensor, torch.Tensor]],
         loss_sum += float(loss.detach()) * b
         if step % config.log_every == 0 or step == run.steps:
             now = time.perf_counter()
-            emit({"event": "step", "epoch": epoch + 1, "step": step, "steps": run.steps,
-                  "loss": float(loss.detach()), "samples_per_s": seen_window / max(now - t_window, 1e-9)})
+            report(progress, min(epoch * run.steps + step, total_steps), total_steps, stage="step",
+                   epoch=epoch + 1, step=step, steps=run.steps, loss=float(loss.detach()),
+                   samples_per_s=seen_window / max(now - t_window, 1e-9))
             t_window, seen_window = now, 0
         if config.max_steps_per_epoch and step >= config.max_steps_per_epoch:
             break
@@ -357,13 +362,14 @@ def _save_epoch(run: _Run, epoch: int, metrics: dict[str, float]) -> None:
     registry.save_record(run.record)
 
 
-def _finish(run: _Run, metrics: dict[str, float], emit: Progress) -> TrainResult:
-    """Save the final weights, mark the record complete, send ``done``."""
+def _finish(run: _Run, metrics: dict[str, float], progress: Progress | None) -> TrainResult:
+    """Save the final weights, mark the record complete, report ``done``."""
     assert run.record is not None
     run.registry.save_model(run.record, {k: v.detach().cpu() for k, v in run.net.state_dict().items()})
     record = run.record.model_copy(update={"status": "complete"})
     run.registry.save_record(record)
-    emit({"event": "done", "model_id": run.model_id, **metrics})
+    epochs = run.config.epochs
+    report(progress, epochs, epochs, stage="done", model_id=run.model_id, **metrics)
     return TrainResult(run.model_id, run.registry.root, record, metrics, run.history)
 
 
@@ -382,10 +388,16 @@ def main(argv: list[str] | None = None) -> None:
     import json
     import sys
 
+    from shared.progress import as_event
+
     args = sys.argv[1:] if argv is None else argv
     with open(args[0]) as fh:
         config = TrainConfig.build(**json.load(fh))
-    result = train(config, progress=lambda e: print(e, flush=True) if e["event"] != "step" else None)
+    def show(done: int, total: int, /, **info: Any) -> None:
+        if info.get("stage") != "step":
+            print(as_event(done, total, **info), flush=True)
+
+    result = train(config, progress=show)
     print(result.model_id)
 
 

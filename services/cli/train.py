@@ -97,7 +97,7 @@ def train(
              "position": position, "jaw_symmetric": jaw_symmetric}
     cfg = _train_config(config, given, resume, noise)
     with _ProgressView(progress and not as_json) as view:
-        result = run_train(cfg, progress=view.update)
+        result = run_train(cfg, progress=view)
     _report(result, as_json)
 
 
@@ -136,7 +136,8 @@ def _report(result: Any, as_json: bool) -> None:
 
 
 class _ProgressView:
-    """A rich progress bar over the events of ``training.train.train`` (epoch, step, loss, samples/s)."""
+    """A rich progress bar over the reports of ``training.train.train`` (a :class:`shared.progress.Progress`:
+    epoch, step, loss, samples/s)."""
 
     def __init__(self, enabled: bool):
         self.enabled = enabled
@@ -163,10 +164,10 @@ class _ProgressView:
             self.bar.__exit__(*exc)
         return False
 
-    def update(self, event: dict) -> None:
+    def __call__(self, done: int, total: int, /, **event: Any) -> None:
         if self.bar is None:
             return
-        kind = event["event"]
+        kind = event.get("stage")
         if kind == "start":
             self.epochs = event["epochs"]
             self.steps = event["steps"]

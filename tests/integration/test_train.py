@@ -16,6 +16,7 @@ import pytest
 import torch
 
 from shared.errors import InvalidInput, NotFound, StoreError
+from shared.progress import events_to
 from shared.store import schema
 from shared.store.reader import SampleStore
 from tests.integration.test_train_support import write_tiny_store
@@ -127,7 +128,7 @@ def test_noise_augmentation_changes_train_samples_only(tiny_store):
 
 def test_train_registers_a_model_with_metrics(tiny_store, tmp_path):
     events = []
-    result = train(small_config(tiny_store, tmp_path), progress=events.append)
+    result = train(small_config(tiny_store, tmp_path), progress=events_to(events.append))
     kinds = [e["event"] for e in events]
     assert kinds[0] == "start" and kinds[-1] == "done" and kinds.count("epoch") == 2
     rec = ModelRegistry(tmp_path / "models").get(result.model_id)
@@ -219,7 +220,7 @@ def test_resume_after_kill_continues_from_the_last_checkpoint(tiny_store, tmp_pa
     assert reg.get("killed").status == "running"
 
     events = []
-    resumed = train(cfg.model_copy(update={"resume": True}), progress=events.append)
+    resumed = train(cfg.model_copy(update={"resume": True}), progress=events_to(events.append))
     assert events[0]["start_epoch"] == done
     assert [int(e["epoch"]) for e in events if e["event"] == "epoch"] == list(range(done + 1, epochs + 1))
     assert [int(h["epoch"]) for h in resumed.history] == list(range(1, epochs + 1))
@@ -348,7 +349,7 @@ def test_celery_task_function_runs_and_resumes_a_redelivery(tiny_store, tmp_path
     cfg = small_config(tiny_store, tmp_path, epochs=1).model_dump(mode="json")
     cfg.pop("model_id")
     events = []
-    first = run_training_job(cfg, events.append, job_id="abc123")
+    first = run_training_job(cfg, events_to(events.append), job_id="abc123")
     assert first["model_id"] == "lite-task-abc123" and events[-1]["event"] == "done"
     # the same task delivered again (acks_late after a worker loss) resumes instead of failing
     cfg["epochs"] = 2
