@@ -22,6 +22,9 @@ if TYPE_CHECKING:
 
 @dataclass
 class ApiState:
+    """What one app holds (``app.state.depthgrasp``): settings, the predictor cache, metrics, the upload
+    limits, the last model-load error, the generation service's backend and the inference executor."""
+
     settings: ApiSettings
     cache: PredictorCache
     metrics: ApiMetrics
