@@ -141,6 +141,55 @@ def test_quality_net_no_grad_forward_is_bit_identical_to_atens_layers():
     assert "_onednn" not in "".join(net.state_dict())  # the state dict is unchanged
 
 
+def test_bound_torch_scorer_equals_the_network_on_each_batch():
+    """The bound quality scorer (features kept per pose, a large batch convolved on two threads) gives
+    the logits of ``QualityNet.score`` on the same batch, bit for bit: conv features are row-independent
+    on the oneDNN path, and the head runs on the whole batch."""
+    from training.quality.net import flip_jaws
+    from training.quality.policy import TorchScorer
+
+    torch.manual_seed(0)
+    net = QualityNet(width=24).eval()
+    depth = _blob()
+    poses = _poses(depth, 300, seed=3)
+    d, P = torch.from_numpy(depth), torch.from_numpy(poses.astype(np.float32))
+    rng = np.random.default_rng(0)
+    for threads in (1, 2):
+        for symmetric in (False, True):
+            scorer = TorchScorer(net, CAMERA, symmetric=symmetric, threads=threads)
+            bound = scorer.bind(depth)
+            # one pose (no batch), one new pose beside a kept one (convolved as a batch of two), a few
+            # new ones, random batches (some split over the threads), all; then again with all kept
+            batches = [np.arange(1), np.arange(5, 6), np.arange(4), np.array([2, 3, 9]), np.arange(3, 40, 7)]
+            batches += [np.sort(rng.choice(300, n, replace=False)) for n in (2, 33, 64, 180)]
+            batches += [np.arange(300)]
+            for idx in batches + batches[::-1]:
+                with torch.inference_mode():
+                    both = P[idx] if not symmetric else torch.cat([P[idx], flip_jaws(P[idx])])
+                    ref = net.score(d, both, INTRINSICS)
+                    if symmetric:
+                        ref = 0.5 * (ref[: len(idx)] + ref[len(idx):])
+                assert np.array_equal(bound(poses[idx]), ref.numpy()), (threads, symmetric, len(idx))
+    assert TorchScorer(net, CAMERA).bind(depth)(poses[:0]).shape == (0,)
+
+
+def _poses(depth: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """``n`` GCP poses (n, 4, 4) over the object of ``depth``: random psi, small tilts, depth 0.38-0.47 m."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    v, u = np.nonzero(depth > 0)
+    pick = rng.integers(0, len(u), n)
+    z = rng.uniform(0.38, 0.47, n)
+    out = np.tile(np.eye(4), (n, 1, 1))
+    out[:, :3, :3] = Rotation.from_euler("zx", np.column_stack([rng.uniform(0, np.pi, n),
+                                                                 rng.normal(0, 0.2, n)])).as_matrix()
+    out[:, 0, 3] = (u[pick] - CAMERA.cx) * z / CAMERA.fx
+    out[:, 1, 3] = (v[pick] - CAMERA.cy) * z / CAMERA.fy
+    out[:, 2, 3] = z
+    return out
+
+
 def _reference_crops(image: torch.Tensor, poses: torch.Tensor, fx, fy, cx, cy, crop=CropConfig()):
     """Crops and features of one image as ``grasp_crops`` computed them before the latency work."""
     from training.quality.net import Z_TARGET, crop_frames

@@ -16,6 +16,7 @@ the CPU (:meth:`QualityNet._conv_no_grad`); training runs the plain layers.
 from __future__ import annotations
 
 import copy
+import threading
 from dataclasses import asdict, dataclass
 
 import torch
@@ -24,6 +25,7 @@ from torch.nn import functional as F
 
 from shared.inference.zcomp import Z_TARGET_M as Z_TARGET
 
+_ONEDNN_BUILD = threading.Lock()
 CHANNELS = 4  # relative depth, valid mask, slope along the closing axis, slope across it
 
 
@@ -133,8 +135,26 @@ class QualityNet(nn.Module):
         self.width = width
 
     def forward(self, crops: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
+        return self.head_logits(self.features(crops), feats)
+
+    def features(self, crops: torch.Tensor) -> torch.Tensor:
+        """The conv layers' output (N, 2 * width * (size // 8) ** 2) of crops (N, 4, S, S), flattened."""
         x = self.conv(crops) if torch.is_grad_enabled() else self._conv_no_grad(crops)
-        return self.head(torch.cat([x.flatten(1), feats], dim=1))[:, 0]
+        return x.flatten(1)
+
+    def head_logits(self, features: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
+        """Logits (N,) from :meth:`features` (N, cells) and the grasp features (N, 7)."""
+        return self.head(torch.cat([features, feats], dim=1))[:, 0]
+
+    def rows_independent(self) -> bool:
+        """Whether :meth:`features` of float32 CPU crops (N, 4, S, S), N > 1, without autograd, gives each
+        crop the same values bit for bit whatever other crops share its batch (its size and order): true
+        on the oneDNN path (each output from its own crop in a fixed order; checked on random subsets and
+        on 2 threads in tests/unit/test_ranking_fast.py). A single crop takes ATen's kernels instead (not
+        the same last bits): run it as a batch of two. The head is not row-independent (its matrix product
+        depends on the batch size in the last bits), so it always runs on the batch the caller asks for."""
+        return bool(not torch.is_grad_enabled() and torch.backends.mkldnn.is_available()
+                    and torch.backends.mkldnn.enabled and _onednn_layers_supported(self.conv))
 
     def _conv_no_grad(self, crops: torch.Tensor) -> torch.Tensor:
         """``self.conv(crops)`` without autograd, the same values bit for bit, faster on the CPU.
@@ -145,16 +165,18 @@ class QualityNet(nn.Module):
         (they commute); anything else takes :func:`_conv_inference`. The copy follows the weights: it is
         rebuilt whenever a parameter changed (its version counter) or was replaced."""
         if not (len(crops) > 1 and crops.dtype == torch.float32 and crops.device.type == "cpu"
-                and torch.backends.mkldnn.is_available() and torch.backends.mkldnn.enabled
-                and _onednn_layers_supported(self.conv)):
+                and self.rows_independent()):
             return _conv_inference(self.conv, crops)
         key = tuple((p.data_ptr(), p._version) for p in self.conv.parameters())
         cached = self.__dict__.get("_onednn")  # not a registered submodule: the state dict is unchanged
         if cached is None or cached[0] != key:
-            from torch.utils import mkldnn
+            with _ONEDNN_BUILD:  # one build at a time: TorchScript cannot compile a class in two threads
+                cached = self.__dict__.get("_onednn")
+                if cached is None or cached[0] != key:
+                    from torch.utils import mkldnn
 
-            cached = (key, list(mkldnn.to_mkldnn(copy.deepcopy(self.conv)).eval()))
-            self.__dict__["_onednn"] = cached
+                    cached = (key, list(mkldnn.to_mkldnn(copy.deepcopy(self.conv)).eval()))
+                    self.__dict__["_onednn"] = cached
         return _onednn_forward(cached[1], crops.to_mkldnn()).to_dense()
 
     def score(self, depth: torch.Tensor, poses: torch.Tensor, intrinsics: tuple[float, float, float, float]

@@ -8,6 +8,8 @@ quality record's), ``hand`` (a Hand), ``predict``).
 
 from __future__ import annotations
 
+import concurrent.futures
+import os
 import threading
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -21,37 +23,119 @@ from shared.policies.antipodal import SilhouetteScorer
 from shared.policies.candidates import CandidateGrid
 from shared.policies.ranking import RankedPolicy, RankingConfig, Scorer, WeightedScorer
 from training.heap import retain_freed_memory
-from training.quality.net import QualityNet, flip_jaws
+from training.quality.net import QualityNet, flip_jaws, grasp_crops
 from training.quality.train import load_quality
 
 
 class TorchScorer:
     """:class:`shared.policies.ranking.Scorer` with a :class:`QualityNet` (CPU, thread-safe); with
-    ``symmetric`` the logit is averaged over the grasp and its jaw-swapped twin (the same parallel grasp)."""
+    ``symmetric`` the logit is averaged over the grasp and its jaw-swapped twin (the same parallel grasp).
 
-    def __init__(self, net: QualityNet, camera, symmetric: bool = False):
+    Where the network's conv features are row-independent (:meth:`QualityNet.rows_independent`, the
+    oneDNN path), a bound scorer keeps each pose's crop features and conv output for the request, so a
+    pose scored again (the re-score after AVPP of a candidate AVPP did not move) is not convolved twice,
+    and splits the convolutions of a large batch over ``threads`` threads (default: 2 where the process
+    may use 2 cores). The head always runs on the whole batch asked for: the logits are the same, bit
+    for bit, as :meth:`QualityNet.score` on that batch."""
+
+    def __init__(self, net: QualityNet, camera, symmetric: bool = False, threads: int | None = None):
         self.net = net.eval()
         self.symmetric = symmetric
-        self.intrinsics = (camera.fx, camera.fy, camera.cx, camera.cy)
+        self.intrinsics: tuple[float, float, float, float] = (camera.fx, camera.fy, camera.cx, camera.cy)
+        self.threads = default_conv_threads() if threads is None else max(1, int(threads))
         self._lock = threading.Lock()
 
     def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
         return self.bind(depth)(poses)
 
     def bind(self, depth: np.ndarray):
-        """``poses (N, 4, 4) -> logits (N,)`` on ``depth`` (H, W) m, the image converted once."""
+        """``poses (N, 4, 4) -> logits (N,)`` on ``depth`` (H, W) m, the image converted once and each
+        pose's features computed once."""
         d = torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))
-        return lambda poses: self._score(d, poses)
+        memo: dict[bytes, tuple[torch.Tensor, torch.Tensor]] = {}
+        return lambda poses: self._score(d, poses, memo)
 
-    def _score(self, d: torch.Tensor, poses: np.ndarray) -> np.ndarray:
+    def _score(self, d: torch.Tensor, poses: np.ndarray, memo: dict) -> np.ndarray:
         P = torch.from_numpy(np.asarray(poses, dtype=np.float32))
         if not len(P):
             return np.zeros(0, dtype=np.float32)
         with self._lock, torch.inference_mode():
             if not self.symmetric:
-                return self.net.score(d, P, self.intrinsics).numpy()
-            both = self.net.score(d, torch.cat([P, flip_jaws(P)]), self.intrinsics)
+                return self._logits(d, P, memo).numpy()
+            both = self._logits(d, torch.cat([P, flip_jaws(P)]), memo)
             return (0.5 * (both[: len(P)] + both[len(P):])).numpy()
+
+    def _logits(self, d: torch.Tensor, P: torch.Tensor, memo: dict) -> torch.Tensor:
+        """Logits (N,) of float32 poses ``P`` (N, 4, 4): :meth:`QualityNet.score`'s, the features of poses
+        not in ``memo`` (keyed by their float32 bytes) computed and added to it."""
+        if len(P) < 2 or not self.net.rows_independent():
+            return self.net.score(d, P, self.intrinsics)
+        keys = [row.tobytes() for row in P.numpy()]
+        new = {k: i for i, k in enumerate(keys) if k not in memo}  # first row of each new pose
+        if new:
+            rows = torch.tensor(list(new.values()))
+            x, feats = self._features(d, P[rows])
+            memo.update(zip(new, zip(x, feats, strict=True), strict=True))
+        x = torch.stack([memo[k][0] for k in keys])
+        return self.net.head_logits(x, torch.stack([memo[k][1] for k in keys]))
+
+    def _features(self, d: torch.Tensor, P: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Conv features (n, cells) and grasp features (n, 7) of poses ``P`` (n, 4, 4), the crops and
+        convolutions of a large batch split over ``self.threads`` threads (row-independent: the same
+        values as one batch)."""
+        n = len(P)
+        if self.threads < 2 or n < 2 * _MIN_ROWS_PER_THREAD:
+            return _crop_features(self.net, d, P, self.intrinsics)
+        half = n // 2
+        other = _helper_pool().submit(_crop_features, self.net, d, P[half:], self.intrinsics)
+        x0, f0 = _crop_features(self.net, d, P[:half], self.intrinsics)
+        x1, f1 = other.result()
+        return torch.cat([x0, x1]), torch.cat([f0, f1])
+
+
+#: the fewest poses worth a second thread (a 16-crop convolution takes about 1 ms on one core)
+_MIN_ROWS_PER_THREAD = 16
+_POOL: concurrent.futures.ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+
+
+def default_conv_threads() -> int:
+    """2 where this process may run on 2 or more cores, else 1."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return 2 if cores >= 2 else 1
+
+
+def _helper_pool() -> concurrent.futures.ThreadPoolExecutor:
+    """The one helper thread that takes the second half of a large batch's convolutions."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="quality-conv")
+        return _POOL
+
+
+def _forget_pool_after_fork() -> None:
+    """A forked child has no helper thread (only its parent's record of one): it starts its own."""
+    global _POOL, _POOL_LOCK
+    _POOL, _POOL_LOCK = None, threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget_pool_after_fork)
+
+
+def _crop_features(net: QualityNet, d: torch.Tensor, P: torch.Tensor,
+                   intrinsics: tuple[float, float, float, float]) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(QualityNet.features(crops), feats)`` of poses ``P`` (n >= 1, 4, 4) on ``d`` (H, W), without
+    autograd (in whatever thread runs it); a single pose is convolved as a batch of two copies, the
+    oneDNN path (:meth:`QualityNet.rows_independent`)."""
+    with torch.inference_mode():
+        crops, feats = grasp_crops(d, P, *intrinsics, crop=net.crop)
+        if len(P) == 1:
+            return net.features(crops.expand(2, -1, -1, -1).contiguous())[:1], feats
+        return net.features(crops), feats
 
 
 @dataclass(frozen=True)
