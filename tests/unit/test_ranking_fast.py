@@ -154,7 +154,7 @@ def test_bound_torch_scorer_equals_the_network_on_each_batch():
     poses = _poses(depth, 300, seed=3)
     d, P = torch.from_numpy(depth), torch.from_numpy(poses.astype(np.float32))
     rng = np.random.default_rng(0)
-    for threads in (1, 2):
+    for threads in (1, 2, 3):
         for symmetric in (False, True):
             scorer = TorchScorer(net, CAMERA, symmetric=symmetric, threads=threads)
             bound = scorer.bind(depth)
@@ -171,6 +171,18 @@ def test_bound_torch_scorer_equals_the_network_on_each_batch():
                         ref = 0.5 * (ref[: len(idx)] + ref[len(idx):])
                 assert np.array_equal(bound(poses[idx]), ref.numpy()), (threads, symmetric, len(idx))
     assert TorchScorer(net, CAMERA).bind(depth)(poses[:0]).shape == (0,)
+
+
+def test_quality_threads_from_the_environment(monkeypatch):
+    from training.quality.policy import THREADS_ENV, default_conv_threads
+
+    monkeypatch.setenv(THREADS_ENV, "3")
+    assert default_conv_threads() == 3
+    monkeypatch.setenv(THREADS_ENV, "0")
+    with pytest.raises(InvalidInput):
+        default_conv_threads()
+    monkeypatch.delenv(THREADS_ENV)
+    assert default_conv_threads() in (1, 2)
 
 
 def _poses(depth: np.ndarray, n: int, seed: int) -> np.ndarray:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
 from shared.inference.pipeline import network_camera
 from shared.policies.antipodal import SilhouetteScorer
@@ -34,9 +35,9 @@ class TorchScorer:
     Where the network's conv features are row-independent (:meth:`QualityNet.rows_independent`, the
     oneDNN path), a bound scorer keeps each pose's crop features and conv output for the request, so a
     pose scored again (the re-score after AVPP of a candidate AVPP did not move) is not convolved twice,
-    and splits the convolutions of a large batch over ``threads`` threads (default: 2 where the process
-    may use 2 cores). The head always runs on the whole batch asked for: the logits are the same, bit
-    for bit, as :meth:`QualityNet.score` on that batch."""
+    and splits the crops and convolutions of a large batch over ``threads`` threads (default:
+    :func:`default_conv_threads`). The head always runs on the whole batch asked for: the logits are the
+    same, bit for bit, as :meth:`QualityNet.score` on that batch."""
 
     def __init__(self, net: QualityNet, camera, symmetric: bool = False, threads: int | None = None):
         self.net = net.eval()
@@ -81,26 +82,36 @@ class TorchScorer:
 
     def _features(self, d: torch.Tensor, P: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Conv features (n, cells) and grasp features (n, 7) of poses ``P`` (n, 4, 4), the crops and
-        convolutions of a large batch split over ``self.threads`` threads (row-independent: the same
-        values as one batch)."""
-        n = len(P)
-        if self.threads < 2 or n < 2 * _MIN_ROWS_PER_THREAD:
+        convolutions of a large batch split over up to ``self.threads`` threads (row-independent: the
+        same values as one batch)."""
+        parts = min(self.threads, len(P) // _MIN_ROWS_PER_THREAD)
+        if parts < 2:
             return _crop_features(self.net, d, P, self.intrinsics)
-        half = n // 2
-        other = _helper_pool().submit(_crop_features, self.net, d, P[half:], self.intrinsics)
-        x0, f0 = _crop_features(self.net, d, P[:half], self.intrinsics)
-        x1, f1 = other.result()
-        return torch.cat([x0, x1]), torch.cat([f0, f1])
+        chunks = torch.tensor_split(P, parts)
+        others = [_helper_pool().submit(_crop_features, self.net, d, c, self.intrinsics) for c in chunks[1:]]
+        done = [_crop_features(self.net, d, chunks[0], self.intrinsics)] + [f.result() for f in others]
+        return torch.cat([x for x, _ in done]), torch.cat([f for _, f in done])
 
 
 #: the fewest poses worth a second thread (a 16-crop convolution takes about 1 ms on one core)
 _MIN_ROWS_PER_THREAD = 16
+_MAX_HELPERS = 15  # threads are started only as needed
 _POOL: concurrent.futures.ThreadPoolExecutor | None = None
 _POOL_LOCK = threading.Lock()
 
 
+#: environment variable: threads for the quality network's convolutions (an integer >= 1)
+THREADS_ENV = "DEPTHGRASP_QUALITY_THREADS"
+
+
 def default_conv_threads() -> int:
-    """2 where this process may run on 2 or more cores, else 1."""
+    """``$DEPTHGRASP_QUALITY_THREADS`` when set, else 2 where this process may run on 2 or more cores,
+    else 1. Only the speed depends on it: the logits are the same on any number of threads."""
+    raw = os.environ.get(THREADS_ENV, "").strip()
+    if raw:
+        if not raw.isdigit() or int(raw) < 1:
+            raise InvalidInput(f"{THREADS_ENV} must be an integer >= 1, got {raw!r}")
+        return int(raw)
     try:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
@@ -109,11 +120,11 @@ def default_conv_threads() -> int:
 
 
 def _helper_pool() -> concurrent.futures.ThreadPoolExecutor:
-    """The one helper thread that takes the second half of a large batch's convolutions."""
+    """The helper threads that take the other parts of a large batch's convolutions."""
     global _POOL
     with _POOL_LOCK:
         if _POOL is None:
-            _POOL = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="quality-conv")
+            _POOL = concurrent.futures.ThreadPoolExecutor(_MAX_HELPERS, thread_name_prefix="quality-conv")
         return _POOL
 
 
