@@ -68,21 +68,22 @@ def grasp_crops(images: torch.Tensor, poses: torch.Tensor, fx: float, fy: float,
     psi, R_crop = crop_frames(poses)
     r_u, r_v = crop.half_width_m * fx / z, crop.half_width_m * fy / z
     c, s = torch.cos(psi), torch.sin(psi)
-    theta = torch.zeros(n, 2, 3, dtype=images.dtype, device=images.device)
-    theta[:, 0, 0], theta[:, 0, 1] = r_u * c * 2 / w, -r_u * s * 2 / w
-    theta[:, 1, 0], theta[:, 1, 1] = r_v * s * 2 / h, r_v * c * 2 / h
-    theta[:, 0, 2], theta[:, 1, 2] = (u + 0.5) * 2 / w - 1, (v + 0.5) * 2 / h - 1
+    theta = torch.stack([r_u * c * 2 / w, -r_u * s * 2 / w, (u + 0.5) * 2 / w - 1,
+                         r_v * s * 2 / h, r_v * c * 2 / h, (v + 0.5) * 2 / h - 1], dim=1)
+    theta = theta.view(n, 2, 3).to(images.dtype)
     grid = F.affine_grid(theta, [n, 1, crop.size, crop.size], align_corners=False)
     both = _sample_per_image(images, grid, image_index)
     weight = both[:, 1:2]
     ok = weight > 0.5
-    valid = ok.to(images.dtype)
+    out = torch.empty(n, CHANNELS, crop.size, crop.size, dtype=images.dtype, device=images.device)
+    valid = out[:, 1:2].copy_(ok)
     d = both[:, 0:1] / weight.clamp(min=1e-6)  # normalised interpolation: invalid pixels do not bleed in
-    # (d - z) / scale clipped to +-2, invalid pixels 2 (in place on one new tensor)
-    rel = (d - z[:, None, None, None]).div_(crop.depth_scale_m).clamp_(-2.0, 2.0).masked_fill_(~ok, 2.0)
-    slopes = depth_slopes(d, valid, 2 * crop.half_width_m / crop.size)
+    # (d - z) / scale clipped to +-2, invalid pixels 2 (in place in the output's channel 0)
+    rel = torch.sub(d, z[:, None, None, None], out=out[:, 0:1])
+    rel.div_(crop.depth_scale_m).clamp_(-2.0, 2.0).masked_fill_(~ok, 2.0)
+    depth_slopes(d, valid, 2 * crop.half_width_m / crop.size, out=out[:, 2:4])
     feats = torch.cat([R_crop[:, :, 1], R_crop[:, :, 2], ((z - Z_TARGET) / crop.depth_scale_m)[:, None]], 1)
-    return torch.cat([rel, valid, slopes], dim=1), feats
+    return out, feats
 
 
 def _sample_per_image(images: torch.Tensor, grid: torch.Tensor, image_index: torch.Tensor | None
@@ -108,15 +109,18 @@ def _sample_per_image(images: torch.Tensor, grid: torch.Tensor, image_index: tor
     return out
 
 
-def depth_slopes(d: torch.Tensor, valid: torch.Tensor, cell_m: float, limit: float = 3.0) -> torch.Tensor:
+def depth_slopes(d: torch.Tensor, valid: torch.Tensor, cell_m: float, limit: float = 3.0,
+                 out: torch.Tensor | None = None) -> torch.Tensor:
     """Surface slopes (N, 2, S, S) ``dz/dx, dz/dy`` (central differences over ``cell_m`` metre cells, in the
-    crop frame; x = closing axis) of crop depths ``d`` (N, 1, S, S) m; 0 where a neighbour is invalid."""
+    crop frame; x = closing axis) of crop depths ``d`` (N, 1, S, S) m; 0 where a neighbour is invalid.
+    ``out``: an (N, 2, S, S) tensor (or view) to write them into (the same values)."""
     pad_d, pad_v = F.pad(d, (1, 1, 1, 1), mode="replicate"), F.pad(valid, (1, 1, 1, 1))
-    gx = (pad_d[:, :, 1:-1, 2:] - pad_d[:, :, 1:-1, :-2]).div_(2 * cell_m)
-    gy = (pad_d[:, :, 2:, 1:-1] - pad_d[:, :, :-2, 1:-1]).div_(2 * cell_m)
+    out = torch.empty(len(d), 2, *d.shape[2:], dtype=d.dtype, device=d.device) if out is None else out
+    gx = torch.sub(pad_d[:, :, 1:-1, 2:], pad_d[:, :, 1:-1, :-2], out=out[:, 0:1]).div_(2 * cell_m)
+    gy = torch.sub(pad_d[:, :, 2:, 1:-1], pad_d[:, :, :-2, 1:-1], out=out[:, 1:2]).div_(2 * cell_m)
     gx.mul_(pad_v[:, :, 1:-1, 2:] * pad_v[:, :, 1:-1, :-2] * valid).clamp_(-limit, limit)
     gy.mul_(pad_v[:, :, 2:, 1:-1] * pad_v[:, :, :-2, 1:-1] * valid).clamp_(-limit, limit)
-    return torch.cat([gx, gy], dim=1)
+    return out
 
 
 class QualityNet(nn.Module):
