@@ -141,13 +141,15 @@ def test_quality_net_no_grad_forward_is_bit_identical_to_atens_layers():
     assert "_onednn" not in "".join(net.state_dict())  # the state dict is unchanged
 
 
-def test_bound_torch_scorer_equals_the_network_on_each_batch():
+def test_bound_torch_scorer_equals_the_network_on_each_batch(monkeypatch):
     """The bound quality scorer (features kept per pose, a large batch convolved on two threads) gives
     the logits of ``QualityNet.score`` on the same batch, bit for bit: conv features are row-independent
     on the oneDNN path, and the head runs on the whole batch."""
+    from training.quality import policy as quality_policy
     from training.quality.net import flip_jaws
     from training.quality.policy import TorchScorer
 
+    monkeypatch.setattr(quality_policy, "idle_cores", lambda: 8)  # split even on a busy test machine
     torch.manual_seed(0)
     net = QualityNet(width=24).eval()
     depth = _blob()
@@ -183,6 +185,12 @@ def test_quality_threads_from_the_environment(monkeypatch):
         default_conv_threads()
     monkeypatch.delenv(THREADS_ENV)
     assert default_conv_threads() in (1, 2)
+
+
+def test_idle_cores_reads_the_runnable_tasks():
+    from training.quality.policy import idle_cores
+
+    assert 0 <= idle_cores()
 
 
 def _poses(depth: np.ndarray, n: int, seed: int) -> np.ndarray:

@@ -35,9 +35,10 @@ class TorchScorer:
     Where the network's conv features are row-independent (:meth:`QualityNet.rows_independent`, the
     oneDNN path), a bound scorer keeps each pose's crop features and conv output for the request, so a
     pose scored again (the re-score after AVPP of a candidate AVPP did not move) is not convolved twice,
-    and splits the crops and convolutions of a large batch over ``threads`` threads (default:
-    :func:`default_conv_threads`). The head always runs on the whole batch asked for: the logits are the
-    same, bit for bit, as :meth:`QualityNet.score` on that batch."""
+    and splits the crops and convolutions of a large batch over up to ``threads`` threads (default:
+    :func:`default_conv_threads`), no more than there are idle cores (:func:`idle_cores`). The head
+    always runs on the whole batch asked for: the logits are the same, bit for bit, as
+    :meth:`QualityNet.score` on that batch."""
 
     def __init__(self, net: QualityNet, camera, symmetric: bool = False, threads: int | None = None):
         self.net = net.eval()
@@ -85,6 +86,8 @@ class TorchScorer:
         convolutions of a large batch split over up to ``self.threads`` threads (row-independent: the
         same values as one batch)."""
         parts = min(self.threads, len(P) // _MIN_ROWS_PER_THREAD)
+        if parts > 1:
+            parts = min(parts, 1 + idle_cores())
         if parts < 2:
             return _crop_features(self.net, d, P, self.intrinsics)
         chunks = torch.tensor_split(P, parts)
@@ -112,11 +115,26 @@ def default_conv_threads() -> int:
         if not raw.isdigit() or int(raw) < 1:
             raise InvalidInput(f"{THREADS_ENV} must be an integer >= 1, got {raw!r}")
         return int(raw)
+    return 2 if _cores() >= 2 else 1
+
+
+def idle_cores() -> int:
+    """Cores of this process's affinity that nothing is running on now: the cores less the runnable
+    tasks (``/proc/loadavg``'s fourth field, this thread included). On a shared machine the helper
+    threads only help when a core is idle; a busy core would make the request wait for it. A large
+    number where this cannot be read (not Linux): the thread count alone decides."""
     try:
-        cores = len(os.sched_getaffinity(0))
+        runnable = int(Path("/proc/loadavg").read_text().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        return 1 << 10
+    return max(0, _cores() - runnable)
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
-        cores = os.cpu_count() or 1
-    return 2 if cores >= 2 else 1
+        return os.cpu_count() or 1
 
 
 def _helper_pool() -> concurrent.futures.ThreadPoolExecutor:
