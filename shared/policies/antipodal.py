@@ -129,17 +129,9 @@ class SilhouetteScorer:
     def _scores(self, depth, normals, inside, s, ui, vi, e, z, z_axis, half) -> np.ndarray:
         """Cone margins of the outermost object pixels on each side (see :meth:`score`)."""
         cfg = self.config
-        n, lines, _ = inside.shape
-        any_in = inside.any(axis=(1, 2))
-        flat = inside.reshape(n, lines * inside.shape[2])
-        s_all = np.broadcast_to(s[:, None, :], inside.shape).reshape(n, -1)
+        n = inside.shape[0]
         rows = np.arange(n)
-        masked = np.where(flat, s_all, -np.inf)
-        k_plus = np.argmax(masked, axis=1)
-        s_plus = masked[rows, k_plus]
-        masked = np.where(flat, s_all, np.inf)
-        k_minus = np.argmin(masked, axis=1)
-        s_minus = masked[rows, k_minus]
+        any_in, k_plus, s_plus, k_minus, s_minus = _outermost(inside, s)
         clear = cfg.clearance_px
         fits = (s_plus < half - clear) & (s_minus > -half + clear)
         u_flat, v_flat = ui.reshape(n, -1), vi.reshape(n, -1)
@@ -154,3 +146,36 @@ class SilhouetteScorer:
         score = margin - cfg.depth_weight * np.abs(z - contact_z) * 100.0 - cfg.tilt_weight * tilt
         ok = any_in & fits & (tilt <= cfg.max_tilt_deg)
         return np.where(ok, score, -np.inf)
+
+
+def _outermost(inside: np.ndarray, s: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The outermost object samples on each side of the closing lines: ``(any_in, k_plus, s_plus, k_minus,
+    s_minus)``, ``k`` the flat index into ``inside``'s (lines x steps) of the sample with the largest
+    (smallest) ``s`` among the samples inside the object (the first line on a tie), ``s_plus`` (``s_minus``)
+    that ``s``; ``k = 0`` and ``s = -inf`` (``+inf``) where no sample is inside.
+
+    ``inside`` (N, L, S) bool, ``s`` (N, S) pixels along the line. ``s`` increases along S in every row
+    (a positive half opening times increasing steps), so the largest inside ``s`` is at the last step with
+    an inside sample on some line: found on the (N, S) "any line" mask, the same indices and values as
+    the masked argmax over all (L x S) samples, which runs where ``s`` is not finite and increasing."""
+    n, lines, steps = inside.shape
+    rows = np.arange(n)
+    if not (np.isfinite(s).all() and (np.diff(s, axis=1) > 0).all()):
+        flat = inside.reshape(n, lines * steps)
+        s_all = np.broadcast_to(s[:, None, :], inside.shape).reshape(n, -1)
+        masked = np.where(flat, s_all, -np.inf)
+        k_plus = np.argmax(masked, axis=1)
+        s_plus = masked[rows, k_plus]
+        masked = np.where(flat, s_all, np.inf)
+        k_minus = np.argmin(masked, axis=1)
+        return np.asarray(np.any(inside, axis=(1, 2))), k_plus, s_plus, k_minus, masked[rows, k_minus]
+    col = np.asarray(np.any(inside, axis=1))  # (N, S): some line has an object sample at this step
+    any_in = np.asarray(np.any(col, axis=1))
+    j_plus = steps - 1 - np.argmax(col[:, ::-1], axis=1)
+    j_minus = np.argmax(col, axis=1)
+    k_plus = np.where(any_in, np.argmax(inside[rows, :, j_plus], axis=1) * steps + j_plus, 0)
+    k_minus = np.where(any_in, np.argmax(inside[rows, :, j_minus], axis=1) * steps + j_minus, 0)
+    s_plus = np.where(any_in, s[rows, j_plus], -np.inf)
+    s_minus = np.where(any_in, s[rows, j_minus], np.inf)
+    return any_in, k_plus, s_plus, k_minus, s_minus

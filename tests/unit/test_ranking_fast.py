@@ -141,6 +141,48 @@ def test_quality_net_no_grad_forward_is_bit_identical_to_atens_layers():
     assert "_onednn" not in "".join(net.state_dict())  # the state dict is unchanged
 
 
+def _reference_outermost(inside: np.ndarray, s: np.ndarray):
+    """The outermost samples as found before the latency work: masked argmax / argmin over all samples."""
+    n = inside.shape[0]
+    rows = np.arange(n)
+    flat = inside.reshape(n, -1)
+    s_all = np.broadcast_to(s[:, None, :], inside.shape).reshape(n, -1)
+    masked = np.where(flat, s_all, -np.inf)
+    k_plus = np.argmax(masked, axis=1)
+    s_plus = masked[rows, k_plus]
+    masked = np.where(flat, s_all, np.inf)
+    k_minus = np.argmin(masked, axis=1)
+    return inside.any(axis=(1, 2)), k_plus, s_plus, k_minus, masked[rows, k_minus]
+
+
+def test_outermost_samples_equal_the_masked_argmax():
+    from shared.policies.antipodal import _outermost
+
+    rng = np.random.default_rng(4)
+    for trial in range(200):
+        n, lines, steps = int(rng.integers(1, 60)), int(rng.integers(1, 5)), int(rng.integers(1, 60))
+        density = rng.uniform(0.0, 1.0) * rng.random((n, 1, 1))
+        inside = rng.random((n, lines, steps)) < density
+        inside[rng.random(n) < 0.2] = False  # lines that miss the object
+        s = rng.uniform(1.0, 30.0, n)[:, None] * np.linspace(-1.0, 1.0, steps)[None]
+        if trial % 10 == 0:  # not increasing (a NaN pose): the masked argmax itself
+            s[0, 0] = np.nan
+        for got, want in zip(_outermost(inside, s), _reference_outermost(inside, s), strict=True):
+            assert np.array_equal(got, want, equal_nan=True), trial
+
+
+def test_silhouette_scores_equal_the_reference_computation(monkeypatch):
+    import shared.policies.antipodal as antipodal
+
+    depth = _blob()
+    poses = _poses(depth, 400, seed=8)
+    scorer = SilhouetteScorer(CAMERA)
+    fast = scorer.score(depth, poses)
+    monkeypatch.setattr(antipodal, "_outermost", _reference_outermost)
+    assert np.array_equal(fast, scorer.score(depth, poses))
+    assert np.isfinite(fast).sum() > 5  # some poses score (not only -inf against -inf)
+
+
 def test_bound_torch_scorer_equals_the_network_on_each_batch(monkeypatch):
     """The bound quality scorer (features kept per pose, a large batch convolved on two threads) gives
     the logits of ``QualityNet.score`` on the same batch, bit for bit: conv features are row-independent
