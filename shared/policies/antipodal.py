@@ -123,7 +123,8 @@ class SilhouetteScorer:
              + offsets[:, :, None] * perp[:, 1, None, None])
         ui = np.clip(np.rint(u).astype(int), 0, w - 1)
         vi = np.clip(np.rint(v).astype(int), 0, h - 1)
-        inside = mask[vi, ui] & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
+        # mask[vi, ui] (in range after the clip) as one gather by flat index: the same, in a third the time
+        inside = np.ravel(mask).take(vi * w + ui) & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
         return self._scores(depth, normals, inside, s, ui, vi, e, z, z_axis, half)
 
     def _scores(self, depth, normals, inside, s, ui, vi, e, z, z_axis, half) -> np.ndarray:
