@@ -54,10 +54,10 @@ class TorchScorer:
         """``poses (N, 4, 4) -> logits (N,)`` on ``depth`` (H, W) m, the image converted once and each
         pose's features computed once."""
         d = torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))
-        memo: dict[bytes, tuple[torch.Tensor, torch.Tensor]] = {}
+        memo = _FeatureMemo()
         return lambda poses: self._score(d, poses, memo)
 
-    def _score(self, d: torch.Tensor, poses: np.ndarray, memo: dict) -> np.ndarray:
+    def _score(self, d: torch.Tensor, poses: np.ndarray, memo: _FeatureMemo) -> np.ndarray:
         P = torch.from_numpy(np.asarray(poses, dtype=np.float32))
         if not len(P):
             return np.zeros(0, dtype=np.float32)
@@ -67,19 +67,16 @@ class TorchScorer:
             both = self._logits(d, torch.cat([P, flip_jaws(P)]), memo)
             return (0.5 * (both[: len(P)] + both[len(P):])).numpy()
 
-    def _logits(self, d: torch.Tensor, P: torch.Tensor, memo: dict) -> torch.Tensor:
+    def _logits(self, d: torch.Tensor, P: torch.Tensor, memo: _FeatureMemo) -> torch.Tensor:
         """Logits (N,) of float32 poses ``P`` (N, 4, 4): :meth:`QualityNet.score`'s, the features of poses
-        not in ``memo`` (keyed by their float32 bytes) computed and added to it."""
+        not in ``memo`` computed and added to it."""
         if len(P) < 2 or not self.net.rows_independent():
             return self.net.score(d, P, self.intrinsics)
-        keys = [row.tobytes() for row in P.numpy()]
-        new = {k: i for i, k in enumerate(keys) if k not in memo}  # first row of each new pose
-        if new:
-            rows = torch.tensor(list(new.values()))
-            x, feats = self._features(d, P[rows])
-            memo.update(zip(new, zip(x, feats, strict=True), strict=True))
-        x = torch.stack([memo[k][0] for k in keys])
-        return self.net.head_logits(x, torch.stack([memo[k][1] for k in keys]))
+        rows, new = memo.rows(P)
+        if len(new):
+            memo.add(*self._features(d, P[new]))
+        x, feats = memo.get(rows)
+        return self.net.head_logits(x, feats)
 
     def _features(self, d: torch.Tensor, P: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Conv features (n, cells) and grasp features (n, 7) of poses ``P`` (n, 4, 4), the crops and
@@ -94,6 +91,43 @@ class TorchScorer:
         others = [_helper_pool().submit(_crop_features, self.net, d, c, self.intrinsics) for c in chunks[1:]]
         done = [_crop_features(self.net, d, chunks[0], self.intrinsics)] + [f.result() for f in others]
         return torch.cat([x for x, _ in done]), torch.cat([f for _, f in done])
+
+
+class _FeatureMemo:
+    """The conv features (M, cells) and grasp features (M, 7) of the poses a bound scorer has seen, and
+    each pose's row, keyed by its float32 bytes (equal bytes: equal crops and features)."""
+
+    def __init__(self) -> None:
+        self.index: dict[bytes, int] = {}
+        self.x: torch.Tensor | None = None
+        self.feats: torch.Tensor | None = None
+
+    def rows(self, P: torch.Tensor) -> tuple[list[int], torch.Tensor]:
+        """The memo row (N,) of each pose of ``P`` (N, 4, 4) once the poses ``P[new]`` (the first of
+        each pose not seen yet) are added, in order, by :meth:`add`; and ``new``."""
+        raw, size = P.numpy().tobytes(), 16 * P.element_size()
+        rows: list[int] = []
+        new: list[int] = []
+        count = len(self.index)
+        for i in range(len(P)):
+            key = raw[i * size:(i + 1) * size]
+            row = self.index.get(key)
+            if row is None:
+                row = self.index[key] = count + len(new)
+                new.append(i)
+            rows.append(row)
+        return rows, torch.tensor(new, dtype=torch.long)
+
+    def add(self, x: torch.Tensor, feats: torch.Tensor) -> None:
+        self.x = x if self.x is None else torch.cat([self.x, x])
+        self.feats = feats if self.feats is None else torch.cat([self.feats, feats])
+
+    def get(self, rows: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+        assert self.x is not None and self.feats is not None
+        if rows == list(range(len(self.x))):  # every pose new, in order: the features as computed
+            return self.x, self.feats
+        index = torch.tensor(rows, dtype=torch.long)
+        return self.x[index], self.feats[index]
 
 
 #: the fewest poses worth a second thread (a 16-crop convolution takes about 1 ms on one core)
