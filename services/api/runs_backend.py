@@ -52,7 +52,7 @@ class RunsBackend:
             self._thread.start()
 
     def _loop(self, interval_s: float) -> None:
-        from shared.generation.runs import reconcile_all
+        from shared.generation.runs_reconcile import reconcile_all
 
         while not self._stop.wait(interval_s):
             try:

@@ -175,7 +175,8 @@ def enqueue_and_follow(spec, store: str, as_json: bool = False, wait: bool = Tru
     (``depthgrasp worker``) do the planning and rendering.
     """
     from services.api.runs_backend import build_backend
-    from shared.generation.runs import reconcile_run, run_view, submit_run
+    from shared.generation.runs_control import run_view, submit_run
+    from shared.generation.runs_reconcile import reconcile_run
 
     backend = build_backend()
     record = submit_run(backend.runs, spec, backend.settings.stores(), store=store, send=backend.send)

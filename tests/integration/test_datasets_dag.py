@@ -15,6 +15,8 @@ import trimesh
 
 from shared.generation import runs as R
 from shared.generation.local import generate_local
+from shared.generation.runs_control import cancel_run, run_view, submit_run
+from shared.generation.runs_reconcile import reconcile_run
 from shared.generation.runstate import RunRecord, RunStatus, SqliteRunStore
 from shared.generation.spec import DatasetSpec
 from shared.store.reader import SampleStore
@@ -87,7 +89,7 @@ def started_run(tmp_path, seed: int, drop: dict | None = None) -> tuple[SqliteRu
     """A run of ``spec(seed=seed)`` (run store ``tmp_path/runs.sqlite``) whose start task ran: the run
     store, its record and the queue that holds the tasks it sent (``drop``: see :class:`Inline`)."""
     runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
-    rec = R.submit_run(runs, spec(seed=seed), str(tmp_path / "stores"))
+    rec = submit_run(runs, spec(seed=seed), str(tmp_path / "stores"))
     queue = Inline(runs, drop)
     R.start_run(runs, rec.id, queue.send)
     return runs, rec, queue
@@ -105,11 +107,11 @@ def test_coordinated_runs_match_local_generation_bit_for_bit(home, tmp_path):
     generate_local(spec(), local, workers=1, progress=False)  # plans into HOME/cache/grasps
     runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
     root = str(tmp_path / "stores")
-    a = R.submit_run(runs, spec(), root, run_id="ds-cold")  # cold shared cache
+    a = submit_run(runs, spec(), root, run_id="ds-cold")  # cold shared cache
     ex = Inline(runs)
     R.start_run(runs, a.id, ex.send)
     ex.run(order="lifo")  # shards and plans interleaved, newest first
-    b = R.submit_run(runs, spec(), root, run_id="ds-warm")  # warm cache
+    b = submit_run(runs, spec(), root, run_id="ds-warm")  # warm cache
     ex2 = Inline(runs)
     R.start_run(runs, b.id, ex2.send)
     ex2.run()
@@ -122,7 +124,7 @@ def test_coordinated_runs_match_local_generation_bit_for_bit(home, tmp_path):
         assert set(got) == set(want)
         for name in want:
             assert got[name].tobytes() == want[name].tobytes(), (rec.id, name)
-    view = R.run_view(runs, a.id)
+    view = run_view(runs, a.id)
     assert view.progress.samples_written == 12 and view.progress.shards_done == 3
     assert view.progress.objects_planned == 2 and SampleStore(a.store).attrs["run_id"] == a.id
 
@@ -130,22 +132,22 @@ def test_coordinated_runs_match_local_generation_bit_for_bit(home, tmp_path):
 def test_lost_tasks_are_sent_again_and_the_run_completes(home, tmp_path):
     runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
     ex = Inline(runs, drop={R.START: 1})
-    rec = R.submit_run(runs, spec(seed=6), str(tmp_path / "stores"), send=ex.send)
+    rec = submit_run(runs, spec(seed=6), str(tmp_path / "stores"), send=ex.send)
     # the start task is lost: nothing happens until the coordinator looks again
     ex.run()
     assert runs.record(rec.id).num_shards == 0
-    assert R.reconcile_run(runs, rec.id, ex.send, stale_after_s=3600)["sent"] == []
-    R.reconcile_run(runs, rec.id, ex.send, stale_after_s=0.0)
+    assert reconcile_run(runs, rec.id, ex.send, stale_after_s=3600)["sent"] == []
+    reconcile_run(runs, rec.id, ex.send, stale_after_s=0.0)
     ex.run()
     assert runs.record(rec.id).num_shards == 3
     # now lose one plan task and two render tasks
     ex2 = Inline(runs, drop={R.PLAN: 1, R.RENDER: 2})
-    runs2 = R.submit_run(runs, spec(seed=7), str(tmp_path / "stores"))
+    runs2 = submit_run(runs, spec(seed=7), str(tmp_path / "stores"))
     R.start_run(runs, runs2.id, ex2.send)
     ex2.run()
     assert runs.status(runs2.id) in (RunStatus.PLANNING, RunStatus.RENDERING)
     for _ in range(4):
-        R.reconcile_run(runs, runs2.id, ex2.send, stale_after_s=0.0)
+        reconcile_run(runs, runs2.id, ex2.send, stale_after_s=0.0)
         ex2.run()
     assert runs.status(runs2.id) == RunStatus.DONE and runs.status(rec.id) == RunStatus.DONE
     assert verify_store(runs2.store, expect_samples=12).ok
@@ -153,10 +155,10 @@ def test_lost_tasks_are_sent_again_and_the_run_completes(home, tmp_path):
 
 def test_cancel_stops_every_later_task(home, tmp_path):
     runs, rec, ex = started_run(tmp_path, seed=8)
-    R.cancel_run(runs, rec.id)
+    cancel_run(runs, rec.id)
     ex.run()
     assert ex.log.count(R.RENDER) == 0 and runs.status(rec.id) == RunStatus.CANCELLED
-    assert R.reconcile_run(runs, rec.id, ex.send, stale_after_s=0.0)["sent"] == []
+    assert reconcile_run(runs, rec.id, ex.send, stale_after_s=0.0)["sent"] == []
 
 
 def test_unknown_hand_or_object_is_refused_with_the_known_names(home, tmp_path):
@@ -164,11 +166,11 @@ def test_unknown_hand_or_object_is_refused_with_the_known_names(home, tmp_path):
 
     runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
     with pytest.raises(InvalidInput, match="known hands: .*panda"):
-        R.submit_run(runs, spec(hand="robotiq"), str(tmp_path))
+        submit_run(runs, spec(hand="robotiq"), str(tmp_path))
     with pytest.raises(InvalidInput, match="not a path"):
-        R.submit_run(runs, spec(hand="../../etc/panda.yaml"), str(tmp_path))
+        submit_run(runs, spec(hand="../../etc/panda.yaml"), str(tmp_path))
     with pytest.raises(InvalidInput):
-        R.submit_run(runs, spec(objects="no-such-object-xyz"), str(tmp_path))
+        submit_run(runs, spec(objects="no-such-object-xyz"), str(tmp_path))
     assert runs.list_ids() == ([], 0)
 
 
@@ -193,16 +195,16 @@ def test_a_busy_queue_is_not_flooded_but_a_dead_workers_shard_is_resent(home, tm
     now = time.time()
     # the run is active (a task just ended): queued shards are not resent however long they wait
     runs.set_time(rec.id, "active", now)
-    assert R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 50)["sent"] == []
+    assert reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 50)["sent"] == []
     # shard 1 started (after it was sent) and never finished while others kept the run active: its worker
     # died, it is sent again; so is shard 0, sent before it and never started (queues are FIFO: a worker
     # took it and died before recording its start); shard 2, sent after shard 1, is still queued
     runs.set_time(rec.id, "start:shard:1", now + 1)
     runs.set_time(rec.id, "active", now + 140)
-    assert R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 150)["sent"] == [
+    assert reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 150)["sent"] == [
         "shard:0", "shard:1"]
     # nothing at all happens for longer than stale_after_s: the queue lost its tasks, all are sent again
-    sent = R.reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 500)["sent"]
+    sent = reconcile_run(runs, rec.id, held.send, stale_after_s=100, now=now + 500)["sent"]
     assert set(sent) == {"shard:0", "shard:1", "shard:2"}
 
 
@@ -219,7 +221,7 @@ def test_a_run_into_a_given_store_renders_its_damaged_shard_again(home, tmp_path
     loc.filesystem().pipe_file(chunk, bytes(data))
     assert not verify_store(url).ok
     runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
-    rec = R.submit_run(runs, spec(seed=8), str(tmp_path / "stores"), store=url)
+    rec = submit_run(runs, spec(seed=8), str(tmp_path / "stores"), store=url)
     ex = Inline(runs)
     assert R.start_run(runs, rec.id, ex.send)["repaired_shards"] == [1]
     ex.run()
@@ -239,11 +241,11 @@ def test_a_started_task_whose_lease_is_not_renewed_is_sent_again_soon(home, tmp_
     runs.set_time(rec.id, "start:shard:0", now)  # a worker took shard 0 ...
     runs.set_time(rec.id, "beat:shard:0", now + 20)  # ... and renewed its lease 20 s later
     kw = dict(stale_after_s=600, lease_s=30)
-    assert R.reconcile_run(runs, rec.id, held.send, now=now + 45, **kw)["sent"] == []  # lease until now + 50
+    assert reconcile_run(runs, rec.id, held.send, now=now + 45, **kw)["sent"] == []  # lease until now + 50
     # its worker was killed: no beat after now + 20, the lease ends at now + 50; the other shards (sent,
     # never started, the run not idle for 600 s) are left alone
-    assert R.reconcile_run(runs, rec.id, held.send, now=now + 55, **kw)["sent"] == ["shard:0"]
-    assert R.reconcile_run(runs, rec.id, held.send, now=now + 90, **kw)["sent"] == []  # sent again: waits
+    assert reconcile_run(runs, rec.id, held.send, now=now + 55, **kw)["sent"] == ["shard:0"]
+    assert reconcile_run(runs, rec.id, held.send, now=now + 90, **kw)["sent"] == []  # sent again: waits
     held.run()
     assert runs.status(rec.id) == RunStatus.DONE and verify_store(rec.store, expect_samples=12).ok
 
@@ -260,16 +262,16 @@ def test_a_task_taken_off_the_queue_and_lost_before_it_started_is_sent_again(hom
     runs.set_time(rec.id, "start:shard:2", now + 1)  # the last one sent started; shards 0 and 1 never did
     kw = dict(stale_after_s=600, lease_s=30)
     runs.set_time(rec.id, "beat:shard:2", now + 20)
-    assert R.reconcile_run(runs, rec.id, held.send, now=now + 20, **kw)["sent"] == []  # within a lease
+    assert reconcile_run(runs, rec.id, held.send, now=now + 20, **kw)["sent"] == []  # within a lease
     runs.set_time(rec.id, "beat:shard:2", now + 40)
-    assert R.reconcile_run(runs, rec.id, held.send, now=now + 45, **kw)["sent"] == ["shard:0", "shard:1"]
+    assert reconcile_run(runs, rec.id, held.send, now=now + 45, **kw)["sent"] == ["shard:0", "shard:1"]
 
 
 def test_a_running_task_renews_its_lease(home, tmp_path):
     import time
 
     runs = SqliteRunStore(str(tmp_path / "runs.sqlite"))
-    rec = R.submit_run(runs, spec(seed=13), str(tmp_path / "stores"))
+    rec = submit_run(runs, spec(seed=13), str(tmp_path / "stores"))
     with R.task_lease(runs, rec.id, "shard:2", lease_s=0.2):
         time.sleep(0.5)
     times = runs.times(rec.id, tasks=True)
@@ -298,7 +300,7 @@ def test_render_tasks_verify_their_own_shard_and_finalize_reads_only_the_markers
     # a shard that does not read back as written: pending again, the task fails with the problem
     monkeypatch.setattr(V, "verify_shard", lambda store, i: ["data does not match the digest"] if i == 1
                         else real(store, i))
-    bad = R.submit_run(runs, spec(seed=15), str(tmp_path / "stores"))
+    bad = submit_run(runs, spec(seed=15), str(tmp_path / "stores"))
     ex = Inline(runs)
     R.start_run(runs, bad.id, ex.send)
     with pytest.raises(StoreError, match="shard 1 does not verify after writing"):

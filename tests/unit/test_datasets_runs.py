@@ -6,7 +6,8 @@ import fakeredis
 import pytest
 
 from shared.errors import InvalidInput, NotFound, StoreError
-from shared.generation.runs import cancel_run, delete_run_store, fail_run, run_progress, run_view
+from shared.generation.runs import fail_run
+from shared.generation.runs_control import cancel_run, delete_run_store, run_progress, run_view
 from shared.generation.runstate import (
     PLANNED,
     SHARDS,

@@ -1,6 +1,7 @@
 """``/datasets``: launch, follow, list, cancel and delete generation runs (thin: one library call each).
 
-The run coordinator is :mod:`shared.generation.runs`; tasks go to the workers by name through the broker.
+The requests are :mod:`shared.generation.runs_control`'s (the task bodies: :mod:`shared.generation.runs`);
+tasks go to the workers by name through the broker.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ ERRORS: dict[int | str, dict[str, Any]] = {code: {"model": ErrorPublic} for code
 @router.post("", status_code=202, response_model=DatasetCreated, responses=ERRORS,
              dependencies=[Depends(require_key)], summary="Launch a generation run")
 def create_dataset(body: DatasetCreate, state: State, response: Response) -> dict:
-    from shared.generation.runs import submit_run
+    from shared.generation.runs_control import submit_run
     from shared.generation.spec import spec_from_options
 
     backend = get_backend(state, coordinate=True)
@@ -42,7 +43,7 @@ def create_dataset(body: DatasetCreate, state: State, response: Response) -> dic
 async def get_dataset(run_id: RunId, state: State) -> RunView:
     # on the event loop: a handful of sub-millisecond run-store reads cost less than a thread-pool hop,
     # which dominated the tail latency under load (bench/results/service/latency*.json)
-    from shared.generation.runs import run_view
+    from shared.generation.runs_control import run_view
 
     return run_view(get_backend(state).runs, run_id)
 
@@ -51,7 +52,7 @@ async def get_dataset(run_id: RunId, state: State) -> RunView:
             summary="Runs, newest first")
 def list_datasets(state: State, offset: int = Query(0, ge=0, le=10**9),
                   limit: int = Query(20, ge=1, le=200)) -> dict:
-    from shared.generation.runs import list_runs
+    from shared.generation.runs_control import list_runs
 
     items, total = list_runs(get_backend(state).runs, offset, limit)
     return {"items": items, "total": total, "offset": offset, "limit": limit}
@@ -60,7 +61,7 @@ def list_datasets(state: State, offset: int = Query(0, ge=0, le=10**9),
 @router.post("/{run_id}/cancel", response_model=RunView, responses=ERRORS,
              dependencies=[Depends(require_key)], summary="Stop a run: pending tasks revoked, the store kept")
 def cancel_dataset(run_id: RunId, state: State) -> RunView:
-    from shared.generation.runs import cancel_run, run_view
+    from shared.generation.runs_control import cancel_run, run_view
 
     backend = get_backend(state)
     cancel_run(backend.runs, run_id, revoke=backend.revoke)
@@ -70,7 +71,7 @@ def cancel_dataset(run_id: RunId, state: State) -> RunView:
 @router.delete("/{run_id}", responses=ERRORS, dependencies=[Depends(require_key)],
                summary="Delete an ended run's store (only one the run created)")
 def delete_dataset(run_id: RunId, state: State, body: Annotated[DatasetDelete, Body()]) -> dict:
-    from shared.generation.runs import delete_run_store
+    from shared.generation.runs_control import delete_run_store
 
     backend = get_backend(state)
     return delete_run_store(backend.runs, run_id, backend.settings.stores(), body.confirm)
