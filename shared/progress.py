@@ -1,14 +1,15 @@
 """The one progress convention of the library: ``progress(done, total, **info)``.
 
 Every long library function (grasp planning, generation, training, evaluation) takes an optional
-``progress: Progress | None`` and calls it as it goes; it never prints or draws anything itself (bars are the
-consumer's: ``services/cli/progress.py``, ``services/cli/train.py``; the service counts in its run store and
-the train task forwards the reports to its Celery state through :func:`as_event`).
+``progress: Progress | None`` and calls it as it goes; it never prints or draws anything itself (bars
+and lines are the consumer's: ``services/cli/progress.py``, ``services/cli/train.py``,
+``services/cli/quality.py``; the service counts in its run store and the train task forwards the reports
+to its Celery state through :func:`as_event`).
 
 * ``done``: units finished so far; ``total``: units in all (ints, ``0 <= done <= total``). Within one
   ``stage`` ``done`` never decreases and the last report of a completed stage has ``done == total``.
 * ``info``: keyword details, JSON-able values. ``stage`` (str) names what is counted when one callback hears
-  several kinds of report; a function that counts one thing only passes no info. ``info`` never holds the
+  several kinds of report; a function that counts one thing only passes no ``stage``. ``info`` never holds the
   keys ``done`` and ``total``.
 
 The reports, by function (``stage``: done / total; info):
@@ -27,6 +28,11 @@ The reports, by function (``stage``: done / total; info):
   ``steps``, ``loss``, ``samples_per_s``. ``epoch``: epochs done / epochs; the epoch's metrics.
   ``done``: epochs / epochs; ``model_id`` and the last metrics.
 * ``training.evaluate.run.run_evaluation``: no stage; views evaluated / views.
+* ``training.quality.data.generate_dataset``: no stage; parts complete / parts of the dataset (parts kept
+  from an earlier run counted), after each part; the part's summary (``part``, ``objects``, ``views``,
+  ``candidates``, ``fc_rate``, ``seconds``).
+* ``training.quality.train.train_quality``: no stage; epochs / epochs, after each epoch; the epoch's
+  metrics (``epoch``, ``train_loss``, the validation ranking metrics, ``seconds``).
 
 Only ``typing`` is imported: any module may use it.
 """

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -40,8 +41,8 @@ def generate(
     config = QualityDataConfig(objects=ids, views_per_object=views_per_object,
                                candidates_per_view=candidates_per_view, hand=hand, seed=seed,
                                candidates=candidates, robust_n=robust_n)
-    quiet = (lambda _s: None) if as_json else (lambda s: console.print(s, highlight=False))
-    parts = generate_dataset(config, out, workers=workers, objects_per_part=objects_per_part, progress=quiet)
+    parts = generate_dataset(config, out, workers=workers, objects_per_part=objects_per_part,
+                             progress=None if as_json else info_lines)
     if as_json:
         emit_json(parts)
 
@@ -84,12 +85,17 @@ def train(
     config = QualityTrainConfig(data=tuple(str(d) for d in data), epochs=epochs, batch_size=batch_size,
                                 lr=lr, threads=threads, seed=seed, width=width, robust_weight=robust_weight,
                                 init=None if init is None else str(init))
-    quiet = (lambda _s: None) if as_json else (lambda s: console.print(s, highlight=False))
-    record = train_quality(config, out, progress=quiet)
+    record = train_quality(config, out, progress=None if as_json else info_lines)
     if as_json:
         emit_json(record)
     else:
         console.print(f"wrote {out} (validation: {record['metrics']})", highlight=False)
+
+
+def info_lines(done: int, total: int, /, **info: Any) -> None:
+    """The :class:`shared.progress.Progress` of ``quality generate`` and ``quality train``: each report's info
+    (a part's summary, an epoch's metrics) as one JSON line on stderr."""
+    console.print(json.dumps(info), highlight=False)
 
 
 def register(app: typer.Typer) -> None:

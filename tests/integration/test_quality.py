@@ -14,6 +14,7 @@ from shared.geometry.camera import CameraIntrinsics
 from shared.hands import load_hand
 from shared.objects.mesh_import import import_mesh
 from shared.policies.candidates import CandidateGrid
+from shared.progress import events_to
 from training.quality.data import (
     _FIELDS,
     QualityDataConfig,
@@ -106,14 +107,17 @@ def _obj_from(mesh, folder):
 def test_training_writes_a_loadable_scorer_and_a_ranked_predictor(quality_data, tmp_path):
     config = QualityTrainConfig(data=(str(quality_data),), epochs=1, batch_size=32, threads=1,
                                 val_every_nth_object=2)
-    record = train_quality(config, tmp_path / "q", progress=lambda _s: None)
+    events: list[dict] = []
+    record = train_quality(config, tmp_path / "q", progress=events_to(events.append))
     assert record["hand"] == "panda" and record["objects"] == ["q-box", "q-cyl"]
+    # shared.progress: one report per epoch (epochs done of all, no stage), the epoch's metrics as info
+    assert events == [{"event": None, "done": 1, "total": 1, **record["history"][0]}]
     assert 0.0 <= record["metrics"]["top1_fc"] <= record["metrics"]["any_fc"] <= 1.0
     # fine-tuning from those weights towards robust targets
     tuned = train_quality(QualityTrainConfig(data=(str(quality_data),), epochs=1, batch_size=32, threads=1,
                                              val_every_nth_object=2, robust_weight=0.5,
                                              init=str(tmp_path / "q" / "quality.pt")),
-                          tmp_path / "q2", progress=lambda _s: None)
+                          tmp_path / "q2")
     assert tuned["config"]["init"] == "q/quality.pt" and tuned["config"]["robust_weight"] == 0.5
     assert tuned["init_record"]["objects"] == record["objects"] == tuned["objects"]
     assert 0.0 <= tuned["metrics"]["top1_robust"] <= tuned["metrics"]["top1_fc"]

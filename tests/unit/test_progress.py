@@ -32,10 +32,12 @@ def _library_functions():
     from shared.generation.planning import plan_poses, store_object_grasps
     from shared.generation.shard import generate_shard
     from training.evaluate.run import run_evaluation
+    from training.quality.data import generate_dataset
+    from training.quality.train import train_quality
     from training.train import train
 
     return [build_store, create_store, generate_local, repair_local, plan_poses, store_object_grasps,
-            generate_shard, run_evaluation, train]
+            generate_shard, run_evaluation, train, generate_dataset, train_quality]
 
 
 @pytest.mark.parametrize("fn", _library_functions(), ids=lambda f: f.__qualname__)

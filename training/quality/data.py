@@ -46,6 +46,7 @@ from shared.policies.candidates import (
 )
 from shared.policies.heuristic import heuristic_pose
 from shared.policies.labels import label_candidates
+from shared.progress import Progress, report
 
 
 @dataclass(frozen=True)
@@ -198,8 +199,14 @@ def _regression(config: QualityDataConfig):
 
 
 def generate_dataset(config: QualityDataConfig, out: Path, workers: int = 1, objects_per_part: int = 8,
-                     progress=print) -> list[dict]:
-    """All parts of a dataset under ``out`` (existing complete parts are kept), ``workers`` processes."""
+                     progress: Progress | None = None) -> list[dict]:
+    """All parts of a dataset under ``out`` (existing complete parts are kept), ``workers`` processes;
+    returns the summaries of the parts written now, in the order they completed.
+
+    ``progress`` (:mod:`shared.progress`; no stage): after each part, parts complete / parts of the dataset
+    (those kept from an earlier run counted), with the part's summary as info (``part``, ``objects``,
+    ``views``, ``candidates``, ``fc_rate``, ``seconds``).
+    """
     import multiprocessing as mp
 
     check_training_objects(config.objects)
@@ -208,14 +215,14 @@ def generate_dataset(config: QualityDataConfig, out: Path, workers: int = 1, obj
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps({"format": DATASET_FORMAT, **config.to_dict()}, indent=2))
     ids = list(config.objects)
-    jobs = [(config, i, ids[s:s + objects_per_part], out)
-            for i, s in enumerate(range(0, len(ids), objects_per_part))
-            if not _complete(out / f"part-{i:04d}")]
-    results = []
+    parts = [(i, ids[s:s + objects_per_part]) for i, s in enumerate(range(0, len(ids), objects_per_part))]
+    jobs = [(config, i, part_ids, out) for i, part_ids in parts if not _complete(out / f"part-{i:04d}")]
+    results: list[dict] = []
+    done = len(parts) - len(jobs)
     with mp.get_context("forkserver").Pool(workers) as pool:
         for summary in pool.imap_unordered(_run_part, jobs):
-            progress(json.dumps(summary))
             results.append(summary)
+            report(progress, done + len(results), len(parts), **summary)
     return results
 
 

@@ -25,6 +25,7 @@ from torch.nn import functional as F
 
 from shared.errors import InvalidInput
 from shared.inference.pipeline import network_camera
+from shared.progress import Progress, report
 from training.quality.net import CropConfig, QualityNet, flip_jaws, grasp_crops
 
 QUALITY_MODEL = "quality.pt"
@@ -227,8 +228,13 @@ def _loss(logits: torch.Tensor, target: np.ndarray, view: np.ndarray, listwise_w
     return loss + listwise_weight * torch.stack(terms).mean() if terms else loss
 
 
-def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict:
-    """Train, validate and write ``out/quality.pt`` + ``out/quality.json``; returns the record."""
+def train_quality(config: QualityTrainConfig, out: Path, progress: Progress | None = None) -> dict:
+    """Train, validate and write ``out/quality.pt`` + ``out/quality.json``; returns the record.
+
+    ``progress`` (:mod:`shared.progress`; no stage): after each epoch, epochs done / ``config.epochs``, with
+    the epoch's metrics as info (``epoch``, 1-based, ``train_loss``, the validation ranking metrics,
+    ``seconds`` since the start; the record's ``history`` rows).
+    """
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.threads)
     rng = np.random.default_rng(config.seed)
@@ -256,7 +262,7 @@ def train_quality(config: QualityTrainConfig, out: Path, progress=print) -> dict
         metrics = {"epoch": epoch + 1, "train_loss": float(np.mean(losses)),
                    **ranking_metrics(predict_scores(net, val), val), "seconds": time.perf_counter() - t0}
         history.append(metrics)
-        progress(json.dumps(metrics))
+        report(progress, epoch + 1, config.epochs, **metrics)
     base = _init_record(config)
     record = {"kind": "grasp-quality", "hand": data.hand, "config": config.to_dict(),
               "train_candidates": int(len(train.fc)), "val_candidates": int(len(val.fc)),
