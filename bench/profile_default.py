@@ -78,9 +78,10 @@ def profile(repeats: int) -> dict:
     bound = sil.bind(depth)
     t("choose.silhouette_all", lambda: bound(cands))
     t("choose.network_finite", lambda: net.bind(depth)(finite))
+    fx, fy, cx, cy = net.intrinsics
     with torch.inference_mode():
-        t("choose.network_finite.crops", lambda: grasp_crops(dd, P, *net.intrinsics, crop=net.net.crop))
-        crops, feats = grasp_crops(dd, P, *net.intrinsics, crop=net.net.crop)
+        t("choose.network_finite.crops", lambda: grasp_crops(dd, P, fx, fy, cx, cy, crop=net.net.crop))
+        crops, feats = grasp_crops(dd, P, fx, fy, cx, cy, crop=net.net.crop)
         t("choose.network_finite.conv", lambda: net.net._conv_no_grad(crops))
         x = net.net._conv_no_grad(crops).flatten(1)
         t("choose.network_finite.head", lambda: net.net.head(torch.cat([x, feats], dim=1)))
