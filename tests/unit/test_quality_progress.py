@@ -5,6 +5,7 @@ and ``--json`` prints only the result on stdout."""
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 from typer.testing import CliRunner
@@ -15,8 +16,10 @@ from shared.progress import events_to
 class _InlinePool:
     """``multiprocessing``'s Pool, run in this process (the part runner below is this test's)."""
 
-    def __init__(self, _workers: int):
-        pass
+    initargs: tuple = ()
+
+    def __init__(self, _workers: int, initializer=None, initargs: tuple = ()):
+        _InlinePool.initargs = initargs  # the settings handed to the workers (checked below)
 
     def __enter__(self):
         return self
@@ -54,6 +57,8 @@ def test_generate_dataset_reports_parts_complete_of_all_parts(tmp_path, monkeypa
     events: list[dict] = []
     parts = D.generate_dataset(config, out, objects_per_part=1, progress=events_to(events.append))
     assert [p["part"] for p in parts] == [0, 2]
+    # the workers get this process's settings (a forkserver started earlier would lack them)
+    assert _InlinePool.initargs[0]["DEPTHGRASP_HOME"] == os.environ["DEPTHGRASP_HOME"]
     assert [(e["event"], e["done"], e["total"]) for e in events] == [(None, 2, 3), (None, 3, 3)]
     assert [e["objects"] for e in events] == [["a"], ["c"]] and events[0]["fc_rate"] == 0.25
     # no callback: nothing reported, nothing printed (the default is no longer print)

@@ -37,6 +37,7 @@ import numpy as np
 
 from shared.errors import InvalidInput
 from shared.geometry.pose import pos_rpy_to_pose
+from shared.home import apply_forwarded_env, forwarded_env
 from shared.policies.candidates import (
     CandidateGrid,
     CandidateSampling,
@@ -219,7 +220,10 @@ def generate_dataset(config: QualityDataConfig, out: Path, workers: int = 1, obj
     jobs = [(config, i, part_ids, out) for i, part_ids in parts if not _complete(out / f"part-{i:04d}")]
     results: list[dict] = []
     done = len(parts) - len(jobs)
-    with mp.get_context("forkserver").Pool(workers) as pool:
+    # forkserver children do not inherit this process's settings (a forkserver started earlier under
+    # another DEPTHGRASP_HOME would read the wrong catalogue): hand them over, as shared.generation.local
+    with mp.get_context("forkserver").Pool(workers, initializer=apply_forwarded_env,
+                                           initargs=(forwarded_env(),)) as pool:
         for summary in pool.imap_unordered(_run_part, jobs):
             results.append(summary)
             report(progress, done + len(results), len(parts), **summary)
