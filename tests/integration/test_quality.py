@@ -201,6 +201,25 @@ def test_bundled_quality_network_trained_on_built_in_objects_only(ycb_dir):
     assert not {o.removeprefix("usr-") for o in objects} & ycb_names
 
 
+def test_bundled_regression_network_trained_on_built_in_or_generated_objects_only(ycb_dir):
+    import re
+
+    from shared.objects.builtin import builtin_entries
+    from training.predictor import PRETRAINED_DIR
+    from training.quality.primitives import KINDS
+
+    path = PRETRAINED_DIR / "record.json"
+    if not path.is_file():
+        pytest.skip("no bundled regression network in training/pretrained/")
+    split = json.loads(path.read_text())["split"]
+    objects = set(split["train_objects"]) | set(split["val_objects"])
+    train_ids = {e.id for e in builtin_entries() if e.split == "train"}
+    generated = re.compile(rf"usr-prim-({'|'.join(KINDS)})-\d{{4}}")
+    assert objects and all(o in train_ids or generated.fullmatch(o) for o in objects)
+    ycb_names = {p.stem for p in ycb_dir.glob("*.obj")}
+    assert not {o.removeprefix("usr-") for o in objects} & ycb_names
+
+
 
 def test_demo_evaluates_objects_the_bundled_networks_never_saw():
     from services.cli.demo import EVAL_OBJECTS, QUERY_OBJECT
@@ -212,8 +231,8 @@ def test_demo_evaluates_objects_the_bundled_networks_never_saw():
     trained = set(json.loads(path.read_text())["objects"])
     shown = set(EVAL_OBJECTS.split(",")) | {QUERY_OBJECT}
     assert not shown & trained
-    regression_objects = {f"rnd-{i:03d}" for i in range(81)}  # lite-panda-bundle-v2's training objects
-    assert not shown & regression_objects
+    split = json.loads((PRETRAINED_DIR / "record.json").read_text())["split"]
+    assert not shown & (set(split["train_objects"]) | set(split["val_objects"]))  # the regression's
 
 
 def test_quality_outputs_never_overwrite_foreign_files(tmp_path, quality_data):
