@@ -54,3 +54,11 @@ def apply_forwarded_env(env: dict[str, str]) -> None:
     for key in [k for k in os.environ if k.startswith(FORWARDED_PREFIXES) and k not in env]:
         del os.environ[key]
     os.environ.update(env)
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity; ``os.cpu_count()`` where unreadable), >= 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return max(1, os.cpu_count() or 1)

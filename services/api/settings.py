@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import os
-
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from shared.home import usable_cores
 from shared.inference.depth_io import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIDE
 
 MIB = 1024 * 1024
@@ -51,16 +50,10 @@ class ApiSettings(BaseSettings):
 
     def resolved_inference_workers(self) -> int:
         """``inference_workers``, or the number of cores this process may run on when 0."""
-        return self.inference_workers or _cores()
+        return self.inference_workers or usable_cores()
 
     def resolved_max_in_flight(self) -> int:
         """``max_in_flight``, or 2 per inference worker when 0 (a request waits at most about one
         service time for a thread, so the p99 of admitted requests stays near 2 service times)."""
         return self.max_in_flight or 2 * self.resolved_inference_workers()
 
-
-def _cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)

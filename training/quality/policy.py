@@ -19,6 +19,7 @@ import torch
 
 from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
+from shared.home import usable_cores
 from shared.inference.pipeline import network_camera
 from shared.policies.antipodal import SilhouetteScorer
 from shared.policies.candidates import CandidateGrid
@@ -149,7 +150,7 @@ def default_conv_threads() -> int:
         if not raw.isdigit() or int(raw) < 1:
             raise InvalidInput(f"{THREADS_ENV} must be an integer >= 1, got {raw!r}")
         return int(raw)
-    return 2 if _cores() >= 2 else 1
+    return 2 if usable_cores() >= 2 else 1
 
 
 def idle_cores() -> int:
@@ -161,14 +162,7 @@ def idle_cores() -> int:
         runnable = int(Path("/proc/loadavg").read_text().split()[3].split("/")[0])
     except (OSError, ValueError, IndexError):
         return 1 << 10
-    return max(0, _cores() - runnable)
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
+    return max(0, usable_cores() - runnable)
 
 
 def _helper_pool() -> concurrent.futures.ThreadPoolExecutor:
