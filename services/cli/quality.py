@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from services.cli.common import console, emit_json, json_option
+from services.cli.common import console, emit_json, fail, json_option
 
 quality_app = typer.Typer(help="The grasp-quality network that ranks candidate grasps.", no_args_is_help=True)
 
@@ -53,13 +53,22 @@ def primitives(
     out: Annotated[Path, typer.Option("--out", help="Folder for the STL files.")],
     seed: Annotated[int, typer.Option("--seed")] = 0,
     prefix: Annotated[str, typer.Option("--prefix", help="Name prefix in the catalogue.")] = "prim",
+    kinds: Annotated[str, typer.Option("--kinds", help="Comma-separated shape kinds, drawn in turn: box, "
+                                       "cylinder, capsule, ellipsoid (they fit the jaws; the default) or "
+                                       "cup, bowl, mug, tool (held by a part).")
+                     ] = "box,cylinder,capsule,ellipsoid",
 ) -> None:
-    """Generate boxes, cylinders, capsules and ellipsoids that fit the jaws; add them as training objects."""
+    """Generate shapes (by default boxes, cylinders, capsules and ellipsoids that fit the jaws); add them as
+    training objects."""
     import numpy as np
 
-    from training.quality.primitives import add_primitives
+    from training.quality.primitives import KINDS, PART_KINDS, add_primitives
 
-    ids = add_primitives(count, out, np.random.default_rng(seed), prefix)
+    chosen = tuple(k.strip() for k in kinds.split(",") if k.strip())
+    unknown = [k for k in chosen if k not in KINDS + PART_KINDS]
+    if not chosen or unknown:
+        fail(f"--kinds takes some of {', '.join(KINDS + PART_KINDS)}; got {kinds!r}")
+    ids = add_primitives(count, out, np.random.default_rng(seed), prefix, chosen)
     console.print(f"added {len(ids)} training objects ({ids[0]} ... {ids[-1]})", highlight=False)
 
 

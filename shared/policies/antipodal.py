@@ -28,7 +28,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
+
+from shared.policies.slices import slice_mask, slice_outline
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,10 @@ class SilhouetteConfig:
     """Scorer settings: ``mu`` friction, ``aperture_m`` jaw opening, ``pad_half_width_m`` (across the
     closing line), ``lines`` sampled across the pad, ``clearance_px`` free pixels the jaws need outside the
     contacts, ``mask_sigma_px`` smoothing of the mask for normals, ``depth_offset_m`` GCP behind the
-    contacts' depth, and the penalty weights."""
+    contacts' depth, and the penalty weights. With ``slice_tip_m`` (slice mode) a pose is scored against
+    the object's slice in front of its finger tips (:mod:`shared.policies.slices`: the pixels nearer than
+    its GCP depth plus ``slice_tip_m``, in steps of ``slice_step_m``) instead of the whole object, so that
+    jaws closing on a part (a rim, a handle) score as such."""
 
     mu: float = 0.35
     aperture_m: float = 0.08
@@ -48,11 +52,8 @@ class SilhouetteConfig:
     depth_weight: float = 4.0
     tilt_weight: float = 0.5
     max_tilt_deg: float = 30.0
-
-
-#: scipy's Gaussian reaches ``int(4 sigma + 0.5)`` pixels (``truncate=4``); the outline is computed on the
-#: object's bounding box grown by that plus this margin (np.gradient's neighbours and its one-sided edges)
-_OUTLINE_MARGIN_PX = 3
+    slice_tip_m: float | None = None
+    slice_step_m: float = 0.002
 
 
 class SilhouetteScorer:
@@ -62,34 +63,40 @@ class SilhouetteScorer:
         self.camera, self.config = camera, config
 
     def _outline(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Object mask (H, W) bool and outward outline normals (H, W, 2) ``(du, dv)`` (unit where defined).
-
-        Computed on the object's bounding box grown by the filter's reach (and clipped to the image): the
-        smoothed mask and its gradient are exactly 0 farther out, and inside the box the filter sees the
-        same values (zeros, or the image edge where the box reaches it), so the result is the same as on
-        the whole image, bit for bit."""
+        """Object mask (H, W) bool and outward outline normals (H, W, 2) ``(du, dv)`` (unit where defined),
+        :func:`shared.policies.slices.slice_outline` (computed on the object's bounding box)."""
         mask = depth > 0
-        normals = np.zeros(mask.shape + (2,))
-        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-        if not rows.size:
-            return mask, normals
-        pad = int(4.0 * self.config.mask_sigma_px + 0.5) + _OUTLINE_MARGIN_PX
-        h, w = mask.shape
-        v0, v1 = max(0, rows[0] - pad), min(h, rows[-1] + 1 + pad)
-        u0, u1 = max(0, cols[0] - pad), min(w, cols[-1] + 1 + pad)
-        smooth = ndimage.gaussian_filter(mask[v0:v1, u0:u1].astype(float), self.config.mask_sigma_px)
-        gv, gu = np.gradient(smooth)
-        g = -np.stack([gu, gv], axis=-1)
-        norm = np.linalg.norm(g, axis=-1, keepdims=True)
-        normals[v0:v1, u0:u1] = np.where(norm > 1e-6, g / np.maximum(norm, 1e-12), 0.0)
-        return mask, normals
+        return mask, slice_outline(mask, self.config.mask_sigma_px)
 
     def bind(self, depth: np.ndarray):
         """``poses (N, 4, 4) -> scores (N,)`` on ``depth`` (H, W) m, its outline computed once (a request
-        scores several sets of poses on one image)."""
+        scores several sets of poses on one image); in slice mode each slice's outline once."""
         depth = np.asarray(depth)
-        mask, normals = self._outline(depth)
-        return lambda poses: self._score(depth, mask, normals, poses)
+        if self.config.slice_tip_m is None:
+            mask, normals = self._outline(depth)
+            return lambda poses: self._score(depth, mask, normals, poses)
+        slices: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        return lambda poses: self._slice_scores(depth, slices, poses)
+
+    def _slice_scores(self, depth: np.ndarray, slices: dict[int, tuple[np.ndarray, np.ndarray]],
+                      poses: np.ndarray) -> np.ndarray:
+        """Scores (N,) in slice mode: each pose against the slice in front of its finger tips (its GCP
+        depth plus ``slice_tip_m``, rounded to ``slice_step_m``); ``slices`` keeps the outlines made."""
+        cfg = self.config
+        P = np.asarray(poses, dtype=float)
+        out = np.zeros(len(P))
+        if not len(P):
+            return out
+        assert cfg.slice_tip_m is not None
+        keys = np.rint((P[:, 2, 3] + cfg.slice_tip_m) / cfg.slice_step_m).astype(int)
+        for key in np.unique(keys):
+            if key not in slices:
+                level = slice_mask(depth, key * cfg.slice_step_m)
+                slices[key] = (level, slice_outline(level, cfg.mask_sigma_px))
+            rows = keys == key
+            mask, normals = slices[key]
+            out[rows] = self._score(depth, mask, normals, P[rows])
+        return out
 
     def score(self, depth: np.ndarray, poses: np.ndarray) -> np.ndarray:
         """Scores (N,) (degrees, higher is better) of GCP poses (N, 4, 4) on ``depth`` (H, W) m."""

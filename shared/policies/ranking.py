@@ -7,8 +7,11 @@ the network input for the ``top_k`` best, scores the shifted poses again and ret
 AVPP, so that the pipeline's own AVPP reports the shift) whose shifted pose scores best.
 
 With ``RankingConfig.face_below`` set, a view whose best score after AVPP is below it (or where every
-candidate was ruled out, typically an object wider than the opening in every image direction) gets the
-face grasp of :mod:`shared.policies.faces` instead, when the object has a face thin enough for the jaws.
+candidate was ruled out, typically an object wider than the opening in every image direction) gets a
+fallback instead, the first of ``RankingConfig.fallbacks`` that has one: ``"faces"``, the face grasp of
+:mod:`shared.policies.faces` when the object has a face thin enough for the jaws; ``"parts"``, the best
+part grasp of :mod:`shared.policies.slices` (jaws on a rim or a handle) by the silhouette score in slice
+mode, when one is free after AVPP and scores at least ``part_min_score``.
 """
 
 from __future__ import annotations
@@ -20,10 +23,12 @@ from typing import Protocol
 
 import numpy as np
 
+from shared.errors import InvalidInput
 from shared.geometry.pose import make_pose, pos_rpy_to_pose, pose_to_pos_rpy
 from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params, param_rotations
 from shared.policies.faces import FaceConfig, best_face_grasp
 from shared.policies.heuristic import heuristic_pose
+from shared.policies.slices import SliceConfig, slice_grasps
 
 
 class Scorer(Protocol):
@@ -90,10 +95,12 @@ class Seeder(Protocol):
 @dataclass(frozen=True)
 class RankingConfig:
     """``grid`` of candidates per seed; ``top_k`` candidates re-scored after AVPP. With ``robust_copies`` >
-    0, each of those is scored by the mean probability over itself and that many displaced copies (fixed
-    offsets: ``robust_sigma_m`` per axis, ``robust_sigma_deg`` per rotation axis, in the GCP frame), a
-    proxy of the force-closure rate under pose uncertainty. ``face_below``: the score under which the
-    face grasp (``faces``) replaces the ranked choice (None: never)."""
+    0, the choice among those is the one whose share of itself and that many displaced copies (fixed
+    offsets: ``robust_sigma_m`` per axis, ``robust_sigma_deg`` per rotation axis, in the GCP frame) scoring
+    at least ``face_below`` is largest, a proxy of the force-closure rate under pose uncertainty.
+    ``face_below``: the score under which the first of ``fallbacks`` that has a grasp (``"faces"``: the face
+    grasp of ``faces``; ``"parts"``: the part grasp of ``parts`` scoring at least ``part_min_score``)
+    replaces the ranked choice (None: never)."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -103,13 +110,26 @@ class RankingConfig:
     robust_sigma_deg: float = 4.0
     face_below: float | None = None
     faces: FaceConfig = FaceConfig()
+    fallbacks: tuple[str, ...] = ("faces",)
+    parts: SliceConfig = SliceConfig()
+    part_min_score: float = 0.0
+
+    def __post_init__(self) -> None:
+        unknown = [f for f in self.fallbacks if f not in FALLBACKS]
+        if unknown:
+            raise InvalidInput(f"unknown ranking fallback(s) {unknown}; choose from {', '.join(FALLBACKS)}")
+
+
+#: the fallbacks a weak ranked choice can give way to (``RankingConfig.fallbacks``)
+FALLBACKS = ("faces", "parts")
 
 
 @dataclass(frozen=True)
 class RankedChoice:
     """The chosen candidate ``T`` (4, 4) (before AVPP), its score after AVPP, the seed it came from
-    (``-1``: the face grasp, whose ``score`` is then the ranked choice's that it replaced), and the
-    time of each step in milliseconds (``seeds``, ``score``, ``avpp``, ``rescore``, ``faces``)."""
+    (``-1``: the face grasp, ``-2``: a part grasp; ``score`` is then the ranked choice's that it
+    replaced), and the time of each step in milliseconds (``seeds``, ``score``, ``avpp``, ``rescore``, and
+    ``faces`` or ``parts`` where those ran)."""
 
     T: np.ndarray
     score: float
@@ -152,25 +172,37 @@ class RankedPolicy:
         clock.lap("score")
         shifted, _, free = avpp_on_depth(self.hand, cands[top], depth, self.camera)
         clock.lap("avpp")
-        after = self._final_scores(score_poses, shifted)
-        after = np.where(free, after, -np.inf)
-        best = int(top[int(np.argmax(after))]) if np.isfinite(after).any() else int(top[0])
-        score = float(np.max(after))
+        after = np.where(free, np.asarray(score_poses(shifted), dtype=float), -np.inf)
+        pick = int(np.argmax(self._robust_key(score_poses, shifted, after)))
+        best = int(top[pick]) if np.isfinite(after).any() else int(top[0])
+        score = float(after[pick])
         clock.lap("rescore")
         if self.config.face_below is not None and not score >= self.config.face_below:
-            face = object_face_grasp(depth, self.camera, self.config.faces)
-            clock.lap("faces")
-            if face is not None:
-                return RankedChoice(face, score, -1, len(cands), clock.laps)
+            for name in self.config.fallbacks:
+                T = self._fallback(name, depth)
+                clock.lap(name)
+                if T is not None:
+                    return RankedChoice(T, score, -1 if name == "faces" else -2, len(cands), clock.laps)
         return RankedChoice(cands[best], score, best // len(self._params), len(cands), clock.laps)
 
-    def _final_scores(self, score_poses: BoundScorer, poses: np.ndarray) -> np.ndarray:
-        """Scores (k,) of poses (k, 4, 4): the scorer's, or the mean probability over displaced copies."""
+    def _fallback(self, name: str, depth: np.ndarray) -> np.ndarray | None:
+        """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None."""
+        if name == "faces":
+            return object_face_grasp(depth, self.camera, self.config.faces)
+        return best_part_grasp(depth, self.hand, self.camera, self.config.parts, self.config.top_k,
+                               self.config.part_min_score)
+
+    def _robust_key(self, score_poses: BoundScorer, poses: np.ndarray, after: np.ndarray) -> np.ndarray:
+        """What the choice among the shifted poses (k, 4, 4) maximises: their scores ``after`` (k,) (``-inf``
+        where AVPP left them in collision), or with ``robust_copies`` the share of the pose and its displaced
+        copies that score at least ``face_below`` (0 without it), ties broken by ``after``."""
         if not len(self._copies):
-            return np.asarray(score_poses(poses), dtype=float)
+            return after
         copies = np.einsum("kij,cjl->kcil", poses, self._copies).reshape(-1, 4, 4)
-        logits = np.asarray(score_poses(copies), dtype=float).reshape(len(poses), -1)
-        return (1.0 / (1.0 + np.exp(-logits))).mean(axis=1)
+        scores = np.asarray(score_poses(copies), dtype=float).reshape(len(poses), -1)
+        floor = 0.0 if self.config.face_below is None else self.config.face_below
+        share = (scores >= floor).mean(axis=1)
+        return np.where(np.isfinite(after), share + 1e-6 * np.tanh(after), -np.inf)
 
     def predict(self, depth: np.ndarray) -> np.ndarray:
         """(6,) ``(x, y, z, roll, pitch, yaw)`` of the chosen candidate in the network frame."""
@@ -207,6 +239,31 @@ def object_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig
     v0, v1 = max(0, int(rows[0]) - pad), min(h, int(rows[-1]) + 1 + pad)
     u0, u1 = max(0, int(cols[0]) - pad), min(w, int(cols[-1]) + 1 + pad)
     return best_face_grasp(depth[v0:v1, u0:u1], camera.cropped(u0, v0, u1 - u0, v1 - v0), config)
+
+
+def best_part_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6,
+                    min_score: float = 0.0) -> np.ndarray | None:
+    """The part grasp (4, 4) of :func:`shared.policies.slices.slice_grasps` on ``depth`` (h, w) m with the
+    best silhouette score in slice mode after AVPP among the ``top_k`` best before it, if that is free and
+    at least ``min_score``; else None."""
+    from shared.policies.antipodal import SilhouetteConfig, SilhouetteScorer
+    from shared.policies.labels import avpp_on_depth
+
+    cands = slice_grasps(depth, camera, config)
+    if not len(cands):
+        return None
+    scorer = SilhouetteScorer(camera, SilhouetteConfig(mu=config.mu, aperture_m=config.aperture_m,
+                                                       slice_tip_m=config.tip_m))
+    score = scorer.bind(depth)
+    before = score(cands)
+    top = np.argsort(-before)[:top_k]
+    top = top[np.isfinite(before[top])]
+    if not len(top):
+        return None
+    shifted, _, free = avpp_on_depth(hand, cands[top], depth, camera)
+    after = np.where(free, score(shifted), -np.inf)
+    best = int(np.argmax(after))
+    return cands[top[best]] if after[best] >= min_score else None
 
 
 def displacements(n: int, sigma_m: float, sigma_deg: float, rng: np.random.Generator) -> np.ndarray:

@@ -179,3 +179,26 @@ def test_silhouette_scorer_prefers_antipodal_jaws_and_rejects_wide_ones():
     assert s[0] > s[1] > s[2] > -np.inf  # further off the walls' normals: worse
     assert s[3] == -np.inf  # 14 cm along the closing axis: wider than the 8 cm opening
     assert s[4] < s[0]  # GCP 4 cm behind the outline's depth
+
+
+class _SharpAndBroad:
+    """A test scorer over the closing axis's image angle ``a`` (mod pi) of untilted poses: a sharp peak
+    (30 within 1 degree of 0, i.e. closing along image x) and a broad plateau (10 within 25 degrees of 90)."""
+
+    def score(self, depth, poses):
+        a = np.degrees(np.arctan2(poses[:, 1, 1], poses[:, 0, 1])) % 180.0
+        untilted = poses[:, 2, 2] > 0.999
+        sharp = np.minimum(a, 180.0 - a) < 1.0
+        broad = np.abs(a - 90.0) < 25.0
+        return np.where(untilted & sharp, 30.0, np.where(broad, 10.0, -10.0))
+
+
+def test_robust_copies_choose_the_grasp_that_survives_displacement(panda):
+    depth = np.zeros((200, 200), np.float32)
+    depth[70:130, 85:115] = 0.42  # a vertical bar: the heuristic closes along image x (the sharp peak)
+    plain = RankedPolicy(_SharpAndBroad(), panda, CameraIntrinsics(), config=RankingConfig(top_k=48))
+    robust = RankedPolicy(_SharpAndBroad(), panda, CameraIntrinsics(),
+                          config=RankingConfig(top_k=48, robust_copies=16, face_below=5.0))
+    a_plain, a_robust = plain.choose(depth), robust.choose(depth)
+    assert a_plain.score == 30.0 and abs(a_plain.T[0, 1]) > 0.999
+    assert a_robust.score == 10.0 and abs(a_robust.T[1, 1]) > 0.9  # the plateau, closing along image y

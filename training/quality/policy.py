@@ -21,7 +21,7 @@ from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
 from shared.home import usable_cores
 from shared.inference.pipeline import network_camera
-from shared.policies.antipodal import SilhouetteScorer
+from shared.policies.antipodal import SilhouetteConfig, SilhouetteScorer
 from shared.policies.candidates import CandidateGrid
 from shared.policies.ranking import RankedPolicy, RankingConfig, Scorer, WeightedScorer
 from training.heap import retain_freed_memory
@@ -208,9 +208,12 @@ class PolicyRecord:
 class PolicySpec:
     """How the bundled policy ranks (recorded as ``policy`` in ``quality.json``): the score is
     ``network_weight`` x the quality network's logit + ``silhouette_weight`` x the silhouette antipodal
-    margin (degrees, :mod:`shared.policies.antipodal`); ``network_seed``: the regression network's grasp
-    seeds candidates too; ``depths_m``, ``tilts_deg``, ``top_k`` and ``face_below`` (the score under which
-    the face grasp of :mod:`shared.policies.faces` is returned instead) as in :class:`RankingConfig`."""
+    margin (degrees, :mod:`shared.policies.antipodal`; in slice mode with ``slice_tip_m``);
+    ``network_seed``: the regression network's grasp seeds candidates too; as in :class:`RankingConfig`:
+    ``depths_m``, ``tilts_deg``, ``top_k``, ``face_below`` (the score under which a fallback is returned
+    instead), ``fallbacks`` (the face grasp of :mod:`shared.policies.faces`, the part grasp of
+    :mod:`shared.policies.slices`, tried in order) and ``robust_copies`` (the choice after AVPP by the share
+    of displaced copies that still score at least ``face_below``)."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -219,18 +222,22 @@ class PolicySpec:
     tilts_deg: tuple[float, ...] = (20.0,)
     top_k: int = 6
     face_below: float | None = None
+    fallbacks: tuple[str, ...] = ("faces",)
+    robust_copies: int = 0
+    slice_tip_m: float | None = None
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
         raw = dict(record.get("policy") or {})
-        for key in ("depths_m", "tilts_deg"):
+        for key in ("depths_m", "tilts_deg", "fallbacks"):
             if key in raw:
                 raw[key] = tuple(raw[key])
         return cls(**raw)
 
     def ranking(self) -> RankingConfig:
         return RankingConfig(grid=CandidateGrid(depths_m=self.depths_m, tilts_deg=self.tilts_deg),
-                             top_k=self.top_k, face_below=self.face_below)
+                             top_k=self.top_k, face_below=self.face_below, fallbacks=self.fallbacks,
+                             robust_copies=self.robust_copies)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
@@ -238,7 +245,8 @@ def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = Fa
     # the cheap silhouette score first: the network then scores only what it left finite
     parts: list[tuple[Scorer, float]] = []
     if spec.silhouette_weight:
-        parts.append((SilhouetteScorer(camera), spec.silhouette_weight))
+        config = SilhouetteConfig(slice_tip_m=spec.slice_tip_m)
+        parts.append((SilhouetteScorer(camera, config), spec.silhouette_weight))
     if spec.network_weight:
         parts.append((TorchScorer(net, camera, symmetric), spec.network_weight))
     if not parts:

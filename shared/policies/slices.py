@@ -1,0 +1,185 @@
+"""Part grasps: antipodal jaw placements on depth slices of the object, for grasps away from its centre.
+
+The silhouette score of :mod:`shared.policies.antipodal` takes the whole object between the jaws: an
+object wider than the opening everywhere (a bowl, a mug, a pitcher) has no grasp there, although a
+gripper holds it by a part, the rim or the handle. What a parallel gripper approaching along the viewing
+ray closes on at GCP depth ``z`` is the slice of the object in front of its finger tips: the pixels whose
+visible depth is less than ``z + tip_m`` (the object is taken as solid behind what is seen). Jaws hold a
+part of that slice when they close on two points of its outline whose outward normals lie within the
+friction cone of the closing line, and the part between them is narrower than the opening (the 2-D form of
+Nguyen's antipodal condition).
+
+:func:`slice_grasps` samples such placements: for a few GCP depths below the object's nearest visible
+point, every ``stride``-th outline pixel of the slice is a first contact; the line from it along its inward
+normal crosses the part and leaves it at the second contact; where the crossing is narrower than the
+opening, the second contact's normal is within the cone and both contacts are on walls (the visible depth
+drops beside them: the surface there is parallel to the approach), the GCP is the contacts' midpoint in x
+and y at that depth, the approach is the camera's +z and the jaws close along the line between the contacts
+(each contact at the x, y of its visible point: the object is taken as extruded along the approach).
+Poses are GCP poses ``T`` (4, 4) in the camera's optical frame (metres); nothing is random.
+
+:func:`slice_outline` is the mask and outline normals of one slice, shared with the silhouette scorer's
+slice mode (``SilhouetteConfig.slice_tip_m``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from shared.geometry.pose import make_pose
+
+#: scipy's Gaussian reaches ``int(4 sigma + 0.5)`` pixels (``truncate=4``); outlines are computed on the
+#: mask's bounding box grown by that plus this margin (np.gradient's neighbours and its one-sided edges)
+OUTLINE_MARGIN_PX = 3
+
+
+@dataclass(frozen=True)
+class SliceConfig:
+    """``gcp_depths_m``: GCP depths tried below the object's nearest visible point (its ``near_percentile``
+    of depths); ``tip_m``: how far the finger tips reach past the GCP (the panda's pads end 9 mm past their
+    centre); ``aperture_m`` the opening, ``clearance_px`` free pixels each jaw needs outside its contact;
+    ``mu`` friction; ``stride`` outline pixels between first contacts; ``min_width_px`` the narrowest part
+    (thinner crossings are noise); ``min_drop_m`` the depth step beside a contact that shows a wall there
+    (:func:`_drop`); ``mask_sigma_px`` smoothing for the normals."""
+
+    gcp_depths_m: tuple[float, ...] = (0.012, 0.022, 0.035)
+    tip_m: float = 0.009
+    near_percentile: float = 1.0
+    aperture_m: float = 0.08
+    clearance_px: float = 2.0
+    mu: float = 0.35
+    stride: int = 3
+    min_width_px: int = 2
+    min_drop_m: float = 0.015
+    mask_sigma_px: float = 2.0
+
+
+def slice_outline(mask: np.ndarray, sigma_px: float) -> np.ndarray:
+    """Outward unit normals (H, W, 2) ``(du, dv)`` of ``mask`` (H, W) bool's outline: minus the gradient of
+    the mask smoothed by ``sigma_px``; zero where the gradient vanishes.
+
+    Computed on the mask's bounding box grown by the filter's reach (clipped to the image): the smoothed
+    mask and its gradient are exactly 0 farther out, and inside the box the filter sees the same values, so
+    the result is the same as on the whole image, bit for bit."""
+    normals = np.zeros(mask.shape + (2,))
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not rows.size:
+        return normals
+    pad = int(4.0 * sigma_px + 0.5) + OUTLINE_MARGIN_PX
+    h, w = mask.shape
+    v0, v1 = max(0, rows[0] - pad), min(h, rows[-1] + 1 + pad)
+    u0, u1 = max(0, cols[0] - pad), min(w, cols[-1] + 1 + pad)
+    smooth = ndimage.gaussian_filter(mask[v0:v1, u0:u1].astype(float), sigma_px)
+    gv, gu = np.gradient(smooth)
+    g = -np.stack([gu, gv], axis=-1)
+    norm = np.linalg.norm(g, axis=-1, keepdims=True)
+    normals[v0:v1, u0:u1] = np.where(norm > 1e-6, g / np.maximum(norm, 1e-12), 0.0)
+    return normals
+
+
+def slice_mask(depth: np.ndarray, level_m: float) -> np.ndarray:
+    """(H, W) bool: object pixels of ``depth`` (H, W) m (0 = none) nearer than ``level_m``."""
+    depth = np.asarray(depth)
+    return (depth > 0) & (depth < level_m)
+
+
+def slice_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig()) -> np.ndarray:
+    """Antipodal part grasps (n, 4, 4) of the object in ``depth`` (H, W) m seen by ``camera`` (see the
+    module doc); (0, 4, 4) when the object has no part the jaws can close on."""
+    depth = np.asarray(depth, dtype=float)
+    valid = depth[depth > 0]
+    if valid.size < 3:
+        return np.zeros((0, 4, 4))
+    near = float(np.percentile(valid, config.near_percentile))
+    out = [_level_grasps(depth, camera, near + d, config) for d in config.gcp_depths_m]
+    return np.concatenate(out, axis=0)
+
+
+def _level_grasps(depth: np.ndarray, camera, z: float, config: SliceConfig) -> np.ndarray:
+    """The part grasps (n, 4, 4) at GCP depth ``z`` m."""
+    mask = slice_mask(depth, z + config.tip_m)
+    if mask.sum() < 3:
+        return np.zeros((0, 4, 4))
+    normals = slice_outline(mask, config.mask_sigma_px)
+    edge = mask & ~ndimage.binary_erosion(mask)
+    v, u = np.nonzero(edge)
+    keep = np.arange(0, len(u), max(1, config.stride))
+    u, v = u[keep], v[keep]
+    n = normals[v, u]
+    ok = np.linalg.norm(n, axis=1) > 0.5
+    u, v, n = u[ok], v[ok], n[ok]
+    if not len(u):
+        return np.zeros((0, 4, 4))
+    span = config.aperture_m * camera.fx / z  # the opening in pixels
+    reach = int(np.ceil(span))
+    t = np.arange(reach + 1, dtype=float)
+    march = -n  # into the part
+    pu = u[:, None] + t[None] * march[:, 0, None]
+    pv = v[:, None] + t[None] * march[:, 1, None]
+    h, w = mask.shape
+    ui, vi = np.rint(pu).astype(int), np.rint(pv).astype(int)
+    inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+    inside &= mask[np.clip(vi, 0, h - 1), np.clip(ui, 0, w - 1)]
+    inside[:, 0] = True  # the first contact itself
+    out_of = ~inside
+    has_exit = out_of.any(axis=1)
+    exit_t = np.where(has_exit, np.argmax(out_of, axis=1), reach + 1)  # first sample past the part
+    width = exit_t - 1  # pixels from the first contact to the last part pixel
+    fits = has_exit & (width >= config.min_width_px) & (width + 2 * config.clearance_px < span)
+    rows = np.flatnonzero(fits)
+    last = np.clip(exit_t[rows] - 1, 0, reach)
+    qu, qv = ui[rows, last], vi[rows, last]
+    cone = np.cos(np.arctan(config.mu))
+    antipodal = np.einsum("ni,ni->n", normals[qv, qu], march[rows]) > cone
+    rows, qu, qv = rows[antipodal], qu[antipodal], qv[antipodal]
+    walls = (_drop(depth, u[rows], v[rows], n[rows], config) & _drop(depth, qu, qv, march[rows], config))
+    rows, qu, qv = rows[walls], qu[walls], qv[walls]
+    if not len(rows):
+        return np.zeros((0, 4, 4))
+    first = _points(u[rows], v[rows], depth[v[rows], u[rows]], camera)
+    second = _points(qu, qv, depth[qv, qu], camera)
+    across = second[:, :2] - first[:, :2]
+    width = np.linalg.norm(across, axis=1)
+    clear = config.clearance_px * z / camera.fx
+    ok = (width > 1e-4) & (width + 2 * clear < config.aperture_m)
+    if not ok.any():
+        return np.zeros((0, 4, 4))
+    centre = 0.5 * (first[ok, :2] + second[ok, :2])
+    return _poses(centre, across[ok] / width[ok, None], z)
+
+
+def _drop(depth: np.ndarray, u: np.ndarray, v: np.ndarray, out: np.ndarray, config: SliceConfig
+          ) -> np.ndarray:
+    """(n,) bool: the contacts at pixels ``(u, v)`` (n,) are on walls: within ``config.clearance_px`` + 1
+    pixels along ``out`` (n, 2) (away from the part), the visible depth falls by at least
+    ``config.min_drop_m`` below the contact's or the object ends (no depth). Where the slice's edge is only
+    where a smooth surface crosses the slice's depth (the near side of a can seen from its side), the real
+    surface at the contact is inclined to the approach and the jaws would not meet it square."""
+    h, w = depth.shape
+    here = depth[v, u]
+    drop = np.zeros(len(u), dtype=bool)
+    for k in range(1, int(np.ceil(config.clearance_px)) + 2):
+        ui = np.rint(u + k * out[:, 0]).astype(int)
+        vi = np.rint(v + k * out[:, 1]).astype(int)
+        inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+        d = depth[np.clip(vi, 0, h - 1), np.clip(ui, 0, w - 1)]
+        drop |= ~inside | (d <= 0) | (d - here >= config.min_drop_m)
+    return drop
+
+
+def _points(u: np.ndarray, v: np.ndarray, d: np.ndarray, camera) -> np.ndarray:
+    """Points (n, 3) m of pixels ``(u, v)`` at depths ``d`` (n,)."""
+    return np.column_stack([(u - camera.cx) * d / camera.fx, (v - camera.cy) * d / camera.fy, d])
+
+
+def _poses(centre: np.ndarray, closing: np.ndarray, z: float) -> np.ndarray:
+    """GCP poses (n, 4, 4) at ``centre`` (n, 2) m (x, y) and depth ``z`` m, approach +z, jaws closing
+    along the unit directions ``closing`` (n, 2) of the x-y plane."""
+    y = np.column_stack([closing, np.zeros(len(closing))])
+    zaxis = np.broadcast_to([0.0, 0.0, 1.0], y.shape)
+    x = np.cross(y, zaxis)
+    p = np.column_stack([centre, np.full(len(centre), z)])
+    return make_pose(np.stack([x, y, zaxis], axis=2), p)

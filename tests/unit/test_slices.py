@@ -1,0 +1,115 @@
+"""Part grasps on depth slices: rims of open vessels, objects narrower than the opening, slice-mode scores."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from shared.geometry.camera import CameraIntrinsics
+from shared.hands import load_hand
+from shared.policies.antipodal import SilhouetteConfig, SilhouetteScorer
+from shared.policies.ranking import RankingConfig, best_part_grasp
+from shared.policies.slices import SliceConfig, slice_grasps, slice_outline
+
+CAMERA = CameraIntrinsics()
+
+
+def _radius_px(z: float, metres: float) -> float:
+    return metres * CAMERA.fx / z
+
+
+def _vessel_from_above(z_rim: float, outer_m: float, wall_m: float, floor_below_m: float) -> np.ndarray:
+    """Depth (200, 200) m of an open vessel seen from above: the rim (an annulus) at ``z_rim``, the floor
+    ``floor_below_m`` deeper inside it, nothing around it."""
+    v, u = np.mgrid[0:200, 0:200]
+    r = np.hypot(u - CAMERA.cx, v - CAMERA.cy)
+    outer, inner = _radius_px(z_rim, outer_m), _radius_px(z_rim, outer_m - wall_m)
+    depth = np.zeros((200, 200), np.float32)
+    depth[r <= inner] = z_rim + floor_below_m
+    depth[(r > inner) & (r <= outer)] = z_rim
+    return depth
+
+
+def _disc(z: float, radius_m: float) -> np.ndarray:
+    v, u = np.mgrid[0:200, 0:200]
+    r = np.hypot(u - CAMERA.cx, v - CAMERA.cy)
+    return np.where(r <= _radius_px(z, radius_m), z, 0.0).astype(np.float32)
+
+
+def test_grasps_of_a_wide_bowl_sit_on_its_rim_and_close_radially():
+    depth = _vessel_from_above(0.4, 0.06, 0.006, 0.06)
+    poses = slice_grasps(depth, CAMERA)
+    assert len(poses) > 20
+    centre = poses[:, :3, 3]
+    radial = np.hypot(centre[:, 0], centre[:, 1])
+    assert np.all(np.abs(radial - 0.057) < 0.004)  # the wall's middle, 57 mm from the axis
+    direction = centre[:, :2] / radial[:, None]
+    assert np.all(np.abs(np.einsum("ni,ni->n", poses[:, :2, 1], direction)) > 0.95)  # jaws close radially
+    np.testing.assert_allclose(poses[:, :3, 2], np.tile([0, 0, 1.0], (len(poses), 1)))
+    assert np.all(poses[:, 2, 3] > 0.4)  # below the rim's top
+
+
+def test_a_solid_disc_wider_than_the_opening_has_no_part_grasp_and_a_narrow_one_is_crossed():
+    assert len(slice_grasps(_disc(0.4, 0.06), CAMERA)) == 0
+    poses = slice_grasps(_disc(0.4, 0.025), CAMERA)
+    assert len(poses) > 10
+    np.testing.assert_allclose(poses[:, :2, 3], 0.0, atol=0.003)  # across the centre of the disc
+    assert len(slice_grasps(np.zeros((200, 200), np.float32), CAMERA)) == 0
+
+
+@given(st.floats(0.35, 0.5), st.floats(0.045, 0.07), st.floats(0.006, 0.008))  # walls of 2.9 px or more
+@settings(max_examples=10, deadline=None)
+def test_rim_grasps_score_finite_in_slice_mode_only(z, outer, wall):
+    depth = _vessel_from_above(z, outer, wall, 0.05)
+    poses = slice_grasps(depth, CAMERA)
+    assert len(poses)
+    sliced = SilhouetteScorer(CAMERA, SilhouetteConfig(slice_tip_m=0.009)).score(depth, poses)
+    whole = SilhouetteScorer(CAMERA).score(depth, poses)
+    assert np.isfinite(sliced).mean() > 0.5
+    assert not np.isfinite(whole).any()  # the whole vessel is wider than the opening
+
+
+def test_slice_mode_scores_as_the_whole_object_when_the_slice_holds_all_of_it():
+    depth = _disc(0.4, 0.025)
+    poses = slice_grasps(depth, CAMERA)
+    poses = poses[poses[:, 2, 3] == poses[0, 2, 3]]  # one depth: a batch's sampling follows its deepest pose
+    sliced = SilhouetteScorer(CAMERA, SilhouetteConfig(slice_tip_m=0.009)).score(depth, poses)
+    whole = SilhouetteScorer(CAMERA).score(depth, poses)
+    np.testing.assert_array_equal(sliced, whole)
+
+
+def test_slice_outline_normals_point_out_of_the_mask():
+    mask = _disc(0.4, 0.03) > 0
+    normals = slice_outline(mask, 2.0)
+    v, u = 100, 100 + int(_radius_px(0.4, 0.03))  # the disc's right edge
+    assert normals[v, u] @ np.array([1.0, 0.0]) > 0.95
+
+
+def test_best_part_grasp_of_a_bowl_is_free_after_avpp():
+    panda = load_hand("panda")
+    depth = _vessel_from_above(0.4, 0.06, 0.006, 0.06)
+    T = best_part_grasp(depth, panda, CAMERA, SliceConfig())
+    assert T is not None
+    assert abs(np.hypot(*T[:2, 3]) - 0.057) < 0.004
+    assert best_part_grasp(_disc(0.4, 0.06), panda, CAMERA) is None
+
+
+def test_unknown_fallbacks_are_refused():
+    from shared.errors import InvalidInput
+
+    with pytest.raises(InvalidInput, match="fallback"):
+        RankingConfig(fallbacks=("faces", "magic"))
+
+
+def test_policy_spec_reads_fallbacks_and_slice_mode_from_a_record():
+    from training.quality.policy import PolicySpec
+
+    spec = PolicySpec.from_record({"policy": {"fallbacks": ["faces", "parts"], "face_below": 5.0,
+                                              "robust_copies": 0, "slice_tip_m": None, "depths_m": [0.0]}})
+    ranking = spec.ranking()
+    assert ranking.fallbacks == ("faces", "parts") and ranking.grid.depths_m == (0.0,)
+    assert PolicySpec.from_record({}).ranking().fallbacks == ("faces",)  # records made before parts
+    with pytest.raises(Exception, match="fallback"):
+        PolicySpec.from_record({"policy": {"fallbacks": ["nope"]}}).ranking()
