@@ -100,7 +100,9 @@ class RankingConfig:
     at least ``face_below`` is largest, a proxy of the force-closure rate under pose uncertainty.
     ``face_below``: the score under which the first of ``fallbacks`` that has a grasp (``"faces"``: the face
     grasp of ``faces``; ``"parts"``: the part grasp of ``parts`` scoring at least ``part_min_score``)
-    replaces the ranked choice (None: never)."""
+    replaces the ranked choice (None: never). ``part_candidates``: that many of the best part grasps (by
+    :func:`part_scorer`) join the grid's candidates in the ranking (the scorer should then judge them in
+    slice mode)."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -113,6 +115,7 @@ class RankingConfig:
     fallbacks: tuple[str, ...] = ("faces",)
     parts: SliceConfig = SliceConfig()
     part_min_score: float = 0.0
+    part_candidates: int = 0
 
     def __post_init__(self) -> None:
         unknown = [f for f in self.fallbacks if f not in FALLBACKS]
@@ -165,6 +168,11 @@ class RankedPolicy:
 
         clock = _Clock()
         cands = candidates_from_seeds(self.seeds(depth), self._params, self._rotations)
+        grid_count = len(cands)
+        if self.config.part_candidates:
+            config = self.config
+            parts, _, _ = ranked_part_grasps(depth, self.camera, config.parts, config.part_candidates)
+            cands = np.concatenate([cands, parts])
         clock.lap("seeds")
         score_poses = bind_scorer(self.scorer, depth)  # the image's work (outline, tensors) done once
         scores = np.asarray(score_poses(cands), dtype=float)
@@ -183,7 +191,8 @@ class RankedPolicy:
                 clock.lap(name)
                 if T is not None:
                     return RankedChoice(T, score, -1 if name == "faces" else -2, len(cands), clock.laps)
-        return RankedChoice(cands[best], score, best // len(self._params), len(cands), clock.laps)
+        seed = best // len(self._params) if best < grid_count else -2
+        return RankedChoice(cands[best], score, seed, len(cands), clock.laps)
 
     def _fallback(self, name: str, depth: np.ndarray) -> np.ndarray | None:
         """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None."""
@@ -241,29 +250,43 @@ def object_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig
     return best_face_grasp(depth[v0:v1, u0:u1], camera.cropped(u0, v0, u1 - u0, v1 - v0), config)
 
 
+def part_scorer(camera, config: SliceConfig = SliceConfig()):
+    """The silhouette scorer in slice mode that judges part grasps (:mod:`shared.policies.slices`)."""
+    from shared.policies.antipodal import SilhouetteConfig, SilhouetteScorer
+
+    return SilhouetteScorer(camera, SilhouetteConfig(mu=config.mu, aperture_m=config.aperture_m,
+                                                     slice_tip_m=config.tip_m))
+
+
+def ranked_part_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig(), limit: int = 6
+                       ) -> tuple[np.ndarray, np.ndarray, BoundScorer]:
+    """The ``limit`` best part grasps (k, 4, 4) of :func:`shared.policies.slices.slice_grasps` on ``depth``
+    (h, w) m by :func:`part_scorer`, best first, only those with a finite score; their scores (k,); and that
+    scorer bound to ``depth``."""
+    score = bind_scorer(part_scorer(camera, config), depth)
+    cands = slice_grasps(depth, camera, config)
+    if not len(cands):
+        return cands, np.zeros(0), score
+    before = np.asarray(score(cands), dtype=float)
+    top = np.argsort(-before, kind="stable")[:limit]
+    top = top[np.isfinite(before[top])]
+    return cands[top], before[top], score
+
+
 def best_part_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6,
                     min_score: float = 0.0) -> np.ndarray | None:
     """The part grasp (4, 4) of :func:`shared.policies.slices.slice_grasps` on ``depth`` (h, w) m with the
     best silhouette score in slice mode after AVPP among the ``top_k`` best before it, if that is free and
     at least ``min_score``; else None."""
-    from shared.policies.antipodal import SilhouetteConfig, SilhouetteScorer
     from shared.policies.labels import avpp_on_depth
 
-    cands = slice_grasps(depth, camera, config)
+    cands, _, score = ranked_part_grasps(depth, camera, config, top_k)
     if not len(cands):
         return None
-    scorer = SilhouetteScorer(camera, SilhouetteConfig(mu=config.mu, aperture_m=config.aperture_m,
-                                                       slice_tip_m=config.tip_m))
-    score = scorer.bind(depth)
-    before = score(cands)
-    top = np.argsort(-before)[:top_k]
-    top = top[np.isfinite(before[top])]
-    if not len(top):
-        return None
-    shifted, _, free = avpp_on_depth(hand, cands[top], depth, camera)
+    shifted, _, free = avpp_on_depth(hand, cands, depth, camera)
     after = np.where(free, score(shifted), -np.inf)
     best = int(np.argmax(after))
-    return cands[top[best]] if after[best] >= min_score else None
+    return cands[best] if after[best] >= min_score else None
 
 
 def displacements(n: int, sigma_m: float, sigma_deg: float, rng: np.random.Generator) -> np.ndarray:

@@ -22,7 +22,13 @@ from shared.policies.antipodal import SilhouetteScorer
 from shared.policies.candidates import CandidateGrid, apply_params, grid_params, param_rotations
 from shared.policies.faces import FaceConfig, best_face_grasp
 from shared.policies.labels import avpp_on_depth
-from shared.policies.ranking import RankedPolicy, WeightedScorer, bind_scorer, object_face_grasp
+from shared.policies.ranking import (
+    RankedPolicy,
+    WeightedScorer,
+    best_part_grasp,
+    bind_scorer,
+    object_face_grasp,
+)
 from training.quality.net import CropConfig, QualityNet, _pool2, grasp_crops
 
 CAMERA = CameraIntrinsics()
@@ -395,10 +401,14 @@ def _reference_choose(policy: RankedPolicy, scorers, weights, depth: np.ndarray)
     after = np.where(free, total(shifted), -np.inf)
     best = int(top[int(np.argmax(after))]) if np.isfinite(after).any() else int(top[0])
     score = float(np.max(after))
-    if policy.config.face_below is not None and not score >= policy.config.face_below:
-        face = best_face_grasp(depth, policy.camera, policy.config.faces)
-        if face is not None:
-            return face, score, -1
+    config = policy.config
+    if config.face_below is not None and not score >= config.face_below:
+        for name in config.fallbacks:  # the part grasp is not part of the latency work: taken as it is
+            T = (best_face_grasp(depth, policy.camera, config.faces) if name == "faces" else
+                 best_part_grasp(depth, policy.hand, policy.camera, config.parts, config.top_k,
+                                 config.part_min_score))
+            if T is not None:
+                return T, score, -1 if name == "faces" else -2
     return cands[best], score, best // len(policy._params)
 
 

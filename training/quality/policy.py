@@ -213,7 +213,8 @@ class PolicySpec:
     ``depths_m``, ``tilts_deg``, ``top_k``, ``face_below`` (the score under which a fallback is returned
     instead), ``fallbacks`` (the face grasp of :mod:`shared.policies.faces`, the part grasp of
     :mod:`shared.policies.slices`, tried in order) and ``robust_copies`` (the choice after AVPP by the share
-    of displaced copies that still score at least ``face_below``)."""
+    of displaced copies that still score at least ``face_below``) and ``part_candidates`` (part grasps in
+    the ranking)."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -225,6 +226,7 @@ class PolicySpec:
     fallbacks: tuple[str, ...] = ("faces",)
     robust_copies: int = 0
     slice_tip_m: float | None = None
+    part_candidates: int = 0
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -237,7 +239,7 @@ class PolicySpec:
     def ranking(self) -> RankingConfig:
         return RankingConfig(grid=CandidateGrid(depths_m=self.depths_m, tilts_deg=self.tilts_deg),
                              top_k=self.top_k, face_below=self.face_below, fallbacks=self.fallbacks,
-                             robust_copies=self.robust_copies)
+                             robust_copies=self.robust_copies, part_candidates=self.part_candidates)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
