@@ -100,9 +100,10 @@ class RankingConfig:
     at least ``face_below`` is largest, a proxy of the force-closure rate under pose uncertainty.
     ``face_below``: the score under which the first of ``fallbacks`` that has a grasp (``"faces"``: the face
     grasp of ``faces``; ``"parts"``: the part grasp of ``parts`` scoring at least ``part_min_score``)
-    replaces the ranked choice (None: never). ``part_candidates``: that many of the best part grasps (by
-    :func:`part_scorer`) join the grid's candidates in the ranking (the scorer should then judge them in
-    slice mode)."""
+    replaces the ranked choice (None: never); ``part_below``, where set, is that score for the part grasp
+    alone (a part grasp can then replace a ranked choice that the face grasp would not).
+    ``part_candidates``: that many of the best part grasps (by :func:`part_scorer`) join the grid's
+    candidates in the ranking (the scorer should then judge them in slice mode)."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -116,6 +117,14 @@ class RankingConfig:
     parts: SliceConfig = SliceConfig()
     part_min_score: float = 0.0
     part_candidates: int = 0
+    part_below: float | None = None
+
+    def below(self, fallback: str) -> float | None:
+        """The ranked score under which ``fallback`` is tried: ``face_below``, or for ``"parts"``
+        ``part_below`` where set (None: never)."""
+        if fallback == "parts" and self.part_below is not None:
+            return self.part_below
+        return self.face_below
 
     def __post_init__(self) -> None:
         unknown = [f for f in self.fallbacks if f not in FALLBACKS]
@@ -185,12 +194,14 @@ class RankedPolicy:
         best = int(top[pick]) if np.isfinite(after).any() else int(top[0])
         score = float(after[pick])
         clock.lap("rescore")
-        if self.config.face_below is not None and not score >= self.config.face_below:
-            for name in self.config.fallbacks:
-                T = self._fallback(name, depth)
-                clock.lap(name)
-                if T is not None:
-                    return RankedChoice(T, score, -1 if name == "faces" else -2, len(cands), clock.laps)
+        for name in self.config.fallbacks:
+            below = self.config.below(name)
+            if below is None or score >= below:
+                continue
+            T = self._fallback(name, depth)
+            clock.lap(name)
+            if T is not None:
+                return RankedChoice(T, score, -1 if name == "faces" else -2, len(cands), clock.laps)
         seed = best // len(self._params) if best < grid_count else -2
         return RankedChoice(cands[best], score, seed, len(cands), clock.laps)
 

@@ -402,13 +402,15 @@ def _reference_choose(policy: RankedPolicy, scorers, weights, depth: np.ndarray)
     best = int(top[int(np.argmax(after))]) if np.isfinite(after).any() else int(top[0])
     score = float(np.max(after))
     config = policy.config
-    if config.face_below is not None and not score >= config.face_below:
-        for name in config.fallbacks:  # the part grasp is not part of the latency work: taken as it is
-            T = (best_face_grasp(depth, policy.camera, config.faces) if name == "faces" else
-                 best_part_grasp(depth, policy.hand, policy.camera, config.parts, config.top_k,
-                                 config.part_min_score))
-            if T is not None:
-                return T, score, -1 if name == "faces" else -2
+    for name in config.fallbacks:  # the part grasp is not part of the latency work: taken as it is
+        below = config.below(name)
+        if below is None or score >= below:
+            continue
+        T = (best_face_grasp(depth, policy.camera, config.faces) if name == "faces" else
+             best_part_grasp(depth, policy.hand, policy.camera, config.parts, config.top_k,
+                             config.part_min_score))
+        if T is not None:
+            return T, score, -1 if name == "faces" else -2
     return cands[best], score, best // len(policy._params)
 
 

@@ -113,3 +113,28 @@ def test_policy_spec_reads_fallbacks_and_slice_mode_from_a_record():
     assert PolicySpec.from_record({}).ranking().fallbacks == ("faces",)  # records made before parts
     with pytest.raises(Exception, match="fallback"):
         PolicySpec.from_record({"policy": {"fallbacks": ["nope"]}}).ranking()
+
+
+class _Constant:
+    def __init__(self, value: float):
+        self.value = value
+
+    def score(self, depth, poses):
+        return np.full(len(poses), self.value)
+
+
+def test_part_below_lets_a_part_grasp_replace_a_middling_ranked_choice():
+    from shared.policies.ranking import RankedPolicy
+
+    config = RankingConfig(face_below=5.0, fallbacks=("faces", "parts"), part_below=12.0)
+    assert config.below("parts") == 12.0 and config.below("faces") == 5.0
+    assert RankingConfig(face_below=5.0).below("parts") == 5.0
+    panda = load_hand("panda")
+    depth = _vessel_from_above(0.4, 0.06, 0.006, 0.06)
+    middling = RankedPolicy(_Constant(8.0), panda, CAMERA, config=config).choose(depth)
+    assert middling.seed == -2 and abs(np.hypot(*middling.T[:2, 3]) - 0.057) < 0.004
+    kept = RankedPolicy(_Constant(8.0), panda, CAMERA,
+                        config=RankingConfig(face_below=5.0, fallbacks=("faces", "parts"))).choose(depth)
+    assert kept.seed == 0
+    confident = RankedPolicy(_Constant(20.0), panda, CAMERA, config=config).choose(depth)
+    assert confident.seed == 0

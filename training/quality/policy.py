@@ -211,10 +211,10 @@ class PolicySpec:
     margin (degrees, :mod:`shared.policies.antipodal`; in slice mode with ``slice_tip_m``);
     ``network_seed``: the regression network's grasp seeds candidates too; as in :class:`RankingConfig`:
     ``depths_m``, ``tilts_deg``, ``top_k``, ``face_below`` (the score under which a fallback is returned
-    instead), ``fallbacks`` (the face grasp of :mod:`shared.policies.faces`, the part grasp of
-    :mod:`shared.policies.slices`, tried in order) and ``robust_copies`` (the choice after AVPP by the share
-    of displaced copies that still score at least ``face_below``) and ``part_candidates`` (part grasps in
-    the ranking)."""
+    instead; ``part_below`` that score for the part grasp), ``fallbacks`` (the face grasp of
+    :mod:`shared.policies.faces`, the part grasp of :mod:`shared.policies.slices`, tried in order),
+    ``robust_copies`` (the choice after AVPP by the share of displaced copies that still score at least
+    ``face_below``) and ``part_candidates`` (part grasps in the ranking)."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -227,6 +227,7 @@ class PolicySpec:
     robust_copies: int = 0
     slice_tip_m: float | None = None
     part_candidates: int = 0
+    part_below: float | None = None
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -239,7 +240,8 @@ class PolicySpec:
     def ranking(self) -> RankingConfig:
         return RankingConfig(grid=CandidateGrid(depths_m=self.depths_m, tilts_deg=self.tilts_deg),
                              top_k=self.top_k, face_below=self.face_below, fallbacks=self.fallbacks,
-                             robust_copies=self.robust_copies, part_candidates=self.part_candidates)
+                             robust_copies=self.robust_copies, part_candidates=self.part_candidates,
+                             part_below=self.part_below)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
