@@ -56,7 +56,7 @@ def run(count: int, repeats: int) -> dict:
     named = policies()
     times: dict[str, list[float]] = {name: [] for name in named}
     answers: dict[str, dict[str, int]] = {
-        name: {"ranked": 0, "face": 0, "part": 0, "422": 0} for name in named}
+        name: {"ranked": 0, "face": 0, "part": 0, "wall": 0, "422": 0} for name in named}
     for i in range(count):
         fx, fy, cx, cy = (float(x) for x in data[f"camera_{i}"])
         options = GraspOptions(fx=fx, fy=fy, cx=cx, cy=cy)
@@ -77,7 +77,7 @@ def run(count: int, repeats: int) -> dict:
                 continue
             times[name].append(best[name])
             seed = int(policy.choose(inputs[name]).seed)  # untimed: which answer the request got
-            answers[name]["face" if seed == -1 else "part" if seed == -2 else "ranked"] += 1
+            answers[name][{-1: "face", -2: "part", -3: "wall"}.get(seed, "ranked")] += 1
     return {name: summary(times[name]) | {"answers": answers[name]} for name in named} | {
         "views": count, "repeats": repeats}
 

@@ -45,7 +45,9 @@ class FaceConfig:
     panda's palm is 37 mm behind the pad centre; the margin is for hidden parts of the object nearer to the
     hand than the visible ones, as a tilted box's far edge), ``max_extent_m`` the opening (a face
     whose estimated thickness exceeds it is never used), ``curved_spread_deg`` the spread of normals above
-    which a face counts as curved."""
+    which a face counts as curved; with ``balance_margin`` the GCP goes at least half the face's visible
+    extent times it behind the face, so that the back jaw, behind a thick object, keeps the front jaw's
+    clearance from the hidden face (the extent is a lower bound of the thickness, hence the margin)."""
 
     normal_step_px: int = 3
     max_jump_m: float = 0.02
@@ -57,6 +59,7 @@ class FaceConfig:
     reach_m: float = 0.02
     max_extent_m: float = 0.08
     curved_spread_deg: float = 4.0
+    balance_margin: float | None = None
 
 
 @dataclass(frozen=True)
@@ -155,10 +158,13 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
     if not faces or len(points) < 3:
         return FaceGrasps(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0))
     face_points, face_normals = X[ok], n[ok]
-    poses = [face_pose(m, face_points[members], points, config.inward_m, config.reach_m)
-             for m, _, members in faces]
     normals = np.stack([m for m, _, _ in faces])
     extents = np.ptp(points @ normals.T, axis=0)
+    inward = np.full(len(faces), config.inward_m)
+    if config.balance_margin is not None:  # the back jaw no nearer the hidden face than the front one
+        inward = np.maximum(inward, 0.5 * config.balance_margin * extents)
+    poses = [face_pose(m, face_points[members], points, float(d), config.reach_m)
+             for (m, _, members), d in zip(faces, inward, strict=True)]
     spreads = np.array([np.degrees(np.arccos(np.clip(face_normals[members] @ m, -1.0, 1.0))).mean()
                         for m, _, members in faces])
     return FaceGrasps(np.stack(poses), normals, np.array([s for _, s, _ in faces]), extents, spreads)

@@ -11,7 +11,9 @@ candidate was ruled out, typically an object wider than the opening in every ima
 fallback instead, the first of ``RankingConfig.fallbacks`` that has one: ``"faces"``, the face grasp of
 :mod:`shared.policies.faces` when the object has a face thin enough for the jaws; ``"parts"``, the best
 part grasp of :mod:`shared.policies.slices` (jaws on a rim or a handle) by the silhouette score in slice
-mode, when one is free after AVPP and scores at least ``part_min_score``.
+mode, when one is free after AVPP and scores at least ``part_min_score``; ``"walls"``, the wall grasp of
+:func:`shared.policies.slices.wall_grasps` (a tilted approach along a thin wall seen at an angle), the
+least tilted one whose jaws open in seen-free space and that is free after AVPP.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from shared.geometry.pose import make_pose, pos_rpy_to_pose, pose_to_pos_rpy
 from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params, param_rotations
 from shared.policies.faces import FaceConfig, best_face_grasp
 from shared.policies.heuristic import heuristic_pose
-from shared.policies.slices import SliceConfig, slice_grasps
+from shared.policies.slices import SliceConfig, jaws_in_free_space, slice_grasps, wall_grasps
 
 
 class Scorer(Protocol):
@@ -132,8 +134,10 @@ class RankingConfig:
             raise InvalidInput(f"unknown ranking fallback(s) {unknown}; choose from {', '.join(FALLBACKS)}")
 
 
+#: the ``RankedChoice.seed`` of each fallback's grasp
+FALLBACK_SEEDS = {"faces": -1, "parts": -2, "walls": -3}
 #: the fallbacks a weak ranked choice can give way to (``RankingConfig.fallbacks``)
-FALLBACKS = ("faces", "parts")
+FALLBACKS = ("faces", "parts", "walls")
 
 
 @dataclass(frozen=True)
@@ -201,7 +205,7 @@ class RankedPolicy:
             T = self._fallback(name, depth)
             clock.lap(name)
             if T is not None:
-                return RankedChoice(T, score, -1 if name == "faces" else -2, len(cands), clock.laps)
+                return RankedChoice(T, score, FALLBACK_SEEDS[name], len(cands), clock.laps)
         seed = best // len(self._params) if best < grid_count else -2
         return RankedChoice(cands[best], score, seed, len(cands), clock.laps)
 
@@ -209,6 +213,8 @@ class RankedPolicy:
         """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None."""
         if name == "faces":
             return object_face_grasp(depth, self.camera, self.config.faces)
+        if name == "walls":
+            return best_wall_grasp(depth, self.hand, self.camera, self.config.parts, self.config.top_k)
         return best_part_grasp(depth, self.hand, self.camera, self.config.parts, self.config.top_k,
                                self.config.part_min_score)
 
@@ -298,6 +304,23 @@ def best_part_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = Slice
     after = np.where(free, score(shifted), -np.inf)
     best = int(np.argmax(after))
     return cands[best] if after[best] >= min_score else None
+
+
+def best_wall_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6
+                    ) -> np.ndarray | None:
+    """The wall grasp (4, 4) of :func:`shared.policies.slices.wall_grasps` on ``depth`` (h, w) m with the
+    smallest approach tilt among those whose jaws open in free space and that are free after AVPP (of the
+    ``top_k`` least tilted); else None."""
+    from shared.policies.labels import avpp_on_depth
+
+    cands, tilts = wall_grasps(depth, camera, config)
+    keep = jaws_in_free_space(cands, depth, camera, config.aperture_m / 2)
+    cands, tilts = cands[keep], tilts[keep]
+    if not len(cands):
+        return None
+    top = np.argsort(tilts, kind="stable")[:top_k]
+    _, _, free = avpp_on_depth(hand, cands[top], depth, camera)
+    return cands[top[int(np.argmax(free))]] if free.any() else None
 
 
 def displacements(n: int, sigma_m: float, sigma_deg: float, rng: np.random.Generator) -> np.ndarray:

@@ -43,7 +43,10 @@ class SliceConfig:
     centre); ``aperture_m`` the opening, ``clearance_px`` free pixels each jaw needs outside its contact;
     ``mu`` friction; ``stride`` outline pixels between first contacts; ``min_width_px`` the narrowest part
     (thinner crossings are noise); ``min_drop_m`` the depth step beside a contact that shows a wall there
-    (:func:`_drop`); ``mask_sigma_px`` smoothing for the normals."""
+    (:func:`_drop`); ``mask_sigma_px`` smoothing for the normals. Wall grasps (:func:`wall_grasps`):
+    surface normals from central differences over ``normal_step_px``, the visible normal within
+    ``wall_agree_deg`` of the crossing's direction in the image, approaches tilted at most
+    ``max_wall_tilt_deg``, the GCP ``wall_gcp_m`` past the wall's edge along the approach."""
 
     gcp_depths_m: tuple[float, ...] = (0.012, 0.022, 0.035)
     tip_m: float = 0.009
@@ -55,6 +58,10 @@ class SliceConfig:
     min_width_px: int = 2
     min_drop_m: float = 0.015
     mask_sigma_px: float = 2.0
+    normal_step_px: int = 3
+    wall_agree_deg: float = 45.0
+    max_wall_tilt_deg: float = 60.0
+    wall_gcp_m: float = 0.012
 
 
 def slice_outline(mask: np.ndarray, sigma_px: float) -> np.ndarray:
@@ -98,11 +105,30 @@ def slice_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig())
     return np.concatenate(out, axis=0)
 
 
-def _level_grasps(depth: np.ndarray, camera, z: float, config: SliceConfig) -> np.ndarray:
-    """The part grasps (n, 4, 4) at GCP depth ``z`` m."""
+@dataclass(frozen=True)
+class _Crossings:
+    """Antipodal crossings of one slice: first contacts ``(u, v)`` (n,) and second contacts ``(qu, qv)``
+    (n,) (pixels), the unit image directions ``march`` (n, 2) from the first into the part, and which of
+    the contacts are on walls (:func:`_drop`)."""
+
+    u: np.ndarray
+    v: np.ndarray
+    qu: np.ndarray
+    qv: np.ndarray
+    march: np.ndarray
+    wall_first: np.ndarray
+    wall_second: np.ndarray
+
+    def take(self, rows: np.ndarray) -> _Crossings:
+        return _Crossings(*(getattr(self, f)[rows] for f in self.__dataclass_fields__))
+
+
+def _crossings(depth: np.ndarray, camera, z: float, config: SliceConfig) -> _Crossings | None:
+    """The crossings of the slice in front of finger tips at GCP depth ``z`` m narrower than the opening
+    whose second contact's outline normal is within the friction cone (None if none)."""
     mask = slice_mask(depth, z + config.tip_m)
     if mask.sum() < 3:
-        return np.zeros((0, 4, 4))
+        return None
     normals = slice_outline(mask, config.mask_sigma_px)
     edge = mask & ~ndimage.binary_erosion(mask)
     v, u = np.nonzero(edge)
@@ -112,15 +138,14 @@ def _level_grasps(depth: np.ndarray, camera, z: float, config: SliceConfig) -> n
     ok = np.linalg.norm(n, axis=1) > 0.5
     u, v, n = u[ok], v[ok], n[ok]
     if not len(u):
-        return np.zeros((0, 4, 4))
+        return None
     span = config.aperture_m * camera.fx / z  # the opening in pixels
     reach = int(np.ceil(span))
     t = np.arange(reach + 1, dtype=float)
     march = -n  # into the part
-    pu = u[:, None] + t[None] * march[:, 0, None]
-    pv = v[:, None] + t[None] * march[:, 1, None]
     h, w = mask.shape
-    ui, vi = np.rint(pu).astype(int), np.rint(pv).astype(int)
+    ui = np.rint(u[:, None] + t[None] * march[:, 0, None]).astype(int)
+    vi = np.rint(v[:, None] + t[None] * march[:, 1, None]).astype(int)
     inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
     inside &= mask[np.clip(vi, 0, h - 1), np.clip(ui, 0, w - 1)]
     inside[:, 0] = True  # the first contact itself
@@ -128,19 +153,26 @@ def _level_grasps(depth: np.ndarray, camera, z: float, config: SliceConfig) -> n
     has_exit = out_of.any(axis=1)
     exit_t = np.where(has_exit, np.argmax(out_of, axis=1), reach + 1)  # first sample past the part
     width = exit_t - 1  # pixels from the first contact to the last part pixel
-    fits = has_exit & (width >= config.min_width_px) & (width + 2 * config.clearance_px < span)
-    rows = np.flatnonzero(fits)
+    rows = np.flatnonzero(has_exit & (width >= config.min_width_px)
+                          & (width + 2 * config.clearance_px < span))
     last = np.clip(exit_t[rows] - 1, 0, reach)
     qu, qv = ui[rows, last], vi[rows, last]
-    cone = np.cos(np.arctan(config.mu))
-    antipodal = np.einsum("ni,ni->n", normals[qv, qu], march[rows]) > cone
+    antipodal = np.einsum("ni,ni->n", normals[qv, qu], march[rows]) > np.cos(np.arctan(config.mu))
     rows, qu, qv = rows[antipodal], qu[antipodal], qv[antipodal]
-    walls = (_drop(depth, u[rows], v[rows], n[rows], config) & _drop(depth, qu, qv, march[rows], config))
-    rows, qu, qv = rows[walls], qu[walls], qv[walls]
     if not len(rows):
+        return None
+    u, v, m = u[rows], v[rows], march[rows]
+    return _Crossings(u, v, qu, qv, m, _drop(depth, u, v, -m, config), _drop(depth, qu, qv, m, config))
+
+
+def _level_grasps(depth: np.ndarray, camera, z: float, config: SliceConfig) -> np.ndarray:
+    """The part grasps (n, 4, 4) at GCP depth ``z`` m: crossings with both contacts on walls."""
+    found = _crossings(depth, camera, z, config)
+    if found is None:
         return np.zeros((0, 4, 4))
-    first = _points(u[rows], v[rows], depth[v[rows], u[rows]], camera)
-    second = _points(qu, qv, depth[qv, qu], camera)
+    c = found.take(np.flatnonzero(found.wall_first & found.wall_second))
+    first = _points(c.u, c.v, depth[c.v, c.u], camera)
+    second = _points(c.qu, c.qv, depth[c.qv, c.qu], camera)
     across = second[:, :2] - first[:, :2]
     width = np.linalg.norm(across, axis=1)
     clear = config.clearance_px * z / camera.fx
@@ -149,6 +181,73 @@ def _level_grasps(depth: np.ndarray, camera, z: float, config: SliceConfig) -> n
         return np.zeros((0, 4, 4))
     centre = 0.5 * (first[ok, :2] + second[ok, :2])
     return _poses(centre, across[ok] / width[ok, None], z)
+
+
+def wall_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig()
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Tilted grasps (n, 4, 4) on thin walls seen obliquely, and their approach tilts (n,) degrees.
+
+    A vessel's rim seen at an angle crosses a slice between a wall contact (the rim's edge: the depth drops
+    behind it) and a contact on the visible side of the wall, which is inclined to the viewing ray (no
+    drop). Jaws closing along that visible surface's normal straddle the wall: closing axis (GCP y) = the
+    normal at the inclined contact (from :func:`shared.policies.faces.depth_normals`), approach (GCP z) =
+    the camera's +z made perpendicular to it, GCP ``wall_gcp_m`` along the approach past the edge contact's
+    point. Kept where the normal agrees with the crossing's direction in the image and the tilt is at most
+    ``max_wall_tilt_deg``; whether the back jaw is free is left to :func:`jaws_in_free_space`."""
+    from shared.policies.faces import depth_normals
+
+    depth = np.asarray(depth, dtype=float)
+    valid = depth[depth > 0]
+    if valid.size < 3:
+        return np.zeros((0, 4, 4)), np.zeros(0)
+    X, normals, defined = depth_normals(depth, camera, config.normal_step_px)
+    near = float(np.percentile(valid, config.near_percentile))
+    poses, tilts = [], []
+    for d in config.gcp_depths_m:
+        found = _crossings(depth, camera, near + d, config)
+        if found is None:
+            continue
+        c = found.take(np.flatnonzero(found.wall_first ^ found.wall_second))
+        second = c.wall_first  # the inclined contact is the second one (else the first)
+        iu, iv = np.where(second, c.qu, c.u), np.where(second, c.qv, c.v)
+        eu, ev = np.where(second, c.u, c.qu), np.where(second, c.v, c.qv)
+        outward = np.where(second[:, None], c.march, -c.march)
+        y = normals[iv, iu]
+        flat = np.linalg.norm(y[:, :2], axis=1)
+        agree = np.einsum("ni,ni->n", y[:, :2], outward) > np.cos(np.deg2rad(config.wall_agree_deg)) * flat
+        a = np.array([0.0, 0.0, 1.0]) - y[:, 2:3] * y
+        length = np.linalg.norm(a, axis=1)
+        tilt = np.degrees(np.arccos(np.clip(a[:, 2] / np.maximum(length, 1e-9), -1.0, 1.0)))
+        keep = defined[iv, iu] & (flat > 0.1) & agree & (length > 0.2) & (tilt <= config.max_wall_tilt_deg)
+        if not keep.any():
+            continue
+        y, a, tilt = y[keep], a[keep] / length[keep, None], tilt[keep]
+        x = np.cross(y, a)
+        p = X[ev[keep], eu[keep]] + config.wall_gcp_m * a
+        poses.append(make_pose(np.stack([x, y, a], axis=2), p))
+        tilts.append(tilt)
+    if not poses:
+        return np.zeros((0, 4, 4)), np.zeros(0)
+    return np.concatenate(poses), np.concatenate(tilts)
+
+
+def jaws_in_free_space(poses: np.ndarray, depth: np.ndarray, camera, half_opening_m: float = 0.04,
+                       reach_m: float = 0.009, margin_m: float = 0.003) -> np.ndarray:
+    """(n,) bool: both open jaws' tips of GCP poses (n, 4, 4) lie in space the camera sees as empty: in
+    front of the visible surface at their pixel (by ``margin_m``), or where there is no object. A jaw behind
+    the visible surface would be inside the object or in its unseen shadow."""
+    depth = np.asarray(depth, dtype=float)
+    h, w = depth.shape
+    free = np.ones(len(poses), dtype=bool)
+    for side in (-1.0, 1.0):
+        tip = poses[:, :3, 3] + side * half_opening_m * poses[:, :3, 1] + reach_m * poses[:, :3, 2]
+        z = np.maximum(tip[:, 2], 1e-6)
+        u = np.rint(camera.fx * tip[:, 0] / z + camera.cx).astype(int)
+        v = np.rint(camera.fy * tip[:, 1] / z + camera.cy).astype(int)
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        seen = depth[np.clip(v, 0, h - 1), np.clip(u, 0, w - 1)]
+        free &= ~inside | (seen <= 0) | (tip[:, 2] < seen - margin_m)
+    return free
 
 
 def _drop(depth: np.ndarray, u: np.ndarray, v: np.ndarray, out: np.ndarray, config: SliceConfig

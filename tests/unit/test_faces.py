@@ -130,3 +130,19 @@ def test_ranked_policy_falls_back_to_the_face_grasp(tmp_path, panda):
     fallback = RankedPolicy(_RulesOutAll(), panda, cam, config=config).choose(x)
     assert fallback.seed == -1 and not np.isfinite(fallback.score)
     np.testing.assert_array_equal(fallback.T, best_face_grasp(x, cam))
+
+
+@given(st.floats(0.0015, 0.003), st.floats(1.0, 1.3))
+@settings(max_examples=25, deadline=None)
+def test_balanced_jaws_move_the_gcp_behind_the_face_by_half_the_scaled_extent(slope, margin):
+    camera = CameraIntrinsics()
+    v, u = np.mgrid[0:200, 0:200]
+    depth = (0.45 + slope * np.abs(u - 100)).astype(np.float32)  # a roof: two faces deep along their normals
+    plain = face_grasps(depth, camera)
+    balanced = face_grasps(depth, camera, FaceConfig(balance_margin=margin))
+    assert len(plain.poses) and len(balanced.poses) == len(plain.poses)
+    extent = plain.extents[0]
+    assert 0.5 * margin * extent > 0.03  # thick enough for the balance to move the GCP
+    offset = (plain.poses[0][:3, 3] - balanced.poses[0][:3, 3]) @ plain.normals[0]
+    np.testing.assert_allclose(offset, 0.5 * margin * extent - 0.03, atol=1e-9)
+    assert np.array_equal(face_grasps(depth, camera, FaceConfig(balance_margin=None)).poses, plain.poses)

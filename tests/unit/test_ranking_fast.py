@@ -23,9 +23,11 @@ from shared.policies.candidates import CandidateGrid, apply_params, grid_params,
 from shared.policies.faces import FaceConfig, best_face_grasp
 from shared.policies.labels import avpp_on_depth
 from shared.policies.ranking import (
+    FALLBACK_SEEDS,
     RankedPolicy,
     WeightedScorer,
     best_part_grasp,
+    best_wall_grasp,
     bind_scorer,
     object_face_grasp,
 )
@@ -407,10 +409,12 @@ def _reference_choose(policy: RankedPolicy, scorers, weights, depth: np.ndarray)
         if below is None or score >= below:
             continue
         T = (best_face_grasp(depth, policy.camera, config.faces) if name == "faces" else
+             best_wall_grasp(depth, policy.hand, policy.camera, config.parts, config.top_k)
+             if name == "walls" else
              best_part_grasp(depth, policy.hand, policy.camera, config.parts, config.top_k,
                              config.part_min_score))
         if T is not None:
-            return T, score, -1 if name == "faces" else -2
+            return T, score, FALLBACK_SEEDS[name]
     return cands[best], score, best // len(policy._params)
 
 

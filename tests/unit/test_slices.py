@@ -138,3 +138,46 @@ def test_part_below_lets_a_part_grasp_replace_a_middling_ranked_choice():
     assert kept.seed == 0
     confident = RankedPolicy(_Constant(20.0), panda, CAMERA, config=config).choose(depth)
     assert confident.seed == 0
+
+
+def _raycast_depth(mesh) -> np.ndarray:
+    """Depth (200, 200) m of ``mesh`` (camera frame) seen by ``CAMERA``: z of the nearest hit per pixel."""
+    v, u = np.mgrid[0:200, 0:200]
+    rays = np.stack([(u - CAMERA.cx) / CAMERA.fx, (v - CAMERA.cy) / CAMERA.fy, np.ones(u.shape)], axis=-1)
+    rays = rays.reshape(-1, 3) / np.linalg.norm(rays.reshape(-1, 3), axis=1, keepdims=True)
+    hits, index, _ = mesh.ray.intersects_location(np.zeros_like(rays), rays, multiple_hits=False)
+    depth = np.zeros(200 * 200)
+    depth[index] = hits[:, 2]
+    return depth.reshape(200, 200).astype(np.float32)
+
+
+def test_wall_grasps_close_along_the_normal_of_a_thin_wall_seen_at_an_angle():
+    import trimesh
+
+    from shared.policies.slices import jaws_in_free_space, wall_grasps
+
+    wall = trimesh.creation.box((0.1, 0.004, 0.06))  # thin along y, tall along z
+    tilt = np.deg2rad(45.0)
+    turn = trimesh.transformations.rotation_matrix(-np.pi / 2 + tilt, (1.0, 0.0, 0.0))
+    wall.apply_transform(turn)
+    wall.apply_translation((0.0, 0.0, 0.45))
+    normal = turn[:3, :3] @ [0.0, 1.0, 0.0]  # of its large faces, 45 degrees from the viewing ray
+    depth = _raycast_depth(wall)
+    poses, tilts = wall_grasps(depth, CAMERA)
+    assert len(poses) > 5
+    across = np.degrees(np.arccos(np.abs(poses[:, :3, 1] @ normal)))
+    assert np.median(across) < 10.0  # the jaws close along the wall's normal
+    assert np.all(np.abs(tilts - 45.0) < 15.0)
+    assert jaws_in_free_space(poses, depth, CAMERA).any()
+    assert len(wall_grasps(np.zeros((200, 200), np.float32), CAMERA)[0]) == 0
+
+
+def test_jaws_in_free_space_rejects_a_jaw_behind_the_visible_surface():
+    from shared.geometry.pose import make_pose
+    from shared.policies.slices import jaws_in_free_space
+
+    depth = _disc(0.4, 0.06)
+    T = make_pose(np.eye(3), np.array([0.0, 0.0, 0.38]))  # jaws 4 cm either side, tips at 0.389 m: in front
+    deep = make_pose(np.eye(3), np.array([0.0, 0.0, 0.42]))  # tips behind the disc's face
+    aside = make_pose(np.eye(3), np.array([0.15, 0.0, 0.42]))  # beside the disc: nothing there
+    assert jaws_in_free_space(np.stack([T, deep, aside]), depth, CAMERA).tolist() == [True, False, True]

@@ -23,6 +23,7 @@ from shared.home import usable_cores
 from shared.inference.pipeline import network_camera
 from shared.policies.antipodal import SilhouetteConfig, SilhouetteScorer
 from shared.policies.candidates import CandidateGrid
+from shared.policies.faces import FaceConfig
 from shared.policies.ranking import RankedPolicy, RankingConfig, Scorer, WeightedScorer
 from training.heap import retain_freed_memory
 from training.quality.net import QualityNet, flip_jaws, grasp_crops
@@ -214,7 +215,8 @@ class PolicySpec:
     instead; ``part_below`` that score for the part grasp), ``fallbacks`` (the face grasp of
     :mod:`shared.policies.faces`, the part grasp of :mod:`shared.policies.slices`, tried in order),
     ``robust_copies`` (the choice after AVPP by the share of displaced copies that still score at least
-    ``face_below``) and ``part_candidates`` (part grasps in the ranking)."""
+    ``face_below``) and ``part_candidates`` (part grasps in the ranking); ``face_balance_margin``: the face
+    grasp's ``FaceConfig.balance_margin``."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -228,6 +230,7 @@ class PolicySpec:
     slice_tip_m: float | None = None
     part_candidates: int = 0
     part_below: float | None = None
+    face_balance_margin: float | None = None
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -241,7 +244,8 @@ class PolicySpec:
         return RankingConfig(grid=CandidateGrid(depths_m=self.depths_m, tilts_deg=self.tilts_deg),
                              top_k=self.top_k, face_below=self.face_below, fallbacks=self.fallbacks,
                              robust_copies=self.robust_copies, part_candidates=self.part_candidates,
-                             part_below=self.part_below)
+                             part_below=self.part_below,
+                             faces=FaceConfig(balance_margin=self.face_balance_margin))
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
