@@ -104,8 +104,10 @@ class RankingConfig:
     grasp of ``faces``; ``"parts"``: the part grasp of ``parts`` scoring at least ``part_min_score``)
     replaces the ranked choice (None: never); ``part_below``, where set, is that score for the part grasp
     alone (a part grasp can then replace a ranked choice that the face grasp would not).
-    ``part_candidates``: that many of the best part grasps (by :func:`part_scorer`) join the grid's
-    candidates in the ranking (the scorer should then judge them in slice mode)."""
+    ``part_robust_copies``: the part grasp is chosen by the share of that many displaced copies (as
+    ``robust_copies``) that still score at least ``part_min_score``. ``part_candidates``: that many of the
+    best part grasps (by :func:`part_scorer`) join the grid's candidates in the ranking (the scorer should
+    then judge them in slice mode)."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -120,6 +122,7 @@ class RankingConfig:
     part_min_score: float = 0.0
     part_candidates: int = 0
     part_below: float | None = None
+    part_robust_copies: int = 0
 
     def below(self, fallback: str) -> float | None:
         """The ranked score under which ``fallback`` is tried: ``face_below``, or for ``"parts"``
@@ -167,6 +170,8 @@ class RankedPolicy:
         self._rotations = param_rotations(self._params)  # fixed grid: its rotations are computed once
         self._copies = displacements(config.robust_copies, config.robust_sigma_m, config.robust_sigma_deg,
                                      np.random.default_rng(0))  # fixed offsets: the same for every request
+        self._part_copies = displacements(config.part_robust_copies, config.robust_sigma_m,
+                                          config.robust_sigma_deg, np.random.default_rng(1))
 
     def seeds(self, depth: np.ndarray) -> np.ndarray:
         """Seed poses (s, 4, 4) in the network frame."""
@@ -216,7 +221,7 @@ class RankedPolicy:
         if name == "walls":
             return best_wall_grasp(depth, self.hand, self.camera, self.config.parts, self.config.top_k)
         return best_part_grasp(depth, self.hand, self.camera, self.config.parts, self.config.top_k,
-                               self.config.part_min_score)
+                               self.config.part_min_score, self._part_copies)
 
     def _robust_key(self, score_poses: BoundScorer, poses: np.ndarray, after: np.ndarray) -> np.ndarray:
         """What the choice among the shifted poses (k, 4, 4) maximises: their scores ``after`` (k,) (``-inf``
@@ -291,10 +296,12 @@ def ranked_part_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceCon
 
 
 def best_part_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6,
-                    min_score: float = 0.0) -> np.ndarray | None:
+                    min_score: float = 0.0, copies: np.ndarray | None = None) -> np.ndarray | None:
     """The part grasp (4, 4) of :func:`shared.policies.slices.slice_grasps` on ``depth`` (h, w) m with the
     best silhouette score in slice mode after AVPP among the ``top_k`` best before it, if that is free and
-    at least ``min_score``; else None."""
+    at least ``min_score``; else None. With ``copies`` (c, 4, 4) displacements (GCP frame, e.g.
+    :func:`displacements`), the choice among the free ones scoring at least ``min_score`` is the one whose
+    displaced copies most often still score at least ``min_score`` (ties: the score)."""
     from shared.policies.labels import avpp_on_depth
 
     cands, _, score = ranked_part_grasps(depth, camera, config, top_k)
@@ -302,7 +309,12 @@ def best_part_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = Slice
         return None
     shifted, _, free = avpp_on_depth(hand, cands, depth, camera)
     after = np.where(free, score(shifted), -np.inf)
-    best = int(np.argmax(after))
+    key = after
+    if copies is not None and len(copies):
+        moved = np.einsum("kij,cjl->kcil", shifted, copies).reshape(-1, 4, 4)
+        share = (np.asarray(score(moved)).reshape(len(shifted), -1) >= min_score).mean(axis=1)
+        key = np.where(after >= min_score, share + 1e-6 * np.tanh(after), -np.inf)
+    best = int(np.argmax(key))
     return cands[best] if after[best] >= min_score else None
 
 

@@ -181,3 +181,14 @@ def test_jaws_in_free_space_rejects_a_jaw_behind_the_visible_surface():
     deep = make_pose(np.eye(3), np.array([0.0, 0.0, 0.42]))  # tips behind the disc's face
     aside = make_pose(np.eye(3), np.array([0.15, 0.0, 0.42]))  # beside the disc: nothing there
     assert jaws_in_free_space(np.stack([T, deep, aside]), depth, CAMERA).tolist() == [True, False, True]
+
+
+def test_part_grasp_robust_choice_reduces_to_the_score_when_copies_cannot_separate():
+    panda = load_hand("panda")
+    depth = _vessel_from_above(0.4, 0.06, 0.006, 0.06)
+    plain = best_part_grasp(depth, panda, CAMERA)
+    still = best_part_grasp(depth, panda, CAMERA, copies=np.tile(np.eye(4), (5, 1, 1)))  # copies = itself
+    far = np.tile(np.eye(4), (5, 1, 1))
+    far[:, 0, 3] = 0.5  # half a metre aside: no copy scores
+    lost = best_part_grasp(depth, panda, CAMERA, copies=far)
+    assert plain is not None and np.array_equal(still, plain) and np.array_equal(lost, plain)

@@ -216,7 +216,8 @@ class PolicySpec:
     :mod:`shared.policies.faces`, the part grasp of :mod:`shared.policies.slices`, tried in order),
     ``robust_copies`` (the choice after AVPP by the share of displaced copies that still score at least
     ``face_below``) and ``part_candidates`` (part grasps in the ranking); ``face_balance_margin``: the face
-    grasp's ``FaceConfig.balance_margin``."""
+    grasp's ``FaceConfig.balance_margin`` and ``face_max_extent_m`` its ``max_extent_m``;
+    ``part_robust_copies`` as in :class:`RankingConfig`."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -231,6 +232,8 @@ class PolicySpec:
     part_candidates: int = 0
     part_below: float | None = None
     face_balance_margin: float | None = None
+    part_robust_copies: int = 0
+    face_max_extent_m: float = FaceConfig.max_extent_m
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -245,7 +248,9 @@ class PolicySpec:
                              top_k=self.top_k, face_below=self.face_below, fallbacks=self.fallbacks,
                              robust_copies=self.robust_copies, part_candidates=self.part_candidates,
                              part_below=self.part_below,
-                             faces=FaceConfig(balance_margin=self.face_balance_margin))
+                             faces=FaceConfig(balance_margin=self.face_balance_margin,
+                                              max_extent_m=self.face_max_extent_m),
+                             part_robust_copies=self.part_robust_copies)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
