@@ -277,7 +277,8 @@ def part_scorer(camera, config: SliceConfig = SliceConfig()):
     from shared.policies.antipodal import SilhouetteConfig, SilhouetteScorer
 
     return SilhouetteScorer(camera, SilhouetteConfig(mu=config.mu, aperture_m=config.aperture_m,
-                                                     slice_tip_m=config.tip_m))
+                                                     slice_tip_m=config.tip_m,
+                                                     depth_offset_m=config.contact_offset_m))
 
 
 def ranked_part_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig(), limit: int = 6

@@ -46,7 +46,9 @@ class SliceConfig:
     (:func:`_drop`); ``mask_sigma_px`` smoothing for the normals. Wall grasps (:func:`wall_grasps`):
     surface normals from central differences over ``normal_step_px``, the visible normal within
     ``wall_agree_deg`` of the crossing's direction in the image, approaches tilted at most
-    ``max_wall_tilt_deg``, the GCP ``wall_gcp_m`` past the wall's edge along the approach."""
+    ``max_wall_tilt_deg``, the GCP ``wall_gcp_m`` past the wall's edge along the approach.
+    ``contact_offset_m``: the depth behind the contacts' visible points that the part grasps' score prefers
+    for the GCP (``SilhouetteConfig.depth_offset_m``)."""
 
     gcp_depths_m: tuple[float, ...] = (0.012, 0.022, 0.035)
     tip_m: float = 0.009
@@ -62,6 +64,7 @@ class SliceConfig:
     wall_agree_deg: float = 45.0
     max_wall_tilt_deg: float = 60.0
     wall_gcp_m: float = 0.012
+    contact_offset_m: float = 0.005
 
 
 def slice_outline(mask: np.ndarray, sigma_px: float) -> np.ndarray:

@@ -25,6 +25,7 @@ from shared.policies.antipodal import SilhouetteConfig, SilhouetteScorer
 from shared.policies.candidates import CandidateGrid
 from shared.policies.faces import FaceConfig
 from shared.policies.ranking import RankedPolicy, RankingConfig, Scorer, WeightedScorer
+from shared.policies.slices import SliceConfig
 from training.heap import retain_freed_memory
 from training.quality.net import QualityNet, flip_jaws, grasp_crops
 from training.quality.train import load_quality
@@ -217,7 +218,8 @@ class PolicySpec:
     ``robust_copies`` (the choice after AVPP by the share of displaced copies that still score at least
     ``face_below``) and ``part_candidates`` (part grasps in the ranking); ``face_balance_margin``: the face
     grasp's ``FaceConfig.balance_margin`` and ``face_max_extent_m`` its ``max_extent_m``;
-    ``part_robust_copies`` as in :class:`RankingConfig`."""
+    ``part_robust_copies`` as in :class:`RankingConfig`; ``part_contact_offset_m``: the part grasps'
+    ``SliceConfig.contact_offset_m``."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -234,6 +236,7 @@ class PolicySpec:
     face_balance_margin: float | None = None
     part_robust_copies: int = 0
     face_max_extent_m: float = FaceConfig.max_extent_m
+    part_contact_offset_m: float = SliceConfig.contact_offset_m
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -250,7 +253,8 @@ class PolicySpec:
                              part_below=self.part_below,
                              faces=FaceConfig(balance_margin=self.face_balance_margin,
                                               max_extent_m=self.face_max_extent_m),
-                             part_robust_copies=self.part_robust_copies)
+                             part_robust_copies=self.part_robust_copies,
+                             parts=SliceConfig(contact_offset_m=self.part_contact_offset_m))
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
