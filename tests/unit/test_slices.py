@@ -192,3 +192,49 @@ def test_part_grasp_robust_choice_reduces_to_the_score_when_copies_cannot_separa
     far[:, 0, 3] = 0.5  # half a metre aside: no copy scores
     lost = best_part_grasp(depth, panda, CAMERA, copies=far)
     assert plain is not None and np.array_equal(still, plain) and np.array_equal(lost, plain)
+
+
+def test_part_candidates_join_the_ranking_and_can_win():
+    from shared.policies.ranking import RankedPolicy
+
+    class _PreferRim:  # scores a pose by how near its GCP is to the rim's middle (57 mm from the axis)
+        def score(self, depth, poses):
+            return 20.0 - 1000.0 * np.abs(np.hypot(poses[:, 0, 3], poses[:, 1, 3]) - 0.057)
+
+    panda = load_hand("panda")
+    depth = _vessel_from_above(0.4, 0.06, 0.006, 0.06)
+    plain = RankedPolicy(_PreferRim(), panda, CAMERA, config=RankingConfig(top_k=6))
+    joined = RankedPolicy(_PreferRim(), panda, CAMERA, config=RankingConfig(top_k=6, part_candidates=8))
+    a, b = plain.choose(depth), joined.choose(depth)
+    assert b.num_candidates == a.num_candidates + 8
+    assert a.seed == 0 and b.seed == -2 and b.score > a.score
+
+
+def test_wall_fallback_answers_with_a_tilted_grasp_or_not_at_all():
+    import trimesh
+
+    from shared.policies.ranking import RankedPolicy
+
+    wall = trimesh.creation.box((0.1, 0.004, 0.06))
+    wall.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 4, (1.0, 0.0, 0.0)))
+    wall.apply_translation((0.0, 0.0, 0.45))
+    depth = _raycast_depth(wall)
+    panda = load_hand("panda")
+    config = RankingConfig(face_below=5.0, fallbacks=("walls",))
+    policy = RankedPolicy(_Constant(0.0), panda, CAMERA, config=config)
+    choice = policy.choose(depth)
+    assert choice.seed == -3 and choice.T[2, 2] < 0.9  # a tilted approach
+    assert policy.choose(_disc(0.4, 0.06)).seed == 0  # a flat disc has no wall: the ranked choice stays
+
+
+def test_policy_spec_passes_its_options_to_the_ranking():
+    from shared.policies.faces import FaceConfig
+    from training.quality.policy import PolicySpec
+
+    spec = PolicySpec(fallbacks=("faces", "parts", "walls"), face_max_extent_m=0.07, face_balance_margin=1.2,
+                      part_contact_offset_m=0.01, part_robust_copies=4, part_candidates=3, part_below=9.0)
+    r = spec.ranking()
+    assert r.fallbacks == ("faces", "parts", "walls") and r.faces.max_extent_m == 0.07
+    assert r.faces.balance_margin == 1.2 and r.parts.contact_offset_m == 0.01
+    assert (r.part_robust_copies, r.part_candidates, r.part_below) == (4, 3, 9.0)
+    assert PolicySpec().ranking().faces == FaceConfig() and PolicySpec().ranking().parts == SliceConfig()
