@@ -146,9 +146,10 @@ FALLBACKS = ("faces", "parts", "walls")
 @dataclass(frozen=True)
 class RankedChoice:
     """The chosen candidate ``T`` (4, 4) (before AVPP), its score after AVPP, the seed it came from
-    (``-1``: the face grasp, ``-2``: a part grasp; ``score`` is then the ranked choice's that it
-    replaced), and the time of each step in milliseconds (``seeds``, ``score``, ``avpp``, ``rescore``, and
-    ``faces`` or ``parts`` where those ran)."""
+    (``FALLBACK_SEEDS``: ``-1`` the face grasp, ``-2`` a part grasp (a fallback, or a part candidate that won
+    the ranking), ``-3`` a wall grasp; a fallback's ``score`` is the ranked choice's that it replaced), and
+    the time of each step in milliseconds (``seeds``, ``score``, ``avpp``, ``rescore``, and ``faces``,
+    ``parts`` or ``walls`` where those ran)."""
 
     T: np.ndarray
     score: float

@@ -18,8 +18,11 @@ and y at that depth, the approach is the camera's +z and the jaws close along th
 (each contact at the x, y of its visible point: the object is taken as extruded along the approach).
 Poses are GCP poses ``T`` (4, 4) in the camera's optical frame (metres); nothing is random.
 
-:func:`slice_outline` is the mask and outline normals of one slice, shared with the silhouette scorer's
-slice mode (``SilhouetteConfig.slice_tip_m``).
+:func:`wall_grasps` keeps the crossings with one wall contact and the other on a visible surface inclined
+to the viewing ray (a rim seen at an angle) and tilts the approach along that surface;
+:func:`jaws_in_free_space` tells whether both open jaws lie where the camera sees empty space (a tilted jaw
+may reach behind the visible surface). :func:`slice_outline` is the outline normals of one slice's mask,
+shared with the silhouette scorer (whole object and slice mode, ``SilhouetteConfig.slice_tip_m``).
 """
 
 from __future__ import annotations
