@@ -1,0 +1,27 @@
+"""`depthgrasp quality primitives --kinds`: generated cups, bowls, mugs and tools in the catalogue."""
+
+from __future__ import annotations
+
+import numpy as np
+from typer.testing import CliRunner
+
+from services.cli.main import build_app
+
+
+def test_part_shapes_are_added_as_train_objects_and_unknown_kinds_exit_2(isolated_home, tmp_path):
+    from shared.objects.catalogue import Catalogue
+
+    runner = CliRunner()
+    out = tmp_path / "parts"
+    ok = runner.invoke(build_app(), ["quality", "primitives", "--count", "4", "--seed", "3", "--prefix", "pt",
+                                     "--kinds", "cup,bowl,mug,tool", "--out", str(out)])
+    assert ok.exit_code == 0, ok.output
+    entries = Catalogue().select("usr-pt-*")
+    assert sorted(e.name for e in entries) == ["pt-bowl-0001", "pt-cup-0000", "pt-mug-0002", "pt-tool-0003"]
+    assert all(e.split == "train" for e in entries)
+    bowl = Catalogue().load("usr-pt-bowl-0001")
+    assert bowl.mesh.is_watertight and max(bowl.mesh.extents) > 0.08  # wider than the panda's opening
+    np.testing.assert_allclose(bowl.mesh.bounds.mean(axis=0), 0.0, atol=1e-3)
+    bad = runner.invoke(build_app(), ["quality", "primitives", "--count", "1", "--kinds", "cup,spoon",
+                                      "--out", str(out)])
+    assert bad.exit_code == 2 and "spoon" in bad.output
