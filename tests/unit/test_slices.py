@@ -238,3 +238,25 @@ def test_policy_spec_passes_its_options_to_the_ranking():
     assert r.faces.balance_margin == 1.2 and r.parts.contact_offset_m == 0.01
     assert (r.part_robust_copies, r.part_candidates, r.part_below) == (4, 3, 9.0)
     assert PolicySpec().ranking().faces == FaceConfig() and PolicySpec().ranking().parts == SliceConfig()
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.floats(0.0, 0.02))
+@settings(max_examples=30, deadline=None)
+def test_part_and_wall_grasps_are_rigid_finite_poses_on_any_blobs(seed, blobs, noise):
+    from shared.geometry.pose import not_rigid
+    from shared.policies.slices import wall_grasps
+
+    rng = np.random.default_rng(seed)
+    depth = np.zeros((200, 200), np.float32)
+    for _ in range(blobs):  # boxes of random size, depth and slope, some touching the image border
+        u0, v0 = rng.integers(0, 190, 2)
+        u1, v1 = u0 + rng.integers(1, 120), v0 + rng.integers(1, 120)
+        v, u = np.mgrid[v0:min(v1, 200), u0:min(u1, 200)]
+        depth[v0:v1, u0:u1] = rng.uniform(0.3, 0.9) + rng.uniform(-0.003, 0.003) * (u - u0)
+    depth = np.where(depth > 0, depth + rng.normal(0.0, noise, depth.shape), 0.0).astype(np.float32)
+    depth[depth < 0] = 0.0
+    for poses in (slice_grasps(depth, CAMERA), wall_grasps(depth, CAMERA)[0]):
+        assert poses.ndim == 3 and poses.shape[1:] == (4, 4)
+        assert not not_rigid(poses).any()
+    T = best_part_grasp(depth, load_hand("panda"), CAMERA)
+    assert T is None or not not_rigid(T)
