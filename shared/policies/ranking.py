@@ -101,13 +101,14 @@ class RankingConfig:
     offsets: ``robust_sigma_m`` per axis, ``robust_sigma_deg`` per rotation axis, in the GCP frame) scoring
     at least ``face_below`` is largest, a proxy of the force-closure rate under pose uncertainty.
     ``face_below``: the score under which the first of ``fallbacks`` that has a grasp (``"faces"``: the face
-    grasp of ``faces``; ``"parts"``: the part grasp of ``parts`` scoring at least ``part_min_score``)
-    replaces the ranked choice (None: never); ``part_below``, where set, is that score for the part grasp
-    alone (a part grasp can then replace a ranked choice that the face grasp would not).
-    ``part_robust_copies``: the part grasp is chosen by the share of that many displaced copies (as
-    ``robust_copies``) that still score at least ``part_min_score``. ``part_candidates``: that many of the
-    best part grasps (by :func:`part_scorer`) join the grid's candidates in the ranking (the scorer should
-    then judge them in slice mode)."""
+    grasp of ``faces``; ``"parts"``: the part grasp of ``parts`` scoring at least ``part_min_score``;
+    ``"walls"``: the wall grasp) replaces the ranked choice (None: never); ``part_below``, where set, is
+    that score for the part grasp alone (a part grasp can then replace a ranked choice that the face grasp
+    would not).
+    ``part_top_k``: part (and wall) grasps moved by AVPP before the choice. ``part_robust_copies``: the part
+    grasp is chosen by the share of that many displaced copies (as ``robust_copies``) that still score at
+    least ``part_min_score``. ``part_candidates``: that many of the best part grasps (by :func:`part_scorer`)
+    join the grid's candidates in the ranking (the scorer should then judge them in slice mode)."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -123,6 +124,7 @@ class RankingConfig:
     part_candidates: int = 0
     part_below: float | None = None
     part_robust_copies: int = 0
+    part_top_k: int = 6
 
     def below(self, fallback: str) -> float | None:
         """The ranked score under which ``fallback`` is tried: ``face_below``, or for ``"parts"``
@@ -220,8 +222,8 @@ class RankedPolicy:
         if name == "faces":
             return object_face_grasp(depth, self.camera, self.config.faces)
         if name == "walls":
-            return best_wall_grasp(depth, self.hand, self.camera, self.config.parts, self.config.top_k)
-        return best_part_grasp(depth, self.hand, self.camera, self.config.parts, self.config.top_k,
+            return best_wall_grasp(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k)
+        return best_part_grasp(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k,
                                self.config.part_min_score, self._part_copies)
 
     def _robust_key(self, score_poses: BoundScorer, poses: np.ndarray, after: np.ndarray) -> np.ndarray:

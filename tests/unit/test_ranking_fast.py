@@ -409,9 +409,9 @@ def _reference_choose(policy: RankedPolicy, scorers, weights, depth: np.ndarray)
         if below is None or score >= below:
             continue
         T = (best_face_grasp(depth, policy.camera, config.faces) if name == "faces" else
-             best_wall_grasp(depth, policy.hand, policy.camera, config.parts, config.top_k)
+             best_wall_grasp(depth, policy.hand, policy.camera, config.parts, config.part_top_k)
              if name == "walls" else
-             best_part_grasp(depth, policy.hand, policy.camera, config.parts, config.top_k,
+             best_part_grasp(depth, policy.hand, policy.camera, config.parts, config.part_top_k,
                              config.part_min_score))
         if T is not None:
             return T, score, FALLBACK_SEEDS[name]

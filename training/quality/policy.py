@@ -218,8 +218,8 @@ class PolicySpec:
     ``robust_copies`` (the choice after AVPP by the share of displaced copies that still score at least
     ``face_below``) and ``part_candidates`` (part grasps in the ranking); ``face_balance_margin``: the face
     grasp's ``FaceConfig.balance_margin`` and ``face_max_extent_m`` its ``max_extent_m``;
-    ``part_robust_copies`` as in :class:`RankingConfig`; ``part_contact_offset_m``: the part grasps'
-    ``SliceConfig.contact_offset_m``."""
+    ``part_robust_copies`` and ``part_top_k`` as in :class:`RankingConfig`; ``part_contact_offset_m``: the
+    part grasps' ``SliceConfig.contact_offset_m``."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -237,6 +237,7 @@ class PolicySpec:
     part_robust_copies: int = 0
     face_max_extent_m: float = FaceConfig.max_extent_m
     part_contact_offset_m: float = SliceConfig.contact_offset_m
+    part_top_k: int = 6
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -254,7 +255,8 @@ class PolicySpec:
                              faces=FaceConfig(balance_margin=self.face_balance_margin,
                                               max_extent_m=self.face_max_extent_m),
                              part_robust_copies=self.part_robust_copies,
-                             parts=SliceConfig(contact_offset_m=self.part_contact_offset_m))
+                             parts=SliceConfig(contact_offset_m=self.part_contact_offset_m),
+                             part_top_k=self.part_top_k)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
