@@ -47,7 +47,8 @@ class FaceConfig:
     whose estimated thickness exceeds it is never used), ``curved_spread_deg`` the spread of normals above
     which a face counts as curved; with ``balance_margin`` the GCP goes at least half the face's visible
     extent times it behind the face, so that the back jaw, behind a thick object, keeps the front jaw's
-    clearance from the hidden face (the extent is a lower bound of the thickness, hence the margin)."""
+    clearance from the hidden face (the extent is a lower bound of the thickness, hence the margin);
+    with ``max_spread_deg`` :func:`best_face_grasp` returns only a face whose normals spread at most that."""
 
     normal_step_px: int = 3
     max_jump_m: float = 0.02
@@ -60,6 +61,7 @@ class FaceConfig:
     max_extent_m: float = 0.08
     curved_spread_deg: float = 4.0
     balance_margin: float | None = None
+    max_spread_deg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -179,4 +181,5 @@ def best_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()
     i = int(np.argmin(grasps.extents))
     curved = grasps.spreads[i] > config.curved_spread_deg
     thickness = grasps.extents[i] * (2.0 if curved else 1.0)
-    return grasps.poses[i] if thickness <= config.max_extent_m else None
+    too_curved = config.max_spread_deg is not None and grasps.spreads[i] > config.max_spread_deg
+    return grasps.poses[i] if thickness <= config.max_extent_m and not too_curved else None

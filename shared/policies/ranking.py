@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -108,7 +108,9 @@ class RankingConfig:
     ``part_top_k``: part (and wall) grasps moved by AVPP before the choice. ``part_robust_copies``: the part
     grasp is chosen by the share of that many displaced copies (as ``robust_copies``) that still score at
     least ``part_min_score``. ``part_candidates``: that many of the best part grasps (by :func:`part_scorer`)
-    join the grid's candidates in the ranking (the scorer should then judge them in slice mode)."""
+    join the grid's candidates in the ranking (the scorer should then judge them in slice mode).
+    ``"flat_faces"``: the face grasp on a flat face only (normals spread at most ``flat_face_spread_deg``),
+    tried below ``flat_face_below`` (a large value: whatever the ranked score)."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -125,12 +127,16 @@ class RankingConfig:
     part_below: float | None = None
     part_robust_copies: int = 0
     part_top_k: int = 6
+    flat_face_below: float | None = None
+    flat_face_spread_deg: float = 2.0
 
     def below(self, fallback: str) -> float | None:
         """The ranked score under which ``fallback`` is tried: ``face_below``, or for ``"parts"``
         ``part_below`` where set (None: never)."""
         if fallback == "parts" and self.part_below is not None:
             return self.part_below
+        if fallback == "flat_faces":
+            return self.flat_face_below
         return self.face_below
 
     def __post_init__(self) -> None:
@@ -140,9 +146,9 @@ class RankingConfig:
 
 
 #: the ``RankedChoice.seed`` of each fallback's grasp
-FALLBACK_SEEDS = {"faces": -1, "parts": -2, "walls": -3}
+FALLBACK_SEEDS = {"faces": -1, "parts": -2, "walls": -3, "flat_faces": -4}
 #: the fallbacks a weak ranked choice can give way to (``RankingConfig.fallbacks``)
-FALLBACKS = ("faces", "parts", "walls")
+FALLBACKS = ("faces", "parts", "walls", "flat_faces")
 
 
 @dataclass(frozen=True)
@@ -221,6 +227,9 @@ class RankedPolicy:
         """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None."""
         if name == "faces":
             return object_face_grasp(depth, self.camera, self.config.faces)
+        if name == "flat_faces":
+            flat = replace(self.config.faces, max_spread_deg=self.config.flat_face_spread_deg)
+            return object_face_grasp(depth, self.camera, flat)
         if name == "walls":
             return best_wall_grasp(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k)
         return best_part_grasp(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k,

@@ -146,3 +146,28 @@ def test_balanced_jaws_move_the_gcp_behind_the_face_by_half_the_scaled_extent(sl
     offset = (plain.poses[0][:3, 3] - balanced.poses[0][:3, 3]) @ plain.normals[0]
     np.testing.assert_allclose(offset, 0.5 * margin * extent - 0.03, atol=1e-9)
     assert np.array_equal(face_grasps(depth, camera, FaceConfig(balance_margin=None)).poses, plain.poses)
+
+
+class _Confident:
+    def score(self, depth, poses):
+        return np.full(len(poses), 20.0)
+
+
+def test_flat_faces_fallback_takes_a_flat_face_whatever_the_ranked_score(tmp_path, panda):
+    from shared.inference.pipeline import prepare_network_input
+
+    _, depth, _, camera = _box_view(tmp_path, 25.0)
+    x = prepare_network_input(depth, camera, None, True, 200).network_input
+    cam = CameraIntrinsics()
+    config = RankingConfig(top_k=2, face_below=5.0, fallbacks=("flat_faces", "faces"), flat_face_below=1e9)
+    flat = RankedPolicy(_Confident(), panda, cam, config=config).choose(x)
+    assert flat.seed == -4 and flat.score == 20.0
+    np.testing.assert_array_equal(flat.T, best_face_grasp(x, cam))
+    kept = RankedPolicy(_Confident(), panda, cam, config=RankingConfig(top_k=2, face_below=5.0)).choose(x)
+    assert kept.seed == 0
+    # a rounded surface has no flat face: the ranked choice stays
+    v, u = np.mgrid[0:200, 0:200]
+    r2 = ((u - 100.0) ** 2 + (v - 100.0) ** 2) / 60.0 ** 2
+    dome = np.where(r2 < 1, 0.45 - 0.03 * np.sqrt(np.clip(1 - r2, 0, 1)), 0).astype(np.float32)
+    assert RankedPolicy(_Confident(), panda, cam, config=config).choose(dome).seed == 0
+    assert best_face_grasp(dome, cam, FaceConfig(max_spread_deg=2.0)) is None

@@ -218,8 +218,8 @@ class PolicySpec:
     ``robust_copies`` (the choice after AVPP by the share of displaced copies that still score at least
     ``face_below``) and ``part_candidates`` (part grasps in the ranking); ``face_balance_margin``: the face
     grasp's ``FaceConfig.balance_margin`` and ``face_max_extent_m`` its ``max_extent_m``;
-    ``part_robust_copies`` and ``part_top_k`` as in :class:`RankingConfig`; ``part_contact_offset_m``: the
-    part grasps' ``SliceConfig.contact_offset_m``."""
+    ``part_robust_copies``, ``part_top_k`` and ``flat_face_below`` as in :class:`RankingConfig`;
+    ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -238,6 +238,7 @@ class PolicySpec:
     face_max_extent_m: float = FaceConfig.max_extent_m
     part_contact_offset_m: float = SliceConfig.contact_offset_m
     part_top_k: int = 6
+    flat_face_below: float | None = None
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -256,7 +257,7 @@ class PolicySpec:
                                               max_extent_m=self.face_max_extent_m),
                              part_robust_copies=self.part_robust_copies,
                              parts=SliceConfig(contact_offset_m=self.part_contact_offset_m),
-                             part_top_k=self.part_top_k)
+                             part_top_k=self.part_top_k, flat_face_below=self.flat_face_below)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
