@@ -9,11 +9,12 @@ the server), the policies taking each view in turn and ``--repeats`` times (the 
 all see the same load:
 
 * ``faces``: the face grasp as the only fallback (the previous release);
-* ``faces+parts``: then the part grasp (this release's bundled policy);
-* ``record``: the bundled record's own policy, whatever it is.
+* ``faces+parts``: then the part grasp;
+* ``record``: the bundled record's own policy, whatever it is (this release: a flat face's grasp first,
+  whatever the ranked score, then face and part grasps below 5).
 
 Reported per policy: p50, p90, p99 and max over views of the pipeline's wall time (ms), and how often each
-fallback answered (``RankedChoice.seed`` -1: face, -2: part).
+fallback answered (``RankedChoice.seed`` -1: face, -2: part, -3: wall, -4: flat face).
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def run(count: int, repeats: int) -> dict:
     named = policies()
     times: dict[str, list[float]] = {name: [] for name in named}
     answers: dict[str, dict[str, int]] = {
-        name: {"ranked": 0, "face": 0, "part": 0, "wall": 0, "422": 0} for name in named}
+        name: {"ranked": 0, "face": 0, "part": 0, "wall": 0, "flat face": 0, "422": 0} for name in named}
     for i in range(count):
         fx, fy, cx, cy = (float(x) for x in data[f"camera_{i}"])
         options = GraspOptions(fx=fx, fy=fy, cx=cx, cy=cy)
@@ -77,7 +78,7 @@ def run(count: int, repeats: int) -> dict:
                 continue
             times[name].append(best[name])
             seed = int(policy.choose(inputs[name]).seed)  # untimed: which answer the request got
-            answers[name][{-1: "face", -2: "part", -3: "wall"}.get(seed, "ranked")] += 1
+            answers[name][{-1: "face", -2: "part", -3: "wall", -4: "flat face"}.get(seed, "ranked")] += 1
     return {name: summary(times[name]) | {"answers": answers[name]} for name in named} | {
         "views": count, "repeats": repeats}
 

@@ -10,6 +10,8 @@ against a reference ``choose`` assembled from those reference computations.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -408,7 +410,9 @@ def _reference_choose(policy: RankedPolicy, scorers, weights, depth: np.ndarray)
         below = config.below(name)
         if below is None or score >= below:
             continue
+        flat = replace(config.faces, max_spread_deg=config.flat_face_spread_deg)
         T = (best_face_grasp(depth, policy.camera, config.faces) if name == "faces" else
+             best_face_grasp(depth, policy.camera, flat) if name == "flat_faces" else
              best_wall_grasp(depth, policy.hand, policy.camera, config.parts, config.part_top_k)
              if name == "walls" else
              best_part_grasp(depth, policy.hand, policy.camera, config.parts, config.part_top_k,
