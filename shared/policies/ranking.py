@@ -13,7 +13,9 @@ fallback instead, the first of ``RankingConfig.fallbacks`` that has one: ``"face
 part grasp of :mod:`shared.policies.slices` (jaws on a rim or a handle) by the silhouette score in slice
 mode, when one is free after AVPP and scores at least ``part_min_score``; ``"walls"``, the wall grasp of
 :func:`shared.policies.slices.wall_grasps` (a tilted approach along a thin wall seen at an angle), the
-least tilted one whose jaws open in seen-free space and that is free after AVPP.
+least tilted one whose jaws open in seen-free space and that is free after AVPP; ``"flat_faces"``, the face
+grasp on a flat face only, tried below its own threshold ``RankingConfig.flat_face_below`` (the bundled policy
+tries it first, whatever the ranked score).
 """
 
 from __future__ import annotations
