@@ -50,14 +50,16 @@ def run(count: int, repeats: int) -> dict:
     from shared.errors import DepthgraspError
     from shared.inference.options import GraspOptions
     from shared.inference.pipeline import grasp_from_depth
+    from shared.policies.ranking import FALLBACK_SEEDS
 
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
         data = dict(np.load(render_views(Path(tmp) / "views.npz", count)))
     named = policies()
+    answer = {seed: fallback for fallback, seed in FALLBACK_SEEDS.items()}  # RankedChoice.seed -> its source
     times: dict[str, list[float]] = {name: [] for name in named}
     answers: dict[str, dict[str, int]] = {
-        name: {"ranked": 0, "face": 0, "part": 0, "wall": 0, "flat face": 0, "422": 0} for name in named}
+        name: dict.fromkeys(("ranked", *answer.values(), "422"), 0) for name in named}
     for i in range(count):
         fx, fy, cx, cy = (float(x) for x in data[f"camera_{i}"])
         options = GraspOptions(fx=fx, fy=fy, cx=cx, cy=cy)
@@ -78,7 +80,7 @@ def run(count: int, repeats: int) -> dict:
                 continue
             times[name].append(best[name])
             seed = int(policy.choose(inputs[name]).seed)  # untimed: which answer the request got
-            answers[name][{-1: "face", -2: "part", -3: "wall", -4: "flat face"}.get(seed, "ranked")] += 1
+            answers[name][answer.get(seed, "ranked")] += 1
     return {name: summary(times[name]) | {"answers": answers[name]} for name in named} | {
         "views": count, "repeats": repeats}
 

@@ -175,7 +175,12 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
 def best_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
     """The face grasp (4, 4) with the smallest visible extent along its normal, or None when there is no
     face or the object is estimated thicker than ``config.max_extent_m`` there (see the module doc)."""
-    grasps = face_grasps(depth, camera, config)
+    return pick_face_grasp(face_grasps(depth, camera, config), config)
+
+
+def pick_face_grasp(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
+    """:func:`best_face_grasp`'s choice among ``grasps`` (the face grasps of one image): only
+    ``max_extent_m``, ``curved_spread_deg`` and ``max_spread_deg`` of ``config`` count here."""
     if not len(grasps.extents):
         return None
     i = int(np.argmin(grasps.extents))

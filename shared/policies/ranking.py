@@ -30,7 +30,7 @@ import numpy as np
 from shared.errors import InvalidInput
 from shared.geometry.pose import make_pose, pos_rpy_to_pose, pose_to_pos_rpy
 from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params, param_rotations
-from shared.policies.faces import FaceConfig, best_face_grasp
+from shared.policies.faces import FaceConfig, FaceGrasps, face_grasps, pick_face_grasp
 from shared.policies.heuristic import heuristic_pose
 from shared.policies.slices import SliceConfig, jaws_in_free_space, slice_grasps, wall_grasps
 
@@ -147,10 +147,10 @@ class RankingConfig:
             raise InvalidInput(f"unknown ranking fallback(s) {unknown}; choose from {', '.join(FALLBACKS)}")
 
 
-#: the ``RankedChoice.seed`` of each fallback's grasp
+#: the fallbacks a weak ranked choice can give way to (``RankingConfig.fallbacks``) and the
+#: ``RankedChoice.seed`` of each one's grasp
 FALLBACK_SEEDS = {"faces": -1, "parts": -2, "walls": -3, "flat_faces": -4}
-#: the fallbacks a weak ranked choice can give way to (``RankingConfig.fallbacks``)
-FALLBACKS = ("faces", "parts", "walls", "flat_faces")
+FALLBACKS = tuple(FALLBACK_SEEDS)
 
 
 @dataclass(frozen=True)
@@ -214,24 +214,28 @@ class RankedPolicy:
         best = int(top[pick]) if np.isfinite(after).any() else int(top[0])
         score = float(after[pick])
         clock.lap("rescore")
+        faces: list[FaceGrasps] = []  # the image's face grasps, made once for both face fallbacks
         for name in self.config.fallbacks:
             below = self.config.below(name)
             if below is None or score >= below:
                 continue
-            T = self._fallback(name, depth)
+            T = self._fallback(name, depth, faces)
             clock.lap(name)
             if T is not None:
                 return RankedChoice(T, score, FALLBACK_SEEDS[name], len(cands), clock.laps)
         seed = best // len(self._params) if best < grid_count else -2
         return RankedChoice(cands[best], score, seed, len(cands), clock.laps)
 
-    def _fallback(self, name: str, depth: np.ndarray) -> np.ndarray | None:
-        """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None."""
-        if name == "faces":
-            return object_face_grasp(depth, self.camera, self.config.faces)
-        if name == "flat_faces":
+    def _fallback(self, name: str, depth: np.ndarray, faces: list[FaceGrasps]) -> np.ndarray | None:
+        """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None; ``faces`` holds
+        the image's face grasps once made (the two face fallbacks differ only in which they accept)."""
+        if name in ("faces", "flat_faces"):
+            if not faces:
+                faces.append(object_face_grasps(depth, self.camera, self.config.faces))
+            if name == "faces":
+                return pick_face_grasp(faces[0], self.config.faces)
             flat = replace(self.config.faces, max_spread_deg=self.config.flat_face_spread_deg)
-            return object_face_grasp(depth, self.camera, flat)
+            return pick_face_grasp(faces[0], flat)
         if name == "walls":
             return best_wall_grasp(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k)
         return best_part_grasp(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k,
@@ -268,9 +272,15 @@ class _Clock:
 
 
 def object_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
-    """:func:`shared.policies.faces.best_face_grasp` of ``depth`` (h, w) m computed on the object's
+    """:func:`shared.policies.faces.best_face_grasp` of ``depth`` (h, w) m, from
+    :func:`object_face_grasps`: the same pose, bit for bit, for a fraction of the pixels."""
+    return pick_face_grasp(object_face_grasps(depth, camera, config), config)
+
+
+def object_face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> FaceGrasps:
+    """:func:`shared.policies.faces.face_grasps` of ``depth`` (h, w) m computed on the object's
     bounding box grown by ``config.normal_step_px + 1`` pixels (clipped to the image) with the cropped
-    camera: the same pose (camera frame), bit for bit, for a fraction of the pixels. A normal needs its
+    camera: the same poses (camera frame), bit for bit, for a fraction of the pixels. A normal needs its
     neighbours ``normal_step_px`` away to be valid and is undefined at the image border, so with a margin
     of invalid pixels around the object every normal and point, and their order, is as on the whole
     image (tests/unit/test_ranking_fast.py)."""
@@ -278,12 +288,12 @@ def object_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig
     valid = depth > 0
     rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
     if not rows.size:
-        return best_face_grasp(depth, camera, config)
+        return face_grasps(depth, camera, config)
     pad = int(config.normal_step_px) + 1
     h, w = valid.shape
     v0, v1 = max(0, int(rows[0]) - pad), min(h, int(rows[-1]) + 1 + pad)
     u0, u1 = max(0, int(cols[0]) - pad), min(w, int(cols[-1]) + 1 + pad)
-    return best_face_grasp(depth[v0:v1, u0:u1], camera.cropped(u0, v0, u1 - u0, v1 - v0), config)
+    return face_grasps(depth[v0:v1, u0:u1], camera.cropped(u0, v0, u1 - u0, v1 - v0), config)
 
 
 def part_scorer(camera, config: SliceConfig = SliceConfig()):

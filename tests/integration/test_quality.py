@@ -180,45 +180,41 @@ def test_evaluation_objects_never_make_quality_data(tmp_path, ycb_dir):
     check_training_objects(("rnd-100", "rnd-101"))
 
 
-def test_bundled_quality_network_trained_on_built_in_objects_only(ycb_dir):
-    from shared.objects.builtin import builtin_entries
-    from training.predictor import PRETRAINED_DIR
-
-    path = PRETRAINED_DIR / "quality.json"
-    if not path.is_file():
-        pytest.skip("no bundled quality network in training/pretrained/")
-    import re
-
-    from training.quality.primitives import KINDS
-
-    record = json.loads(path.read_text())
-    objects = set(record["objects"])
-    train_ids = {e.id for e in builtin_entries() if e.split == "train"}
-    generated = re.compile(rf"usr-prim-({'|'.join(KINDS)})-\d{{4}}")  # `quality primitives` objects
-    assert objects and all(o in train_ids or generated.fullmatch(o) for o in objects)
-    assert set(record.get("init_record", {}).get("objects", [])) <= objects  # fine-tuned: its lineage too
-    ycb_names = {p.stem for p in ycb_dir.glob("*.obj")}
-    assert not {o.removeprefix("usr-") for o in objects} & ycb_names
-
-
-def test_bundled_regression_network_trained_on_built_in_or_generated_objects_only(ycb_dir):
+def _assert_built_in_or_generated(objects: set[str], ycb_dir) -> None:
+    """Every one of ``objects`` is a built-in training object or a `quality primitives` object (generated
+    boxes, cylinders, capsules, ellipsoids), and none is named as a YCB evaluation object."""
     import re
 
     from shared.objects.builtin import builtin_entries
-    from training.predictor import PRETRAINED_DIR
     from training.quality.primitives import KINDS
 
-    path = PRETRAINED_DIR / "record.json"
-    if not path.is_file():
-        pytest.skip("no bundled regression network in training/pretrained/")
-    split = json.loads(path.read_text())["split"]
-    objects = set(split["train_objects"]) | set(split["val_objects"])
     train_ids = {e.id for e in builtin_entries() if e.split == "train"}
     generated = re.compile(rf"usr-prim-({'|'.join(KINDS)})-\d{{4}}")
     assert objects and all(o in train_ids or generated.fullmatch(o) for o in objects)
     ycb_names = {p.stem for p in ycb_dir.glob("*.obj")}
     assert not {o.removeprefix("usr-") for o in objects} & ycb_names
 
+
+def test_bundled_quality_network_trained_on_built_in_objects_only(ycb_dir):
+    from training.predictor import PRETRAINED_DIR
+
+    path = PRETRAINED_DIR / "quality.json"
+    if not path.is_file():
+        pytest.skip("no bundled quality network in training/pretrained/")
+    record = json.loads(path.read_text())
+    objects = set(record["objects"])
+    _assert_built_in_or_generated(objects, ycb_dir)
+    assert set(record.get("init_record", {}).get("objects", [])) <= objects  # fine-tuned: its lineage too
+
+
+def test_bundled_regression_network_trained_on_built_in_or_generated_objects_only(ycb_dir):
+    from training.predictor import PRETRAINED_DIR
+
+    path = PRETRAINED_DIR / "record.json"
+    if not path.is_file():
+        pytest.skip("no bundled regression network in training/pretrained/")
+    split = json.loads(path.read_text())["split"]
+    _assert_built_in_or_generated(set(split["train_objects"]) | set(split["val_objects"]), ycb_dir)
 
 
 def test_demo_evaluates_objects_the_bundled_networks_never_saw():
