@@ -66,6 +66,11 @@ class Worker:
     def revoked(self) -> int:
         return len(re.findall(r"Discarding revoked task", self.text()))
 
+    def skipped_cancelled(self) -> int:
+        """Shard tasks that ran after their run was cancelled and returned without rendering."""
+        return len(re.findall(r"succeeded in [0-9.e-]+s: \{'skipped': True, 'reason': 'cancelled'\}",
+                              self.text()))
+
     def shards_done(self) -> int:
         return len(re.findall(r"Task depthgrasp\.generate_shard\[[0-9a-f-]+\] succeeded", self.text()))
 

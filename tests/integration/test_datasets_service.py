@@ -150,7 +150,10 @@ def test_cancel_revokes_the_pending_tasks_and_none_of_them_renders(redis_service
     assert run["status"] == "cancelled"
     done = completed_shards(StoreLocation.parse(run["store"]), 20)
     assert len(done) <= started < 20, (done, started)
-    assert sum(w.revoked() for w in workers) >= 1, [w.text()[-1500:] for w in workers]
+    # the pending tasks were stopped: discarded as revoked, or (where a worker took one before the revoke
+    # broadcast reached it) returned at once for the cancelled run, without rendering
+    stopped = sum(w.revoked() + w.skipped_cancelled() for w in workers)
+    assert stopped >= 1, [w.text()[-1500:] for w in workers]
 
 
 @pytest.mark.redis
