@@ -55,19 +55,20 @@ def primitives(
     prefix: Annotated[str, typer.Option("--prefix", help="Name prefix in the catalogue.")] = "prim",
     kinds: Annotated[str, typer.Option("--kinds", help="Comma-separated shape kinds, drawn in turn: box, "
                                        "cylinder, capsule, ellipsoid (they fit the jaws; the default) or "
-                                       "cup, bowl, mug, tool (held by a part).")
+                                       "cup, bowl, mug, tool (held by a part) or plate (thin, "
+                                       "seen face-on).")
                      ] = "box,cylinder,capsule,ellipsoid",
 ) -> None:
     """Generate shapes (by default boxes, cylinders, capsules and ellipsoids that fit the jaws); add them as
     training objects."""
     import numpy as np
 
-    from training.quality.primitives import KINDS, PART_KINDS, add_primitives
+    from training.quality.primitives import ALL_KINDS, add_primitives
 
     chosen = tuple(k.strip() for k in kinds.split(",") if k.strip())
-    unknown = [k for k in chosen if k not in KINDS + PART_KINDS]
+    unknown = [k for k in chosen if k not in ALL_KINDS]
     if not chosen or unknown:
-        fail(f"--kinds takes some of {', '.join(KINDS + PART_KINDS)}; got {kinds!r}")
+        fail(f"--kinds takes some of {', '.join(ALL_KINDS)}; got {kinds!r}")
     ids = add_primitives(count, out, np.random.default_rng(seed), prefix, chosen)
     console.print(f"added {len(ids)} training objects ({ids[0]} ... {ids[-1]})", highlight=False)
 

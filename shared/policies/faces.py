@@ -48,7 +48,10 @@ class FaceConfig:
     which a face counts as curved; with ``balance_margin`` the GCP goes at least half the face's visible
     extent times it behind the face, so that the back jaw, behind a thick object, keeps the front jaw's
     clearance from the hidden face (the extent is a lower bound of the thickness, hence the margin);
-    with ``max_spread_deg`` :func:`best_face_grasp` returns only a face whose normals spread at most that."""
+    with ``max_spread_deg`` :func:`best_face_grasp` returns only a face whose normals spread at most that;
+    with ``thin_inward_m`` the GCP goes only half the face's visible extent behind it (at least
+    ``thin_inward_m``, at most ``inward_m``), so that the back jaw of a thin object (a plate seen face-on,
+    thinner than ``inward_m``) still reaches the hidden face instead of closing in the air behind it."""
 
     normal_step_px: int = 3
     max_jump_m: float = 0.02
@@ -62,6 +65,7 @@ class FaceConfig:
     curved_spread_deg: float = 4.0
     balance_margin: float | None = None
     max_spread_deg: float | None = None
+    thin_inward_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -165,11 +169,22 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
     inward = np.full(len(faces), config.inward_m)
     if config.balance_margin is not None:  # the back jaw no nearer the hidden face than the front one
         inward = np.maximum(inward, 0.5 * config.balance_margin * extents)
-    poses = [face_pose(m, face_points[members], points, float(d), config.reach_m)
-             for (m, _, members), d in zip(faces, inward, strict=True)]
     spreads = np.array([np.degrees(np.arccos(np.clip(face_normals[members] @ m, -1.0, 1.0))).mean()
                         for m, _, members in faces])
+    if config.thin_inward_m is not None:  # the GCP in the middle of a thin object, not behind it
+        inward = np.minimum(inward, np.maximum(config.thin_inward_m, 0.5 * face_thickness(extents, spreads,
+                                                                                            config)))
+    poses = [face_pose(m, face_points[members], points, float(d), config.reach_m)
+             for (m, _, members), d in zip(faces, inward, strict=True)]
     return FaceGrasps(np.stack(poses), normals, np.array([s for _, s, _ in faces]), extents, spreads)
+
+
+def face_thickness(extents: np.ndarray, spreads: np.ndarray, config: FaceConfig = FaceConfig()) -> np.ndarray:
+    """The object's estimated thickness (k,) m along each face's normal: the visible extent (k,) m of a
+    flat face, twice that of a curved one (normals spread (k,) over ``config.curved_spread_deg`` degrees;
+    the visible half of a round object is about half of it)."""
+    extents = np.asarray(extents, dtype=float)
+    return np.where(np.asarray(spreads) > config.curved_spread_deg, 2.0 * extents, extents)
 
 
 def best_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
@@ -184,7 +199,6 @@ def pick_face_grasp(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np
     if not len(grasps.extents):
         return None
     i = int(np.argmin(grasps.extents))
-    curved = grasps.spreads[i] > config.curved_spread_deg
-    thickness = grasps.extents[i] * (2.0 if curved else 1.0)
+    thickness = float(face_thickness(grasps.extents[i:i + 1], grasps.spreads[i:i + 1], config)[0])
     too_curved = config.max_spread_deg is not None and grasps.spreads[i] > config.max_spread_deg
     return grasps.poses[i] if thickness <= config.max_extent_m and not too_curved else None

@@ -25,3 +25,17 @@ def test_part_shapes_are_added_as_train_objects_and_unknown_kinds_exit_2(isolate
     bad = runner.invoke(build_app(), ["quality", "primitives", "--count", "1", "--kinds", "cup,spoon",
                                       "--out", str(out)])
     assert bad.exit_code == 2 and "spoon" in bad.output
+
+
+def test_plates_are_thin_watertight_train_objects(isolated_home, tmp_path):
+    from shared.objects.catalogue import Catalogue
+
+    ok = CliRunner().invoke(build_app(), ["quality", "primitives", "--count", "6", "--seed", "5", "--prefix",
+                                          "pl", "--kinds", "plate", "--out", str(tmp_path / "plates")])
+    assert ok.exit_code == 0, ok.output
+    entries = Catalogue().select("usr-pl-plate-*")
+    assert len(entries) == 6 and all(e.split == "train" for e in entries)
+    for e in entries:
+        mesh = Catalogue().load(e.id).mesh
+        extents = np.sort(mesh.extents)
+        assert mesh.is_watertight and 0.004 <= extents[0] <= 0.02 + 1e-9 and extents[1] >= 0.03

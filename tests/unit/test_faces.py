@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from shared.geometry.camera import CameraIntrinsics
 from shared.geometry.pose import make_pose
 from shared.hands import load_hand
-from shared.policies.faces import FaceConfig, best_face_grasp, depth_normals, dominant_faces, face_grasps
+from shared.policies.faces import (FaceConfig, best_face_grasp, depth_normals, dominant_faces, face_grasps,
+                                   face_thickness)
 from shared.policies.ranking import RankedPolicy, RankingConfig
 
 
@@ -171,3 +172,43 @@ def test_flat_faces_fallback_takes_a_flat_face_whatever_the_ranked_score(tmp_pat
     dome = np.where(r2 < 1, 0.45 - 0.03 * np.sqrt(np.clip(1 - r2, 0, 1)), 0).astype(np.float32)
     assert RankedPolicy(_Confident(), panda, cam, config=config).choose(dome).seed == 0
     assert best_face_grasp(dome, cam, FaceConfig(max_spread_deg=2.0)) is None
+
+
+@given(st.floats(0.0, 0.05), st.floats(0.005, 0.03))
+@settings(max_examples=25, deadline=None)
+def test_thin_inward_puts_the_gcp_half_the_visible_extent_behind_the_face(extent, floor):
+    camera = CameraIntrinsics()
+    v, u = np.mgrid[0:200, 0:200]
+    slope = extent / 100.0 / (0.45 / camera.fx)  # the roof's depth rises ``extent`` over its half width
+    depth = (0.45 + slope * 0.45 / camera.fx * np.abs(u - 100)).astype(np.float32)
+    plain = face_grasps(depth, camera)
+    thin = face_grasps(depth, camera, FaceConfig(thin_inward_m=floor))
+    assert len(plain.poses) and len(thin.poses) == len(plain.poses)
+    thickness = face_thickness(plain.extents, plain.spreads)
+    for k in range(len(plain.poses)):
+        inward = min(0.03, max(floor, 0.5 * thickness[k]))
+        offset = (thin.poses[k][:3, 3] - plain.poses[k][:3, 3]) @ plain.normals[k]
+        np.testing.assert_allclose(offset, 0.03 - inward, atol=1e-9)  # nearer the face by the difference
+
+
+def test_thin_inward_face_grasp_holds_a_plate_seen_face_on(tmp_path, panda):
+    from shared.inference.pipeline import prepare_network_input
+    from shared.objects.mesh_import import import_mesh
+    from shared.policies.labels import label_candidates
+    from shared.rendering import get_renderer
+
+    path = tmp_path / "thin.stl"
+    trimesh.creation.box((0.12, 0.09, 0.012)).export(path)  # 12 mm: thinner than the 30 mm default inward
+    obj = import_mesh(path, name="thin-plate")
+    t = np.deg2rad(20.0)
+    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    T_cam_obj = make_pose(R, [0.0, 0.0, 0.5])
+    camera = CameraIntrinsics()
+    depth = get_renderer("pybullet", camera).render(obj, T_cam_obj)
+    prepared = prepare_network_input(depth, camera, None, True, 200)
+    x, cam = prepared.network_input, prepared.camera
+    plain, thin = best_face_grasp(x, cam), best_face_grasp(x, cam, FaceConfig(thin_inward_m=0.01))
+    assert plain is not None and thin is not None
+    labels = label_candidates(obj, panda, T_cam_obj, prepared, np.stack([plain, thin]))
+    assert not labels["force_closure"][0]  # the back jaw closes in the air behind the plate
+    assert labels["valid"][1] and labels["force_closure"][1]

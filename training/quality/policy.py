@@ -217,7 +217,8 @@ class PolicySpec:
     :mod:`shared.policies.faces`, the part grasp of :mod:`shared.policies.slices`, tried in order),
     ``robust_copies`` (the choice after AVPP by the share of displaced copies that still score at least
     ``face_below``) and ``part_candidates`` (part grasps in the ranking); ``face_balance_margin``: the face
-    grasp's ``FaceConfig.balance_margin`` and ``face_max_extent_m`` its ``max_extent_m``;
+    grasp's ``FaceConfig.balance_margin``, ``face_max_extent_m`` its ``max_extent_m`` and
+    ``face_thin_inward_m`` its ``thin_inward_m``;
     ``part_robust_copies``, ``part_top_k`` and ``flat_face_below`` as in :class:`RankingConfig`;
     ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``."""
 
@@ -239,6 +240,7 @@ class PolicySpec:
     part_contact_offset_m: float = SliceConfig.contact_offset_m
     part_top_k: int = 6
     flat_face_below: float | None = None
+    face_thin_inward_m: float | None = None
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -254,7 +256,8 @@ class PolicySpec:
                              robust_copies=self.robust_copies, part_candidates=self.part_candidates,
                              part_below=self.part_below,
                              faces=FaceConfig(balance_margin=self.face_balance_margin,
-                                              max_extent_m=self.face_max_extent_m),
+                                              max_extent_m=self.face_max_extent_m,
+                                              thin_inward_m=self.face_thin_inward_m),
                              part_robust_copies=self.part_robust_copies,
                              parts=SliceConfig(contact_offset_m=self.part_contact_offset_m),
                              part_top_k=self.part_top_k, flat_face_below=self.flat_face_below)

@@ -4,7 +4,8 @@ The built-in ``random_urdfs`` are blobby; household objects are mostly boxes, ca
 :func:`primitive_mesh` draws such shapes (``KINDS``) with their smallest width within the jaws' opening.
 ``PART_KINDS`` are shapes wider than the opening that a gripper holds by one part: open cups and bowls (by
 the rim), mugs (rim or handle) and hammer-like tools (handle or head); they are validation shapes for
-grasps away from the object's centre. :func:`add_primitives` writes shapes as STL files and adds them to
+grasps away from the object's centre. ``THIN_KINDS`` are flat shapes (plates 4-20 mm thick, some with a
+hole, as scissors' or a clamp's flat parts), validation shapes for grasps of objects seen face-on. :func:`add_primitives` writes shapes as STL files and adds them to
 the catalogue in the ``train`` split (so they can never be mistaken for evaluation objects). Sizes are
 metres; everything is drawn from ``rng``.
 """
@@ -17,6 +18,8 @@ import numpy as np
 
 KINDS = ("box", "cylinder", "capsule", "ellipsoid")
 PART_KINDS = ("cup", "bowl", "mug", "tool")
+THIN_KINDS = ("plate",)
+ALL_KINDS = KINDS + PART_KINDS + THIN_KINDS
 
 
 def primitive_mesh(kind: str, rng: np.random.Generator):
@@ -37,11 +40,13 @@ def primitive_mesh(kind: str, rng: np.random.Generator):
         radii = np.sort(rng.uniform(0.015, 0.05, 3))
         radii[0] = min(radii[0], 0.037)
         mesh.apply_scale(radii)
+    elif kind == "plate":
+        mesh = _plate(rng)
     elif kind in PART_KINDS:
         mesh = _part_mesh(kind, rng)
         mesh.apply_translation(-mesh.bounds.mean(axis=0))
     else:
-        raise ValueError(f"unknown primitive kind {kind!r}; choose from {', '.join(KINDS + PART_KINDS)}")
+        raise ValueError(f"unknown primitive kind {kind!r}; choose from {', '.join(ALL_KINDS)}")
     return mesh
 
 
@@ -66,6 +71,21 @@ def _part_mesh(kind: str, rng: np.random.Generator):
                                  rng.uniform(0.025, 0.045)))
     head.apply_translation((0.0, 0.0, length / 2))
     return trimesh.boolean.union([handle, head])
+
+
+def _plate(rng: np.random.Generator):
+    """A flat plate 4-20 mm thick (z), 40-150 mm by 30-90 mm, with a round hole through it half the time."""
+    import trimesh
+
+    thickness, length = rng.uniform(0.004, 0.02), rng.uniform(0.04, 0.15)
+    width = rng.uniform(0.03, min(0.09, length))
+    plate = trimesh.creation.box((length, width, thickness))
+    if rng.random() < 0.5:
+        hole = trimesh.creation.cylinder(radius=rng.uniform(0.2, 0.35) * width, height=3 * thickness,
+                                         sections=24)
+        hole.apply_translation((rng.uniform(-0.25, 0.25) * length, 0.0, 0.0))
+        plate = trimesh.boolean.difference([plate, hole])
+    return plate
 
 
 def _vessel(top: float, bottom: float, height: float, wall: float, curved: bool = False):

@@ -1,0 +1,127 @@
+"""Per-view study of the default policy's grasp sources (ranked choice, flat face, face, part grasp).
+
+Every source is a variant of the bundled ranked policy that returns that source's grasp whenever it has
+one (else the ranked choice); all are judged on the harness's paired views (:mod:`training.evaluate.core`),
+so per view one can compare what each source would have given and what the shipped order gives. Writes
+``OUT/sources.csv``: one row per (object, view) with, per source, whether it had a grasp, FC, the robust
+FC share and the ranked score, plus the view's features the policy can see.
+
+    python -m bench.study_sources --objects "usr-pval2-*,rnd-05?" --views 8 --robust-n 30 --out OUT
+
+Evaluation objects (YCB) are for the final check only: run this on training or validation objects.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import multiprocessing as mp
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+SOURCES = {  # source -> (fallbacks, the ranked score under which each is tried)
+    "ranked": ((), None),
+    "flat_face": (("flat_faces",), 1e9),
+    "face": (("faces",), 1e9),
+    "part": (("parts",), 1e9),
+}
+
+
+class _Recording:
+    """A predictor around a :class:`RankedPolicy` that keeps the last choice (seed and score)."""
+
+    def __init__(self, policy, config):
+        from shared.policies.ranking import RankedPolicy
+
+        self.inner = RankedPolicy(policy.scorer, policy.hand, policy.camera, policy.seeders, config,
+                                  model_id=policy.model_id, record=policy.record)
+        self.model_id, self.camera, self.hand = policy.model_id, policy.camera, policy.hand
+        self.record = policy.record
+        self.last = None
+
+    def predict(self, depth):
+        from shared.geometry.pose import pose_to_pos_rpy
+
+        self.last = self.inner.choose(np.asarray(depth, dtype=np.float32))
+        return pose_to_pos_rpy(self.last.T)
+
+
+def _predictors(face_options: dict):
+    from training.predictor import load_predictor
+
+    base = load_predictor("default")
+    out = {}
+    faces = replace(base.config.faces, **face_options)
+    for name, (fallbacks, below) in SOURCES.items():
+        config = replace(base.config, fallbacks=fallbacks, face_below=below, flat_face_below=below,
+                         part_below=None, faces=faces)
+        out[name] = _Recording(base, config)
+    return base, out
+
+
+def _object_rows(args):
+    obj, views, robust_n, seed, face_options, sources = args
+    from shared.geometry.camera import CameraIntrinsics
+    from shared.rendering import get_renderer
+    from shared.rendering.poses import PoseSamplerConfig
+    from shared.rendering.views import render_view
+    from training.evaluate.core import copy_rng, evaluate_sample, view_rng
+
+    base, preds = _predictors(face_options)
+    preds = {k: v for k, v in preds.items() if k in sources}
+    render = get_renderer("pybullet", CameraIntrinsics())
+    hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
+    rng = view_rng(seed, obj.id)
+    rows = []
+    for j in range(views):
+        depth, T = render_view(obj, hull, render, PoseSamplerConfig(), rng)
+        row = {"object": obj.id, "view": j}
+        for name, p in preds.items():
+            o = evaluate_sample(obj, base.hand, p, depth, T, render.camera, robust_n,
+                                copy_rng(seed, obj.id, j), view=j, method=name)
+            seed_used = p.last.seed if p.last is not None else 99
+            row[f"{name}_has"] = int(name == "ranked" or seed_used < 0)
+            row[f"{name}_fc"] = int(o.force_closure)
+            row[f"{name}_rfc"] = round(o.robust_fc, 3)
+            row[f"{name}_fail"] = o.failure
+            row["score"] = round(float(p.last.score), 3) if p.last is not None else float("nan")
+        valid = depth > 0
+        row["pixels"] = int(valid.sum())
+        rows.append(row)
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--objects", required=True)
+    ap.add_argument("--views", type=int, default=8)
+    ap.add_argument("--robust-n", type=int, default=30)
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--sources", default=",".join(SOURCES), help="comma list of sources to judge")
+    ap.add_argument("--face", action="append", default=[], metavar="KEY=VALUE",
+                    help="a FaceConfig option for the face sources, e.g. thin_inward_m=0.01")
+    a = ap.parse_args()
+    from shared.objects.catalogue import Catalogue
+    from training.evaluate.run import portable
+
+    cat = Catalogue()
+    objs = [portable(cat.load(e)) for e in cat.select(a.objects)]
+    face_options = {k: float(v) for k, v in (kv.split("=", 1) for kv in a.face)}
+    sources = tuple(a.sources.split(","))
+    jobs = [(o, a.views, a.robust_n, a.seed, face_options, sources) for o in objs]
+    with mp.get_context("forkserver").Pool(a.workers) as pool:
+        rows = [r for rs in pool.imap(_object_rows, jobs) for r in rs]
+    a.out.mkdir(parents=True, exist_ok=True)
+    with open(a.out / "sources.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(f"{len(rows)} views -> {a.out / 'sources.csv'}")
+
+
+if __name__ == "__main__":
+    main()
