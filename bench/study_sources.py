@@ -110,7 +110,8 @@ def main() -> None:
 
     cat = Catalogue()
     objs = [portable(cat.load(e)) for e in cat.select(a.objects)]
-    face_options = {k: float(v) for k, v in (kv.split("=", 1) for kv in a.face)}
+    face_options = {k: (v == "true") if v in ("true", "false") else float(v)
+                    for k, v in (kv.split("=", 1) for kv in a.face)}
     sources = tuple(a.sources.split(","))
     jobs = [(o, a.views, a.robust_n, a.seed, face_options, sources) for o in objs]
     with mp.get_context("forkserver").Pool(a.workers) as pool:

@@ -55,8 +55,8 @@ def primitives(
     prefix: Annotated[str, typer.Option("--prefix", help="Name prefix in the catalogue.")] = "prim",
     kinds: Annotated[str, typer.Option("--kinds", help="Comma-separated shape kinds, drawn in turn: box, "
                                        "cylinder, capsule, ellipsoid (they fit the jaws; the default) or "
-                                       "cup, bowl, mug, tool (held by a part) or plate (thin, "
-                                       "seen face-on).")
+                                       "cup, bowl, mug, tool (held by a part) or plate, arc "
+                                       "(thin or bent).")
                      ] = "box,cylinder,capsule,ellipsoid",
 ) -> None:
     """Generate shapes (by default boxes, cylinders, capsules and ellipsoids that fit the jaws); add them as

@@ -15,7 +15,8 @@ normals), and for each builds one GCP pose ``T`` (4, 4) in the camera's optical 
   direction);
 * position: the object's centroid moved along the normal onto the face's plane, then ``inward_m`` into the
   object, so that the front jaw opens in front of the face and the back jaw reaches as deep behind it as
-  the opening allows; along the approach, at most ``reach_m`` beyond the object's nearest visible point,
+  the opening allows (with ``thin_inward_m``: only half the object's estimated thickness, so that the
+  back jaw of a thin object closes on its hidden face, not in the air behind it); along the approach, at most ``reach_m`` beyond the object's nearest visible point,
   so that the palm stays outside a large object (the fingers are only so long)).
 
 Each face also gets the object's visible extent along its normal (m), a lower bound of the object's
@@ -51,7 +52,8 @@ class FaceConfig:
     with ``max_spread_deg`` :func:`best_face_grasp` returns only a face whose normals spread at most that;
     with ``thin_inward_m`` the GCP goes only half the face's visible extent behind it (at least
     ``thin_inward_m``, at most ``inward_m``), so that the back jaw of a thin object (a plate seen face-on,
-    thinner than ``inward_m``) still reaches the hidden face instead of closing in the air behind it."""
+    thinner than ``inward_m``) still reaches the hidden face instead of closing in the air behind it; with
+    ``on_face`` the jaws are centred on a point of the face (:func:`face_pose`), not the object's centroid."""
 
     normal_step_px: int = 3
     max_jump_m: float = 0.02
@@ -66,6 +68,7 @@ class FaceConfig:
     balance_margin: float | None = None
     max_spread_deg: float | None = None
     thin_inward_m: float | None = None
+    on_face: bool = False
 
 
 @dataclass(frozen=True)
@@ -137,9 +140,11 @@ def dominant_faces(normals: np.ndarray, config: FaceConfig = FaceConfig()
 
 
 def face_pose(normal: np.ndarray, face_points: np.ndarray, points: np.ndarray, inward_m: float,
-              reach_m: float) -> np.ndarray:
+              reach_m: float, on_face: bool = False) -> np.ndarray:
     """GCP pose (4, 4) closing along ``normal`` (3,) (unit, towards the camera) of a face whose points are
-    ``face_points`` (m, 3), for an object whose points are ``points`` (n, 3); see the module doc."""
+    ``face_points`` (m, 3), for an object whose points are ``points`` (n, 3); see the module doc. With
+    ``on_face`` the jaws are centred on the face point nearest the face points' mean instead of the object
+    points' centroid (which lies off a curved or hollow object)."""
     y = np.asarray(normal, dtype=float)
     view = np.array([0.0, 0.0, 1.0])
     a = view - (view @ y) * y
@@ -150,9 +155,12 @@ def face_pose(normal: np.ndarray, face_points: np.ndarray, points: np.ndarray, i
         a = -a
     x = np.cross(y, a)
     centroid = points.mean(axis=0)
-    on_face = centroid + ((face_points.mean(axis=0) - centroid) @ y) * y
+    if on_face:
+        mean = face_points.mean(axis=0)
+        centroid = face_points[int(np.argmin(np.linalg.norm(face_points - mean, axis=1)))]
+    at_face = centroid + ((face_points.mean(axis=0) - centroid) @ y) * y
     along = min(0.0, (points @ a).min() + reach_m - centroid @ a)
-    return make_pose(np.stack([x, y, a], axis=1), on_face - inward_m * y + along * a)
+    return make_pose(np.stack([x, y, a], axis=1), at_face - inward_m * y + along * a)
 
 
 def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> FaceGrasps:
@@ -174,7 +182,7 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
     if config.thin_inward_m is not None:  # the GCP in the middle of a thin object, not behind it
         inward = np.minimum(inward, np.maximum(config.thin_inward_m, 0.5 * face_thickness(extents, spreads,
                                                                                             config)))
-    poses = [face_pose(m, face_points[members], points, float(d), config.reach_m)
+    poses = [face_pose(m, face_points[members], points, float(d), config.reach_m, config.on_face)
              for (m, _, members), d in zip(faces, inward, strict=True)]
     return FaceGrasps(np.stack(poses), normals, np.array([s for _, s, _ in faces]), extents, spreads)
 

@@ -233,10 +233,10 @@ def test_policy_spec_passes_its_options_to_the_ranking():
 
     spec = PolicySpec(fallbacks=("faces", "parts", "walls"), face_max_extent_m=0.07, face_balance_margin=1.2,
                       part_contact_offset_m=0.01, part_robust_copies=4, part_candidates=3, part_below=9.0,
-                      face_thin_inward_m=0.012)
+                      face_thin_inward_m=0.012, face_reach_m=0.035, face_on_face=True)
     r = spec.ranking()
     assert r.fallbacks == ("faces", "parts", "walls") and r.faces.max_extent_m == 0.07
-    assert r.faces.thin_inward_m == 0.012
+    assert r.faces.thin_inward_m == 0.012 and r.faces.reach_m == 0.035 and r.faces.on_face
     assert r.faces.balance_margin == 1.2 and r.parts.contact_offset_m == 0.01
     assert (r.part_robust_copies, r.part_candidates, r.part_below) == (4, 3, 9.0)
     assert PolicySpec().ranking().faces == FaceConfig() and PolicySpec().ranking().parts == SliceConfig()

@@ -217,8 +217,9 @@ class PolicySpec:
     :mod:`shared.policies.faces`, the part grasp of :mod:`shared.policies.slices`, tried in order),
     ``robust_copies`` (the choice after AVPP by the share of displaced copies that still score at least
     ``face_below``) and ``part_candidates`` (part grasps in the ranking); ``face_balance_margin``: the face
-    grasp's ``FaceConfig.balance_margin``, ``face_max_extent_m`` its ``max_extent_m`` and
-    ``face_thin_inward_m`` its ``thin_inward_m``;
+    grasp's ``FaceConfig.balance_margin``, ``face_max_extent_m`` its ``max_extent_m``,
+    ``face_thin_inward_m`` its ``thin_inward_m``, ``face_reach_m`` its ``reach_m`` and ``face_on_face`` its
+    ``on_face``;
     ``part_robust_copies``, ``part_top_k`` and ``flat_face_below`` as in :class:`RankingConfig`;
     ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``."""
 
@@ -241,6 +242,8 @@ class PolicySpec:
     part_top_k: int = 6
     flat_face_below: float | None = None
     face_thin_inward_m: float | None = None
+    face_reach_m: float = FaceConfig.reach_m
+    face_on_face: bool = False
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -257,7 +260,8 @@ class PolicySpec:
                              part_below=self.part_below,
                              faces=FaceConfig(balance_margin=self.face_balance_margin,
                                               max_extent_m=self.face_max_extent_m,
-                                              thin_inward_m=self.face_thin_inward_m),
+                                              thin_inward_m=self.face_thin_inward_m,
+                                              reach_m=self.face_reach_m, on_face=self.face_on_face),
                              part_robust_copies=self.part_robust_copies,
                              parts=SliceConfig(contact_offset_m=self.part_contact_offset_m),
                              part_top_k=self.part_top_k, flat_face_below=self.flat_face_below)

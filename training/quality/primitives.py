@@ -5,7 +5,8 @@ The built-in ``random_urdfs`` are blobby; household objects are mostly boxes, ca
 ``PART_KINDS`` are shapes wider than the opening that a gripper holds by one part: open cups and bowls (by
 the rim), mugs (rim or handle) and hammer-like tools (handle or head); they are validation shapes for
 grasps away from the object's centre. ``THIN_KINDS`` are flat shapes (plates 4-20 mm thick, some with a
-hole, as scissors' or a clamp's flat parts), validation shapes for grasps of objects seen face-on. :func:`add_primitives` writes shapes as STL files and adds them to
+hole, as scissors' or a clamp's flat parts) and bent tubes (arcs, banana-like: their centroid lies off the
+object), validation shapes for grasps of objects seen face-on. :func:`add_primitives` writes shapes as STL files and adds them to
 the catalogue in the ``train`` split (so they can never be mistaken for evaluation objects). Sizes are
 metres; everything is drawn from ``rng``.
 """
@@ -18,7 +19,7 @@ import numpy as np
 
 KINDS = ("box", "cylinder", "capsule", "ellipsoid")
 PART_KINDS = ("cup", "bowl", "mug", "tool")
-THIN_KINDS = ("plate",)
+THIN_KINDS = ("plate", "arc")
 ALL_KINDS = KINDS + PART_KINDS + THIN_KINDS
 
 
@@ -42,6 +43,9 @@ def primitive_mesh(kind: str, rng: np.random.Generator):
         mesh.apply_scale(radii)
     elif kind == "plate":
         mesh = _plate(rng)
+    elif kind == "arc":
+        mesh = _arc(rng)
+        mesh.apply_translation(-mesh.bounds.mean(axis=0))
     elif kind in PART_KINDS:
         mesh = _part_mesh(kind, rng)
         mesh.apply_translation(-mesh.bounds.mean(axis=0))
@@ -86,6 +90,19 @@ def _plate(rng: np.random.Generator):
         hole.apply_translation((rng.uniform(-0.25, 0.25) * length, 0.0, 0.0))
         plate = trimesh.boolean.difference([plate, hole])
     return plate
+
+
+def _arc(rng: np.random.Generator):
+    """A bent tube (a torus cut by a chord): 12-20 mm radius, bent on a 50-100 mm radius, 110-180 mm long."""
+    import trimesh
+
+    major, minor = rng.uniform(0.05, 0.1), rng.uniform(0.012, 0.02)
+    ring = trimesh.creation.torus(major_radius=major, minor_radius=minor, major_sections=48,
+                                  minor_sections=16)
+    cut = major * rng.uniform(0.1, 0.45)  # keep the part beyond x = cut: a shorter or longer arc
+    keep = trimesh.creation.box((2 * major, 4 * major, 4 * minor))
+    keep.apply_translation((cut + major, 0.0, 0.0))
+    return trimesh.boolean.intersection([ring, keep])
 
 
 def _vessel(top: float, bottom: float, height: float, wall: float, curved: bool = False):

@@ -1,0 +1,70 @@
+"""Replay the ranked policy's fallback order on a per-view study (``bench/study_sources.py``'s sources.csv).
+
+Each view of the study has every source's outcome (ranked choice, flat face, face, part grasp) and the ranked
+score, so the policy "flat face where the score is below ``--flat-below``, else the face grasp where it is
+below ``--face-below``, else the part grasp where it is below ``--part-below``, else the ranked choice" can be
+replayed without running it: the FC and robust-FC means per object, then over objects (as Table I's mean
+row). ``--faces-from CSV`` takes the two face sources from another study of the same views (a run with other
+``FaceConfig`` options and ``--sources flat_face,face``).
+
+    python -m bench.simulate_fallbacks OUT/sources.csv --face-below 5 15
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from collections import defaultdict
+from pathlib import Path
+
+FACE_COLUMNS = ("flat_face_has", "flat_face_fc", "flat_face_rfc", "face_has", "face_fc", "face_rfc")
+ORDER = (("flat_face", "flat_below"), ("face", "face_below"), ("part", "part_below"))
+
+
+def read_rows(path: Path, faces_from: Path | None = None) -> list[dict]:
+    """The study's rows, the face sources replaced by those of ``faces_from`` (same objects and views)."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if faces_from is not None:
+        with open(faces_from, newline="") as f:
+            other = {(r["object"], r["view"]): r for r in csv.DictReader(f)}
+        for r in rows:
+            o = other[(r["object"], r["view"])]
+            r.update({k: o[k] for k in FACE_COLUMNS})
+    return rows
+
+
+def replay(rows: list[dict], flat_below: float, face_below: float, part_below: float) -> tuple[float, float]:
+    """``(FC %, robust FC %)``, per-object means averaged over objects, of the policy with these thresholds."""
+    limits = {"flat_below": flat_below, "face_below": face_below, "part_below": part_below}
+    per_object: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    for r in rows:
+        source = "ranked"
+        for name, limit in ORDER:
+            if int(r[f"{name}_has"]) and float(r["score"]) < limits[limit]:
+                source = name
+                break
+        per_object[r["object"]].append((float(r[f"{source}_fc"]), float(r[f"{source}_rfc"])))
+    means = [tuple(sum(v[i] for v in vals) / len(vals) for i in range(2)) for vals in per_object.values()]
+    return tuple(100.0 * sum(m[i] for m in means) / len(means) for i in range(2))  # type: ignore[return-value]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("sources", type=Path)
+    ap.add_argument("--faces-from", type=Path)
+    ap.add_argument("--flat-below", type=float, nargs="+", default=[1e9])
+    ap.add_argument("--face-below", type=float, nargs="+", default=[5.0])
+    ap.add_argument("--part-below", type=float, nargs="*", default=[], help="default: the face threshold")
+    a = ap.parse_args()
+    rows = read_rows(a.sources, a.faces_from)
+    print(f"{len(rows)} views; flat_below face_below part_below: FC % / robust FC %")
+    for flat in a.flat_below:
+        for face in a.face_below:
+            for part in a.part_below or [face]:
+                fc, rfc = replay(rows, flat, face, part)
+                print(f"{flat:g} {face:g} {part:g}: {fc:.1f} / {rfc:.1f}")
+
+
+if __name__ == "__main__":
+    main()
