@@ -11,7 +11,7 @@ all see the same load:
 * ``faces``: the face grasp as the only fallback (the previous release);
 * ``faces+parts``: then the part grasp;
 * ``record``: the bundled record's own policy, whatever it is (this release: a flat face's grasp first,
-  whatever the ranked score, then face and part grasps below 5).
+  whatever the ranked score, then face and part grasps below 15, the sixth session's face placement).
 
 Reported per policy: p50, p90, p99 and max over views of the pipeline's wall time (ms), and how often each
 fallback answered (``RankedChoice.seed`` -1: face, -2: part, -3: wall, -4: flat face).

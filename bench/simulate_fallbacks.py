@@ -35,7 +35,7 @@ def read_rows(path: Path, faces_from: Path | None = None) -> list[dict]:
 
 
 def replay(rows: list[dict], flat_below: float, face_below: float, part_below: float) -> tuple[float, float]:
-    """``(FC %, robust FC %)``, per-object means averaged over objects, of the policy with these thresholds."""
+    """``(FC %, robust FC %)`` of the policy with these thresholds (per-object means, then over objects)."""
     limits = {"flat_below": flat_below, "face_below": face_below, "part_below": part_below}
     per_object: dict[str, list[tuple[float, float]]] = defaultdict(list)
     for r in rows:

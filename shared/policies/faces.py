@@ -13,11 +13,12 @@ normals), and for each builds one GCP pose ``T`` (4, 4) in the camera's optical 
 * approach (GCP z) = the viewing direction (camera +z) made perpendicular to the normal: as close to a top
   grasp as closing along the normal allows (for a face looking straight at the camera, an image-plane
   direction);
-* position: the object's centroid moved along the normal onto the face's plane, then ``inward_m`` into the
-  object, so that the front jaw opens in front of the face and the back jaw reaches as deep behind it as
-  the opening allows (with ``thin_inward_m``: only half the object's estimated thickness, so that the
-  back jaw of a thin object closes on its hidden face, not in the air behind it); along the approach, at most ``reach_m`` beyond the object's nearest visible point,
-  so that the palm stays outside a large object (the fingers are only so long)).
+* position: the object's centroid (with ``on_face``: the face point nearest the face's mean) moved along the
+  normal onto the face's plane, then ``inward_m`` into the object, so that the front jaw opens in front of the
+  face and the back jaw reaches as deep behind it as the opening allows (with ``thin_inward_m``: only half the
+  object's estimated thickness, so that the back jaw of a thin object closes on its hidden face, not in the
+  air behind it); along the approach, at most ``reach_m`` beyond the object's nearest visible point, so that
+  the palm stays outside a large object (the fingers are only so long)).
 
 Each face also gets the object's visible extent along its normal (m), a lower bound of the object's
 thickness there, and the spread of its normals (mean angle from the face's normal, degrees): a flat face has

@@ -27,15 +27,19 @@ def test_part_shapes_are_added_as_train_objects_and_unknown_kinds_exit_2(isolate
     assert bad.exit_code == 2 and "spoon" in bad.output
 
 
-def test_plates_are_thin_watertight_train_objects(isolated_home, tmp_path):
+def test_plates_are_thin_and_arcs_bent_watertight_train_objects(isolated_home, tmp_path):
     from shared.objects.catalogue import Catalogue
 
     ok = CliRunner().invoke(build_app(), ["quality", "primitives", "--count", "6", "--seed", "5", "--prefix",
-                                          "pl", "--kinds", "plate", "--out", str(tmp_path / "plates")])
+                                          "pl", "--kinds", "plate,arc", "--out", str(tmp_path / "thin")])
     assert ok.exit_code == 0, ok.output
-    entries = Catalogue().select("usr-pl-plate-*")
+    entries = Catalogue().select("usr-pl-*")
     assert len(entries) == 6 and all(e.split == "train" for e in entries)
     for e in entries:
         mesh = Catalogue().load(e.id).mesh
         extents = np.sort(mesh.extents)
-        assert mesh.is_watertight and 0.004 <= extents[0] <= 0.02 + 1e-9 and extents[1] >= 0.03
+        assert mesh.is_watertight
+        if "-plate-" in e.id:
+            assert 0.004 <= extents[0] <= 0.02 + 1e-9 and extents[1] >= 0.03
+        else:  # a bent tube 24-40 mm thick, at least 80 mm long
+            assert 0.024 <= extents[0] <= 0.04 + 1e-9 and extents[2] >= 0.08

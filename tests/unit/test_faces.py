@@ -11,8 +11,14 @@ from hypothesis import strategies as st
 from shared.geometry.camera import CameraIntrinsics
 from shared.geometry.pose import make_pose
 from shared.hands import load_hand
-from shared.policies.faces import (FaceConfig, best_face_grasp, depth_normals, dominant_faces, face_grasps,
-                                   face_thickness)
+from shared.policies.faces import (
+    FaceConfig,
+    best_face_grasp,
+    depth_normals,
+    dominant_faces,
+    face_grasps,
+    face_thickness,
+)
 from shared.policies.ranking import RankedPolicy, RankingConfig
 
 
@@ -212,3 +218,22 @@ def test_thin_inward_face_grasp_holds_a_plate_seen_face_on(tmp_path, panda):
     labels = label_candidates(obj, panda, T_cam_obj, prepared, np.stack([plain, thin]))
     assert not labels["force_closure"][0]  # the back jaw closes in the air behind the plate
     assert labels["valid"][1] and labels["force_closure"][1]
+
+
+def test_on_face_centres_the_jaws_on_the_face_not_off_a_bent_object():
+    camera = CameraIntrinsics()
+    v, u = np.mgrid[0:200, 0:200]
+    r = np.hypot(u - 100.0, v - 100.0)
+    ring = (r > 40) & (r < 52) & (u > 96)  # a flat "C" seen face-on: its centroid lies in the gap
+    depth = np.where(ring, 0.45, 0.0).astype(np.float32)
+    plain = face_grasps(depth, camera, FaceConfig(reach_m=1.0))  # no move along the approach
+    centred = face_grasps(depth, camera, FaceConfig(reach_m=1.0, on_face=True))
+
+    def on_object(T):
+        p = T[:3, 3] + 0.03 * T[:3, 1]  # back on the face plane, along the closing axis (towards the camera)
+        col, row = camera.fx * p[0] / p[2] + camera.cx, camera.fy * p[1] / p[2] + camera.cy
+        return bool(ring[int(round(row)), int(round(col))])
+
+    assert len(plain.poses) and not on_object(plain.poses[0])
+    assert on_object(centred.poses[0])
+    np.testing.assert_allclose(centred.poses[0][:3, :3], plain.poses[0][:3, :3])  # the same axes

@@ -2,13 +2,13 @@
 
 The built-in ``random_urdfs`` are blobby; household objects are mostly boxes, cans, bottles and balls.
 :func:`primitive_mesh` draws such shapes (``KINDS``) with their smallest width within the jaws' opening.
-``PART_KINDS`` are shapes wider than the opening that a gripper holds by one part: open cups and bowls (by
-the rim), mugs (rim or handle) and hammer-like tools (handle or head); they are validation shapes for
-grasps away from the object's centre. ``THIN_KINDS`` are flat shapes (plates 4-20 mm thick, some with a
-hole, as scissors' or a clamp's flat parts) and bent tubes (arcs, banana-like: their centroid lies off the
-object), validation shapes for grasps of objects seen face-on. :func:`add_primitives` writes shapes as STL files and adds them to
-the catalogue in the ``train`` split (so they can never be mistaken for evaluation objects). Sizes are
-metres; everything is drawn from ``rng``.
+``PART_KINDS`` are shapes wider than the opening that a gripper holds by one part: open cups and bowls (by the
+rim), mugs (rim or handle) and hammer-like tools (handle or head); they are validation shapes for grasps away
+from the object's centre. ``THIN_KINDS`` are flat shapes (plates 4-20 mm thick, some with a hole, as scissors'
+or a clamp's flat parts) and bent tubes (arcs, banana-like: their centroid lies off the object), validation
+shapes for grasps of objects seen face-on. :func:`add_primitives` writes shapes as STL files and adds them to
+the catalogue in the ``train`` split (so they can never be mistaken for evaluation objects). Sizes are metres;
+everything is drawn from ``rng``.
 """
 
 from __future__ import annotations
