@@ -51,9 +51,10 @@ class FaceConfig:
     extent times it behind the face, so that the back jaw, behind a thick object, keeps the front jaw's
     clearance from the hidden face (the extent is a lower bound of the thickness, hence the margin);
     with ``max_spread_deg`` :func:`best_face_grasp` returns only a face whose normals spread at most that;
-    with ``thin_inward_m`` the GCP goes only half the face's visible extent behind it (at least
-    ``thin_inward_m``, at most ``inward_m``), so that the back jaw of a thin object (a plate seen face-on,
-    thinner than ``inward_m``) still reaches the hidden face instead of closing in the air behind it; with
+    with ``thin_inward_m`` the GCP goes only half the object's estimated thickness (:func:`face_thickness`)
+    behind the face (at least ``thin_inward_m``, at most ``inward_m``), so that the back jaw of a thin
+    object (a plate seen face-on, thinner than ``inward_m``) still reaches the hidden face instead of closing
+    in the air behind it; with
     ``on_face`` the jaws are centred on a point of the face (:func:`face_pose`), not the object's centroid."""
 
     normal_step_px: int = 3
@@ -155,12 +156,12 @@ def face_pose(normal: np.ndarray, face_points: np.ndarray, points: np.ndarray, i
     if a[2] < 0:
         a = -a
     x = np.cross(y, a)
-    centroid = points.mean(axis=0)
+    anchor = points.mean(axis=0)  # where the jaws are centred, before moving onto the face's plane
     if on_face:
         mean = face_points.mean(axis=0)
-        centroid = face_points[int(np.argmin(np.linalg.norm(face_points - mean, axis=1)))]
-    at_face = centroid + ((face_points.mean(axis=0) - centroid) @ y) * y
-    along = min(0.0, (points @ a).min() + reach_m - centroid @ a)
+        anchor = face_points[int(np.argmin(np.linalg.norm(face_points - mean, axis=1)))]
+    at_face = anchor + ((face_points.mean(axis=0) - anchor) @ y) * y
+    along = min(0.0, (points @ a).min() + reach_m - anchor @ a)
     return make_pose(np.stack([x, y, a], axis=1), at_face - inward_m * y + along * a)
 
 

@@ -93,7 +93,7 @@ def _plate(rng: np.random.Generator):
 
 
 def _arc(rng: np.random.Generator):
-    """A bent tube (a torus cut by a chord): 12-20 mm radius, bent on a 50-100 mm radius, 110-180 mm long."""
+    """A bent tube (a torus cut by a chord): 12-20 mm radius, bent on a 50-100 mm radius, 90-240 mm across."""
     import trimesh
 
     major, minor = rng.uniform(0.05, 0.1), rng.uniform(0.012, 0.02)
