@@ -61,16 +61,23 @@ def _predictors(face_options: dict):
     return base, out
 
 
+_WORKER: dict = {}  # per worker process: the bundled policy and its source variants, loaded once
+
+
+def _init_worker(face_options: dict, sources: tuple[str, ...]) -> None:
+    base, preds = _predictors(face_options)
+    _WORKER.update(base=base, preds={k: v for k, v in preds.items() if k in sources})
+
+
 def _object_rows(args):
-    obj, views, robust_n, seed, face_options, sources = args
+    obj, views, robust_n, seed = args
     from shared.geometry.camera import CameraIntrinsics
     from shared.rendering import get_renderer
     from shared.rendering.poses import PoseSamplerConfig
     from shared.rendering.views import render_view
     from training.evaluate.core import copy_rng, evaluate_sample, view_rng
 
-    base, preds = _predictors(face_options)
-    preds = {k: v for k, v in preds.items() if k in sources}
+    base, preds = _WORKER["base"], _WORKER["preds"]
     render = get_renderer("pybullet", CameraIntrinsics())
     hull = np.asarray(obj.mesh.convex_hull.vertices, dtype=float)
     rng = view_rng(seed, obj.id)
@@ -78,17 +85,18 @@ def _object_rows(args):
     for j in range(views):
         depth, T = render_view(obj, hull, render, PoseSamplerConfig(), rng)
         row = {"object": obj.id, "view": j}
+        row["score"] = float("nan")  # the ranked score: the same for every source
         for name, p in preds.items():
+            p.last = None  # the pipeline may reject the view before the policy runs
             o = evaluate_sample(obj, base.hand, p, depth, T, render.camera, robust_n,
                                 copy_rng(seed, obj.id, j), view=j, method=name)
-            seed_used = p.last.seed if p.last is not None else 99
-            row[f"{name}_has"] = int(name == "ranked" or seed_used < 0)
+            row[f"{name}_has"] = int(name == "ranked" or (p.last is not None and p.last.seed < 0))
             row[f"{name}_fc"] = int(o.force_closure)
             row[f"{name}_rfc"] = round(o.robust_fc, 3)
             row[f"{name}_fail"] = o.failure
-            row["score"] = round(float(p.last.score), 3) if p.last is not None else float("nan")
-        valid = depth > 0
-        row["pixels"] = int(valid.sum())
+            if p.last is not None:
+                row["score"] = round(float(p.last.score), 3)
+        row["pixels"] = int((depth > 0).sum())
         rows.append(row)
     return rows
 
@@ -113,8 +121,8 @@ def main() -> None:
     face_options = {k: (v == "true") if v in ("true", "false") else float(v)
                     for k, v in (kv.split("=", 1) for kv in a.face)}
     sources = tuple(a.sources.split(","))
-    jobs = [(o, a.views, a.robust_n, a.seed, face_options, sources) for o in objs]
-    with mp.get_context("forkserver").Pool(a.workers) as pool:
+    jobs = [(o, a.views, a.robust_n, a.seed) for o in objs]
+    with mp.get_context("forkserver").Pool(a.workers, _init_worker, (face_options, sources)) as pool:
         rows = [r for rs in pool.imap(_object_rows, jobs) for r in rs]
     a.out.mkdir(parents=True, exist_ok=True)
     with open(a.out / "sources.csv", "w", newline="") as f:

@@ -182,11 +182,10 @@ def test_flat_faces_fallback_takes_a_flat_face_whatever_the_ranked_score(tmp_pat
 
 @given(st.floats(0.0, 0.05), st.floats(0.005, 0.03))
 @settings(max_examples=25, deadline=None)
-def test_thin_inward_puts_the_gcp_half_the_visible_extent_behind_the_face(extent, floor):
+def test_thin_inward_puts_the_gcp_half_the_estimated_thickness_behind_the_face(extent, floor):
     camera = CameraIntrinsics()
     v, u = np.mgrid[0:200, 0:200]
-    slope = extent / 100.0 / (0.45 / camera.fx)  # the roof's depth rises ``extent`` over its half width
-    depth = (0.45 + slope * 0.45 / camera.fx * np.abs(u - 100)).astype(np.float32)
+    depth = (0.45 + extent / 100.0 * np.abs(u - 100)).astype(np.float32)  # a roof rising ``extent`` per side
     plain = face_grasps(depth, camera)
     thin = face_grasps(depth, camera, FaceConfig(thin_inward_m=floor))
     assert len(plain.poses) and len(thin.poses) == len(plain.poses)
