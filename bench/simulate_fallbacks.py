@@ -7,13 +7,19 @@ replayed without running it: the FC and robust-FC means per object, then over ob
 row). ``--faces-from CSV`` takes the two face sources from another study of the same views (a run with other
 ``FaceConfig`` options and ``--sources flat_face,face``).
 
+With ``--source-choice`` the replay is that of ``RankingConfig.source_choice``: every fallback below its
+threshold competes with the ranked choice by the quality network's logit of its pose after AVPP (the study's
+``*_net`` columns) plus ``--bias SOURCE=OFFSET``; where none is free, the first fallback as without it.
+
     python -m bench.simulate_fallbacks OUT/sources.csv --face-below 5 15
+    python -m bench.simulate_fallbacks OUT/sources.csv --face-below 15 --source-choice --bias part=-1
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import math
 from collections import defaultdict
 from pathlib import Path
 
@@ -49,6 +55,26 @@ def replay(rows: list[dict], flat_below: float, face_below: float, part_below: f
     return tuple(100.0 * sum(m[i] for m in means) / len(means) for i in range(2))  # type: ignore[return-value]
 
 
+def replay_choice(rows: list[dict], flat_below: float, face_below: float, part_below: float,
+                  bias: dict[str, float]) -> tuple[float, float]:
+    """``(FC %, robust FC %)`` of the source choice (see the module doc) with these thresholds and biases."""
+    limits = {"flat_below": flat_below, "face_below": face_below, "part_below": part_below}
+    per_object: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    for r in rows:
+        options = [("ranked", float(r["ranked_net"]))]
+        for name, limit in ORDER:
+            if int(r[f"{name}_has"]) and float(r["score"]) < limits[limit]:
+                options.append((name, float(r[f"{name}_net"]) + bias.get(name, 0.0)))
+        values = [v if math.isfinite(v) else -math.inf for _, v in options]
+        if any(math.isfinite(v) for v in values):
+            source = options[max(range(len(values)), key=values.__getitem__)][0]
+        else:
+            source = options[min(1, len(options) - 1)][0]
+        per_object[r["object"]].append((float(r[f"{source}_fc"]), float(r[f"{source}_rfc"])))
+    means = [tuple(sum(v[i] for v in vals) / len(vals) for i in range(2)) for vals in per_object.values()]
+    return tuple(100.0 * sum(m[i] for m in means) / len(means) for i in range(2))  # type: ignore[return-value]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sources", type=Path)
@@ -56,13 +82,18 @@ def main() -> None:
     ap.add_argument("--flat-below", type=float, nargs="+", default=[1e9])
     ap.add_argument("--face-below", type=float, nargs="+", default=[5.0])
     ap.add_argument("--part-below", type=float, nargs="*", default=[], help="default: the face threshold")
+    ap.add_argument("--source-choice", action="store_true", help="replay RankingConfig.source_choice")
+    ap.add_argument("--bias", action="append", default=[], metavar="SOURCE=OFFSET",
+                    help="with --source-choice: a source's offset (flat_face, face, part)")
     a = ap.parse_args()
+    bias = {k: float(v) for k, v in (kv.split("=", 1) for kv in a.bias)}
     rows = read_rows(a.sources, a.faces_from)
     print(f"{len(rows)} views; flat_below face_below part_below: FC % / robust FC %")
     for flat in a.flat_below:
         for face in a.face_below:
             for part in a.part_below or [face]:
-                fc, rfc = replay(rows, flat, face, part)
+                fc, rfc = (replay_choice(rows, flat, face, part, bias) if a.source_choice
+                           else replay(rows, flat, face, part))
                 print(f"{flat:g} {face:g} {part:g}: {fc:.1f} / {rfc:.1f}")
 
 

@@ -4,7 +4,9 @@ Every source is a variant of the bundled ranked policy that returns that source'
 one (else the ranked choice); all are judged on the harness's paired views (:mod:`training.evaluate.core`),
 so per view one can compare what each source would have given and what the shipped order gives. Writes
 ``OUT/sources.csv``: one row per (object, view) with, per source, whether it had a grasp, FC, the robust
-FC share and the ranked score, plus the view's features the policy can see.
+FC share, the quality network's logit (``*_net``) and the silhouette score (``*_sil``, degrees) of its pose
+after AVPP on the network input (what ``RankingConfig.source_choice`` compares), and the ranked score, plus
+the view's features the policy can see.
 
     python -m bench.study_sources --objects "usr-pval2-*,rnd-05?" --views 8 --robust-n 30 --out OUT
 
@@ -40,12 +42,27 @@ class _Recording:
         self.model_id, self.camera, self.hand = policy.model_id, policy.camera, policy.hand
         self.record = policy.record
         self.last = None
+        self.parts: dict[str, float] = {}
 
     def predict(self, depth):
         from shared.geometry.pose import pose_to_pos_rpy
 
-        self.last = self.inner.choose(np.asarray(depth, dtype=np.float32))
+        depth = np.asarray(depth, dtype=np.float32)
+        self.last = self.inner.choose(depth)
+        self.parts = part_scores(self.inner, depth, self.last.T)
         return pose_to_pos_rpy(self.last.T)
+
+
+def part_scores(policy, depth: np.ndarray, T: np.ndarray) -> dict[str, float]:
+    """Each scorer's score of ``T`` (4, 4) after AVPP on ``depth`` (``-inf`` where AVPP finds no free pose),
+    keyed by scorer class (``TorchScorer``: the quality network's logit; ``SilhouetteScorer``: degrees)."""
+    from shared.policies.labels import avpp_on_depth
+    from shared.policies.ranking import bind_scorer
+
+    scorers = getattr(policy.scorer, "scorers", (policy.scorer,))
+    shifted, _, free = avpp_on_depth(policy.hand, T[None], depth, policy.camera)
+    return {type(s).__name__: (float(bind_scorer(s, depth)(shifted)[0]) if free[0] else float("-inf"))
+            for s in scorers}
 
 
 def _predictors(face_options: dict):
@@ -56,7 +73,7 @@ def _predictors(face_options: dict):
     faces = replace(base.config.faces, **face_options)
     for name, (fallbacks, below) in SOURCES.items():
         config = replace(base.config, fallbacks=fallbacks, face_below=below, flat_face_below=below,
-                         part_below=None, faces=faces)
+                         part_below=None, faces=faces, source_choice=False)
         out[name] = _Recording(base, config)
     return base, out
 
@@ -87,13 +104,15 @@ def _object_rows(args):
         row = {"object": obj.id, "view": j}
         row["score"] = float("nan")  # the ranked score: the same for every source
         for name, p in preds.items():
-            p.last = None  # the pipeline may reject the view before the policy runs
+            p.last, p.parts = None, {}  # the pipeline may reject the view before the policy runs
             o = evaluate_sample(obj, base.hand, p, depth, T, render.camera, robust_n,
                                 copy_rng(seed, obj.id, j), view=j, method=name)
             row[f"{name}_has"] = int(name == "ranked" or (p.last is not None and p.last.seed < 0))
             row[f"{name}_fc"] = int(o.force_closure)
             row[f"{name}_rfc"] = round(o.robust_fc, 3)
             row[f"{name}_fail"] = o.failure
+            row[f"{name}_net"] = round(p.parts.get("TorchScorer", float("nan")), 3)
+            row[f"{name}_sil"] = round(p.parts.get("SilhouetteScorer", float("nan")), 3)
             if p.last is not None:
                 row["score"] = round(float(p.last.score), 3)
         row["pixels"] = int((depth > 0).sum())

@@ -28,6 +28,9 @@ def generate(
                                             "random (random variations).")] = "grid",
     robust_n: Annotated[int, typer.Option("--robust-n", min=0, max=1000, help="Displaced copies per "
                                           "force-closure candidate for its robustness label (0: none).")] = 0,
+    source_parts: Annotated[int, typer.Option("--source-parts", min=0, max=64, help="Also label the "
+                                              "policy's other grasp sources per view: every face grasp and "
+                                              "this many part grasps (0: none).")] = 0,
     as_json: Annotated[bool, json_option("Print the part summaries as JSON.")] = False,
 ) -> None:
     """Render built-in objects, vary seed grasps and label each candidate on the full mesh."""
@@ -40,7 +43,7 @@ def generate(
     ids = tuple(e.id for e in Catalogue().select(objects))
     config = QualityDataConfig(objects=ids, views_per_object=views_per_object,
                                candidates_per_view=candidates_per_view, hand=hand, seed=seed,
-                               candidates=candidates, robust_n=robust_n)
+                               candidates=candidates, robust_n=robust_n, source_parts=source_parts)
     parts = generate_dataset(config, out, workers=workers, objects_per_part=objects_per_part,
                              progress=None if as_json else info_lines)
     if as_json:

@@ -112,7 +112,12 @@ class RankingConfig:
     least ``part_min_score``. ``part_candidates``: that many of the best part grasps (by :func:`part_scorer`)
     join the grid's candidates in the ranking (the scorer should then judge them in slice mode).
     ``"flat_faces"``: the face grasp on a flat face only (normals spread at most ``flat_face_spread_deg``),
-    tried below ``flat_face_below`` (a large value: whatever the ranked score)."""
+    tried below ``flat_face_below`` (a large value: whatever the ranked score).
+    ``source_choice``: instead of the first fallback that has a grasp, every fallback tried (each below its
+    threshold) competes with the ranked choice by the policy's ``judge`` score of its pose after AVPP (the
+    quality network's logit in the bundled policy), plus ``source_bias`` ``(fallback, offset)`` pairs; the
+    best is returned (ties: the ranked choice, then the fallbacks in order; where no pose is free after
+    AVPP, the first fallback that has a grasp, as without it)."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -131,6 +136,8 @@ class RankingConfig:
     part_top_k: int = 6
     flat_face_below: float | None = None
     flat_face_spread_deg: float = 2.0
+    source_choice: bool = False
+    source_bias: tuple[tuple[str, float], ...] = ()
 
     def below(self, fallback: str) -> float | None:
         """The ranked score under which ``fallback`` is tried: ``face_below``, or for ``"parts"``
@@ -172,8 +179,10 @@ class RankedPolicy:
     """A predictor that ranks grid candidates around seeds with ``scorer`` (see the module doc)."""
 
     def __init__(self, scorer: Scorer, hand, camera, seeders: tuple[Seeder, ...] = (),
-                 config: RankingConfig = RankingConfig(), model_id: str = "ranked", record=None):
+                 config: RankingConfig = RankingConfig(), model_id: str = "ranked", record=None,
+                 judge: Scorer | None = None):
         self.scorer, self.hand, self.camera, self.seeders = scorer, hand, camera, tuple(seeders)
+        self.judge = scorer if judge is None else judge  # compares the sources (``source_choice``)
         self.config, self.model_id, self.record = config, model_id, record
         self.quality_record: dict | None = None  # the quality network's record, when one is loaded
         self.image_size = int(camera.width)
@@ -215,6 +224,11 @@ class RankedPolicy:
         score = float(after[pick])
         clock.lap("rescore")
         faces: list[FaceGrasps] = []  # the image's face grasps, made once for both face fallbacks
+        seed = best // len(self._params) if best < grid_count else -2
+        if self.config.source_choice:
+            ranked = (cands[best], shifted[pick] if np.isfinite(after[pick]) else None, seed)
+            chosen, seed = self._choose_source(depth, score, ranked, faces, clock)
+            return RankedChoice(chosen, score, seed, len(cands), clock.laps)
         for name in self.config.fallbacks:
             below = self.config.below(name)
             if below is None or score >= below:
@@ -223,8 +237,35 @@ class RankedPolicy:
             clock.lap(name)
             if T is not None:
                 return RankedChoice(T, score, FALLBACK_SEEDS[name], len(cands), clock.laps)
-        seed = best // len(self._params) if best < grid_count else -2
         return RankedChoice(cands[best], score, seed, len(cands), clock.laps)
+
+    def _choose_source(self, depth: np.ndarray, score: float, ranked: tuple, faces: list[FaceGrasps],
+                       clock: _Clock) -> tuple[np.ndarray, int]:
+        """``source_choice``: the pose (4, 4) and seed of the best of the ranked choice ``ranked`` (its pose,
+        its pose after AVPP or None where none is free, its seed) and the fallbacks tried below their
+        thresholds, by ``judge`` after AVPP plus ``source_bias``."""
+        from shared.policies.labels import avpp_on_depth
+
+        judge = bind_scorer(self.judge, depth)
+        bias = dict(self.config.source_bias)
+        T, free_pose, seed = ranked
+        options: list[tuple[np.ndarray, int, np.ndarray | None, float]] = [(T, seed, free_pose, 0.0)]
+        for name in self.config.fallbacks:
+            below = self.config.below(name)
+            if below is None or score >= below:
+                continue
+            pose = self._fallback(name, depth, faces)
+            if pose is not None:
+                shifted, _, free = avpp_on_depth(self.hand, pose[None], depth, self.camera)
+                options.append((pose, FALLBACK_SEEDS[name], shifted[0] if free[0] else None,
+                                bias.get(name, 0.0)))
+        free_poses = [o[2] for o in options if o[2] is not None]
+        values = iter(np.asarray(judge(np.stack(free_poses)), dtype=float) if free_poses else [])
+        totals = [next(values) + o[3] if o[2] is not None else -np.inf for o in options]
+        clock.lap("sources")
+        # nothing free after AVPP: as the fallback order would, the first fallback, else the ranked choice
+        i = int(np.argmax(totals)) if np.isfinite(totals).any() else min(1, len(options) - 1)
+        return options[i][0], options[i][1]
 
     def _fallback(self, name: str, depth: np.ndarray, faces: list[FaceGrasps]) -> np.ndarray | None:
         """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None; ``faces`` holds

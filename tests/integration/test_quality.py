@@ -256,3 +256,35 @@ def test_quality_outputs_never_overwrite_foreign_files(tmp_path, quality_data):
     assert (thesis / "quality.pt").read_text() == "my own weights"
     save_quality(QualityNet(), {"kind": "grasp-quality"}, tmp_path / "model")
     save_quality(QualityNet(), {"kind": "grasp-quality"}, tmp_path / "model")  # ours: replaced
+
+
+def test_source_parts_label_the_policys_fallback_grasps_after_the_sampled_candidates(tmp_path, monkeypatch):
+    """With ``source_parts`` a view also labels every face grasp and the best part grasps of its depth,
+    after its sampled candidates, so that the quality network sees the sources the policy may return."""
+    from shared.rendering import get_renderer
+    from training.quality import data as D
+
+    mesh = trimesh.creation.box((0.05, 0.03, 0.07))
+    mesh.export(tmp_path / "q-src.stl")
+    obj = import_mesh(tmp_path / "q-src.stl", name="q-src")
+    base = QualityDataConfig(objects=("q-src",), views_per_object=1, candidates_per_view=8,
+                             p_network_seed=0.0, seed=5)
+    with_sources = QualityDataConfig(**{**base.__dict__, "source_parts": 3})
+    made: list[np.ndarray] = []
+    original = D.source_grasps
+    monkeypatch.setattr(D, "source_grasps", lambda *a: made.append(original(*a)) or made[-1])
+    hand, renderer = load_hand("panda"), get_renderer("pybullet", CameraIntrinsics())
+    rows = [{k: [] for k in _FIELDS} for _ in range(2)]
+    object_views(obj, 0, hand, renderer, None, base, rows[0])
+    assert not made  # off by default
+    object_views(obj, 0, hand, renderer, None, with_sources, rows[1])
+    (extra,) = made
+    assert len(extra) >= 1 and extra.shape[1:] == (4, 4)
+    poses = np.asarray(rows[1]["cand_pose"])
+    assert len(poses) == 8 + len(extra)
+    np.testing.assert_allclose(poses[:8], np.asarray(rows[0]["cand_pose"]))  # the same sampled candidates
+    np.testing.assert_allclose(poses[8:], extra)
+    np.testing.assert_allclose(np.einsum("nij,nkj->nik", extra[:, :3, :3], extra[:, :3, :3]),
+                               np.broadcast_to(np.eye(3), (len(extra), 3, 3)), atol=1e-6)
+    assert len(rows[1]["fc"]) == len(poses) and len(rows[1]["robust"]) == len(poses)
+    assert np.asarray(rows[1]["valid"])[8:].any()  # the fallbacks reach the object

@@ -117,6 +117,7 @@ def test_quality_generate_command_renders_the_parts(isolated_home, tmp_path, mon
 
     def fake_generate(config, out, workers=1, objects_per_part=8, progress=None):
         assert config.objects == ("rnd-000", "rnd-001") and (progress is None) == as_json
+        assert config.source_parts == (4 if as_json else 0)  # --source-parts, off by default
         for i, summary in enumerate(summaries):
             if progress is not None:
                 progress(i + 1, 2, **summary)
@@ -125,7 +126,7 @@ def test_quality_generate_command_renders_the_parts(isolated_home, tmp_path, mon
     monkeypatch.setattr(D, "generate_dataset", fake_generate)
     argv = ["quality", "generate", "--objects", "rnd-000,rnd-001", "--out", str(tmp_path / "d"),
             "--objects-per-part", "1"]
-    result = CliRunner().invoke(build_app(), argv + (["--json"] if as_json else []),
+    result = CliRunner().invoke(build_app(), argv + (["--json", "--source-parts", "4"] if as_json else []),
                                 env={"COLUMNS": "200"}, catch_exceptions=False)
     assert result.exit_code == 0, result.output
     if as_json:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -262,3 +264,41 @@ def test_part_and_wall_grasps_are_rigid_finite_poses_on_any_blobs(seed, blobs, n
         assert not not_rigid(poses).any()
     T = best_part_grasp(depth, load_hand("panda"), CAMERA)
     assert T is None or not not_rigid(T)
+
+
+class _Radial:
+    """A judge scoring poses by the GCP's distance from the optical axis (``sign`` +1: far is better)."""
+
+    def __init__(self, sign: float):
+        self.sign = sign
+
+    def score(self, depth, poses):
+        return self.sign * np.hypot(poses[:, 0, 3], poses[:, 1, 3])
+
+
+def test_source_choice_lets_the_judge_pick_between_the_ranked_choice_and_a_part_grasp():
+    from shared.policies.ranking import RankedPolicy
+
+    panda = load_hand("panda")
+    depth = _vessel_from_above(0.4, 0.06, 0.006, 0.06)  # a rim grasp lies ~57 mm off the axis
+    config = RankingConfig(face_below=12.0, fallbacks=("parts",), source_choice=True)
+
+    def choose(scorer, judge, **options):
+        policy = RankedPolicy(scorer, panda, CAMERA, config=replace(config, **options), judge=judge)
+        return policy.choose(depth)
+
+    rim = choose(_Constant(8.0), _Radial(+1.0))
+    assert rim.seed == -2 and abs(np.hypot(*rim.T[:2, 3]) - 0.057) < 0.004
+    assert choose(_Constant(8.0), _Radial(-1.0)).seed == 0  # the judge prefers the central ranked choice
+    # a bias against part grasps outweighs the judge's 57 mm; above the threshold no fallback competes
+    assert choose(_Constant(8.0), _Radial(+1.0), source_bias=(("parts", -1.0),)).seed == 0
+    assert choose(_Constant(20.0), _Radial(+1.0)).seed == 0
+
+
+def test_policy_spec_records_source_choice_as_pairs_or_a_mapping():
+    from training.quality.policy import PolicySpec
+
+    for bias in ({"parts": -0.5, "faces": 1.0}, [["parts", -0.5], ["faces", 1.0]]):
+        spec = PolicySpec.from_record({"policy": {"source_choice": True, "source_bias": bias}})
+        ranking = spec.ranking()
+        assert ranking.source_choice and dict(ranking.source_bias) == {"parts": -0.5, "faces": 1.0}

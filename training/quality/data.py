@@ -45,6 +45,7 @@ from shared.policies.candidates import (
     grid_params,
     random_params,
 )
+from shared.policies.faces import FaceConfig
 from shared.policies.heuristic import heuristic_pose
 from shared.policies.labels import label_candidates
 from shared.progress import Progress, report
@@ -65,6 +66,11 @@ class QualityDataConfig:
     candidates: Literal["random", "grid"] = "grid"  # random variations, or cells of the inference grid
     grid: CandidateGrid = field(default_factory=CandidateGrid)
     robust_n: int = 0  # displaced copies per force-closure candidate for the ``robust`` label (0: none)
+    # with ``source_parts`` > 0: per view also the policy's other grasp sources, every face grasp
+    # (shared.policies.faces, with ``faces``) and that many of the best part grasps (shared.policies.slices)
+    source_parts: int = 0
+    faces: FaceConfig = field(default_factory=lambda: FaceConfig(thin_inward_m=0.01, reach_m=0.04,
+                                                                 on_face=True))
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -97,9 +103,22 @@ def label_view(obj, hand, depth: np.ndarray, T_cam_obj: np.ndarray, camera, regr
     else:
         params = random_params(n, rng, config.sampling)
     cands = np.stack([apply_params(seeds[i], params[i:i + 1])[0] for i in range(n)])
+    if config.source_parts > 0:
+        cands = np.concatenate([cands, source_grasps(prepared.network_input, prepared.camera, config)])
     labels = label_candidates(obj, hand, T_cam_obj, prepared, cands, obj_co=obj_co)
     robust = robust_labels(obj, hand, T_cam_obj, prepared, labels, config.robust_n, rng)
     return {"network_input": prepared.network_input, "cand_pose": cands, "robust": robust, **labels}
+
+
+def source_grasps(depth: np.ndarray, camera, config: QualityDataConfig) -> np.ndarray:
+    """(k, 4, 4) GCP poses, network frame: every face grasp of ``depth`` (h, w) m and its
+    ``config.source_parts`` best part grasps, the fallbacks the ranked policy may return instead of a
+    ranked candidate (so that the network learns to judge them too)."""
+    from shared.policies.ranking import object_face_grasps, ranked_part_grasps
+
+    faces = object_face_grasps(depth, camera, config.faces).poses
+    parts, _, _ = ranked_part_grasps(depth, camera, limit=config.source_parts)
+    return np.concatenate([faces.reshape(-1, 4, 4), parts.reshape(-1, 4, 4)])
 
 
 def robust_labels(obj, hand, T_cam_obj: np.ndarray, prepared, labels: dict, n: int,

@@ -221,7 +221,8 @@ class PolicySpec:
     ``face_thin_inward_m`` its ``thin_inward_m``, ``face_reach_m`` its ``reach_m`` and ``face_on_face`` its
     ``on_face``;
     ``part_robust_copies``, ``part_top_k`` and ``flat_face_below`` as in :class:`RankingConfig`;
-    ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``."""
+    ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``; ``source_choice`` and
+    ``source_bias`` as in :class:`RankingConfig`, the judge being the quality network alone."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -244,6 +245,8 @@ class PolicySpec:
     face_thin_inward_m: float | None = None
     face_reach_m: float = FaceConfig.reach_m
     face_on_face: bool = False
+    source_choice: bool = False
+    source_bias: tuple[tuple[str, float], ...] = ()
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -251,6 +254,10 @@ class PolicySpec:
         for key in ("depths_m", "tilts_deg", "fallbacks"):
             if key in raw:
                 raw[key] = tuple(raw[key])
+        if "source_bias" in raw:  # recorded as {fallback: offset} or as pairs
+            bias = raw["source_bias"]
+            pairs = bias.items() if isinstance(bias, dict) else bias
+            raw["source_bias"] = tuple((str(k), float(v)) for k, v in pairs)
         return cls(**raw)
 
     def ranking(self) -> RankingConfig:
@@ -264,7 +271,8 @@ class PolicySpec:
                                               reach_m=self.face_reach_m, on_face=self.face_on_face),
                              part_robust_copies=self.part_robust_copies,
                              parts=SliceConfig(contact_offset_m=self.part_contact_offset_m),
-                             part_top_k=self.part_top_k, flat_face_below=self.flat_face_below)
+                             part_top_k=self.part_top_k, flat_face_below=self.flat_face_below,
+                             source_choice=self.source_choice, source_bias=self.source_bias)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
@@ -302,7 +310,9 @@ def load_ranked_predictor(folder: Path, seeder, hand_name: str | None = None,
     model_id = "ranked" if seeder is None else f"ranked:{seeder.model_id}"
     policy_record = PolicyRecord(model_id, {"hand": hand.name, "policy": asdict(spec)},
                                  [{"quality": record.get("config", {}).get("data", [])}])
-    policy = RankedPolicy(build_scorer(net, camera, spec, symmetric), hand, camera, seeders, spec.ranking(),
-                          model_id=model_id, record=policy_record)
+    scorer = build_scorer(net, camera, spec, symmetric)
+    judge = next((p for p in getattr(scorer, "scorers", (scorer,)) if isinstance(p, TorchScorer)), scorer)
+    policy = RankedPolicy(scorer, hand, camera, seeders, spec.ranking(), model_id=model_id,
+                          record=policy_record, judge=judge)
     policy.quality_record = record
     return policy
