@@ -10,6 +10,8 @@ row). ``--faces-from CSV`` takes the two face sources from another study of the 
 With ``--source-choice`` the replay is that of ``RankingConfig.source_choice``: every fallback below its
 threshold competes with the ranked choice by the quality network's logit of its pose after AVPP (the study's
 ``*_net`` columns) plus ``--bias SOURCE=OFFSET``; where none is free, the first fallback as without it.
+``--parts-enough T`` replays ``source_parts_below``: the part grasp competes only where the best of the
+others is below ``T``.
 
     python -m bench.simulate_fallbacks OUT/sources.csv --face-below 5 15
     python -m bench.simulate_fallbacks OUT/sources.csv --face-below 15 --source-choice --bias part=-1
@@ -56,13 +58,15 @@ def replay(rows: list[dict], flat_below: float, face_below: float, part_below: f
 
 
 def replay_choice(rows: list[dict], flat_below: float, face_below: float, part_below: float,
-                  bias: dict[str, float]) -> tuple[float, float]:
+                  bias: dict[str, float], parts_enough: float = math.inf) -> tuple[float, float]:
     """``(FC %, robust FC %)`` of the source choice (see the module doc) with these thresholds and biases."""
     limits = {"flat_below": flat_below, "face_below": face_below, "part_below": part_below}
     per_object: dict[str, list[tuple[float, float]]] = defaultdict(list)
     for r in rows:
         options = [("ranked", float(r["ranked_net"]))]
         for name, limit in ORDER:
+            if name == "part" and max(v for _, v in options) >= parts_enough:
+                continue  # not made
             if int(r[f"{name}_has"]) and float(r["score"]) < limits[limit]:
                 options.append((name, float(r[f"{name}_net"]) + bias.get(name, 0.0)))
         values = [v if math.isfinite(v) else -math.inf for _, v in options]
@@ -85,6 +89,8 @@ def main() -> None:
     ap.add_argument("--source-choice", action="store_true", help="replay RankingConfig.source_choice")
     ap.add_argument("--bias", action="append", default=[], metavar="SOURCE=OFFSET",
                     help="with --source-choice: a source's offset (flat_face, face, part)")
+    ap.add_argument("--parts-enough", type=float, default=math.inf,
+                    help="with --source-choice: RankingConfig.source_parts_below")
     a = ap.parse_args()
     bias = {k: float(v) for k, v in (kv.split("=", 1) for kv in a.bias)}
     rows = read_rows(a.sources, a.faces_from)
@@ -92,7 +98,7 @@ def main() -> None:
     for flat in a.flat_below:
         for face in a.face_below:
             for part in a.part_below or [face]:
-                fc, rfc = (replay_choice(rows, flat, face, part, bias) if a.source_choice
+                fc, rfc = (replay_choice(rows, flat, face, part, bias, a.parts_enough) if a.source_choice
                            else replay(rows, flat, face, part))
                 print(f"{flat:g} {face:g} {part:g}: {fc:.1f} / {rfc:.1f}")
 

@@ -117,7 +117,8 @@ class RankingConfig:
     threshold) competes with the ranked choice by the policy's ``judge`` score of its pose after AVPP (the
     quality network's logit in the bundled policy), plus ``source_bias`` ``(fallback, offset)`` pairs; the
     best is returned (ties: the ranked choice, then the fallbacks in order; where no pose is free after
-    AVPP, the first fallback that has a grasp, as without it)."""
+    AVPP, the first fallback that has a grasp, as without it). ``source_parts_below``: the part grasp (the
+    costly source, about 10 ms) is made only where the best of the others is below this (None: always)."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -138,6 +139,7 @@ class RankingConfig:
     flat_face_spread_deg: float = 2.0
     source_choice: bool = False
     source_bias: tuple[tuple[str, float], ...] = ()
+    source_parts_below: float | None = None
 
     def below(self, fallback: str) -> float | None:
         """The ranked score under which ``fallback`` is tried: ``face_below``, or for ``"parts"``
@@ -152,12 +154,17 @@ class RankingConfig:
         unknown = [f for f in self.fallbacks if f not in FALLBACKS]
         if unknown:
             raise InvalidInput(f"unknown ranking fallback(s) {unknown}; choose from {', '.join(FALLBACKS)}")
+        biased = [name for name, _ in self.source_bias if name not in FALLBACKS]
+        if biased:
+            raise InvalidInput(f"source_bias names unknown fallback(s) {biased}; "
+                               f"choose from {', '.join(FALLBACKS)}")
 
 
 #: the fallbacks a weak ranked choice can give way to (``RankingConfig.fallbacks``) and the
 #: ``RankedChoice.seed`` of each one's grasp
 FALLBACK_SEEDS = {"faces": -1, "parts": -2, "walls": -3, "flat_faces": -4}
 FALLBACKS = tuple(FALLBACK_SEEDS)
+_FALLBACK_NAMES = {seed: name for name, seed in FALLBACK_SEEDS.items()}
 
 
 @dataclass(frozen=True)
@@ -243,29 +250,45 @@ class RankedPolicy:
                        clock: _Clock) -> tuple[np.ndarray, int]:
         """``source_choice``: the pose (4, 4) and seed of the best of the ranked choice ``ranked`` (its pose,
         its pose after AVPP or None where none is free, its seed) and the fallbacks tried below their
-        thresholds, by ``judge`` after AVPP plus ``source_bias``."""
+        thresholds, by ``judge`` after AVPP plus ``source_bias``; the part grasp last and, with
+        ``source_parts_below``, only where the best so far is below it."""
+        judge = bind_scorer(self.judge, depth)
+        tried = [n for n in self.config.fallbacks if (b := self.config.below(n)) is not None and score < b]
+        enough = self.config.source_parts_below
+        lazy = [n for n in tried if n == "parts" and enough is not None]
+        T, free_pose, seed = ranked
+        options = [(T, seed, free_pose, 0.0)] + self._source_options(
+            [n for n in tried if n not in lazy], depth, faces)
+        totals = self._judge_options(judge, options)
+        if lazy and enough is not None and max(totals) < enough:
+            more = self._source_options(lazy, depth, faces)
+            options, totals = options + more, totals + self._judge_options(judge, more)
+        clock.lap("sources")
+        if np.isfinite(totals).any():
+            return options[int(np.argmax(totals))][:2]
+        # nothing free after AVPP: as the fallback order would, the first fallback that has a grasp
+        later = sorted(options[1:], key=lambda o: tried.index(_FALLBACK_NAMES[o[1]]))
+        return (later or options)[0][:2]
+
+    def _source_options(self, names: list[str], depth: np.ndarray, faces: list[FaceGrasps]) -> list[tuple]:
+        """``(pose, seed, pose after AVPP or None, bias)`` of each fallback in ``names`` that has a grasp."""
         from shared.policies.labels import avpp_on_depth
 
-        judge = bind_scorer(self.judge, depth)
         bias = dict(self.config.source_bias)
-        T, free_pose, seed = ranked
-        options: list[tuple[np.ndarray, int, np.ndarray | None, float]] = [(T, seed, free_pose, 0.0)]
-        for name in self.config.fallbacks:
-            below = self.config.below(name)
-            if below is None or score >= below:
-                continue
+        out = []
+        for name in names:
             pose = self._fallback(name, depth, faces)
             if pose is not None:
                 shifted, _, free = avpp_on_depth(self.hand, pose[None], depth, self.camera)
-                options.append((pose, FALLBACK_SEEDS[name], shifted[0] if free[0] else None,
-                                bias.get(name, 0.0)))
-        free_poses = [o[2] for o in options if o[2] is not None]
-        values = iter(np.asarray(judge(np.stack(free_poses)), dtype=float) if free_poses else [])
-        totals = [next(values) + o[3] if o[2] is not None else -np.inf for o in options]
-        clock.lap("sources")
-        # nothing free after AVPP: as the fallback order would, the first fallback, else the ranked choice
-        i = int(np.argmax(totals)) if np.isfinite(totals).any() else min(1, len(options) - 1)
-        return options[i][0], options[i][1]
+                out.append((pose, FALLBACK_SEEDS[name], shifted[0] if free[0] else None, bias.get(name, 0.0)))
+        return out
+
+    @staticmethod
+    def _judge_options(judge: BoundScorer, options: list[tuple]) -> list[float]:
+        """The judge's score plus bias of each option's pose after AVPP (``-inf`` where it is not free)."""
+        free = [o[2] for o in options if o[2] is not None]
+        values = iter(np.asarray(judge(np.stack(free)), dtype=float) if free else [])
+        return [float(next(values)) + o[3] if o[2] is not None else -np.inf for o in options]
 
     def _fallback(self, name: str, depth: np.ndarray, faces: list[FaceGrasps]) -> np.ndarray | None:
         """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None; ``faces`` holds

@@ -180,17 +180,26 @@ def test_evaluation_objects_never_make_quality_data(tmp_path, ycb_dir):
     check_training_objects(("rnd-100", "rnd-101"))
 
 
+#: the objects that chose the policy (bench/results/quality-validation/), never training objects: generated
+#: sets by prefix, and the built-in rnd-000 .. rnd-099
+HELD_OUT_PREFIXES = ("pval", "pval2", "pval3", "parts", "parts2", "parts3", "plates", "arcs")
+
+
 def _assert_built_in_or_generated(objects: set[str], ycb_dir) -> None:
     """Every one of ``objects`` is a built-in training object or a `quality primitives` object (generated
-    boxes, cylinders, capsules, ellipsoids), and none is named as a YCB evaluation object."""
+    shapes of any kind, named ``usr-PREFIX-KIND-NNNN``), none is in a held-out validation set and none is
+    named as a YCB evaluation object."""
     import re
 
     from shared.objects.builtin import builtin_entries
-    from training.quality.primitives import KINDS
+    from training.quality.primitives import ALL_KINDS
 
     train_ids = {e.id for e in builtin_entries() if e.split == "train"}
-    generated = re.compile(rf"usr-prim-({'|'.join(KINDS)})-\d{{4}}")
+    generated = re.compile(rf"usr-([a-z0-9]+)-({'|'.join(ALL_KINDS)})-\d{{4}}")
     assert objects and all(o in train_ids or generated.fullmatch(o) for o in objects)
+    prefixes = {m.group(1) for o in objects if (m := generated.fullmatch(o))}
+    assert not prefixes & set(HELD_OUT_PREFIXES)
+    assert not [o for o in objects if re.fullmatch(r"rnd-0\d\d", o)]
     ycb_names = {p.stem for p in ycb_dir.glob("*.obj")}
     assert not {o.removeprefix("usr-") for o in objects} & ycb_names
 

@@ -293,12 +293,20 @@ def test_source_choice_lets_the_judge_pick_between_the_ranked_choice_and_a_part_
     # a bias against part grasps outweighs the judge's 57 mm; above the threshold no fallback competes
     assert choose(_Constant(8.0), _Radial(+1.0), source_bias=(("parts", -1.0),)).seed == 0
     assert choose(_Constant(20.0), _Radial(+1.0)).seed == 0
+    # source_parts_below: the part grasp is made only where the best so far (the ranked choice) is below it
+    assert choose(_Constant(8.0), _Radial(+1.0), source_parts_below=-1.0).seed == 0
+    assert choose(_Constant(8.0), _Radial(+1.0), source_parts_below=1.0).seed == -2
 
 
 def test_policy_spec_records_source_choice_as_pairs_or_a_mapping():
     from training.quality.policy import PolicySpec
 
     for bias in ({"parts": -0.5, "faces": 1.0}, [["parts", -0.5], ["faces", 1.0]]):
-        spec = PolicySpec.from_record({"policy": {"source_choice": True, "source_bias": bias}})
+        spec = PolicySpec.from_record({"policy": {"source_choice": True, "source_bias": bias,
+                                                  "fallbacks": ["faces", "parts"]}})
         ranking = spec.ranking()
         assert ranking.source_choice and dict(ranking.source_bias) == {"parts": -0.5, "faces": 1.0}
+    from shared.errors import InvalidInput
+
+    with pytest.raises(InvalidInput, match="source_bias"):  # a misspelt fallback would bias nothing
+        PolicySpec.from_record({"policy": {"source_bias": {"face": 3.0}}}).ranking()

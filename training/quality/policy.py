@@ -221,8 +221,9 @@ class PolicySpec:
     ``face_thin_inward_m`` its ``thin_inward_m``, ``face_reach_m`` its ``reach_m`` and ``face_on_face`` its
     ``on_face``;
     ``part_robust_copies``, ``part_top_k`` and ``flat_face_below`` as in :class:`RankingConfig`;
-    ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``; ``source_choice`` and
-    ``source_bias`` as in :class:`RankingConfig`, the judge being the quality network alone."""
+    ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``; ``source_choice``,
+    ``source_bias`` and ``source_parts_below`` as in :class:`RankingConfig`, the judge being the quality
+    network alone."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -247,6 +248,7 @@ class PolicySpec:
     face_on_face: bool = False
     source_choice: bool = False
     source_bias: tuple[tuple[str, float], ...] = ()
+    source_parts_below: float | None = None
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -272,7 +274,8 @@ class PolicySpec:
                              part_robust_copies=self.part_robust_copies,
                              parts=SliceConfig(contact_offset_m=self.part_contact_offset_m),
                              part_top_k=self.part_top_k, flat_face_below=self.flat_face_below,
-                             source_choice=self.source_choice, source_bias=self.source_bias)
+                             source_choice=self.source_choice, source_bias=self.source_bias,
+                             source_parts_below=self.source_parts_below)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
