@@ -406,20 +406,50 @@ def _reference_choose(policy: RankedPolicy, scorers, weights, depth: np.ndarray)
     best = int(top[int(np.argmax(after))]) if np.isfinite(after).any() else int(top[0])
     score = float(np.max(after))
     config = policy.config
-    for name in config.fallbacks:  # the part grasp is not part of the latency work: taken as it is
-        below = config.below(name)
-        if below is None or score >= below:
-            continue
-        flat = replace(config.faces, max_spread_deg=config.flat_face_spread_deg)
-        T = (best_face_grasp(depth, policy.camera, config.faces) if name == "faces" else
-             best_face_grasp(depth, policy.camera, flat) if name == "flat_faces" else
-             best_wall_grasp(depth, policy.hand, policy.camera, config.parts, config.part_top_k)
-             if name == "walls" else
-             best_part_grasp(depth, policy.hand, policy.camera, config.parts, config.part_top_k,
-                             config.part_min_score))
+    ranked = (cands[best], best // len(policy._params))
+    tried = [n for n in config.fallbacks if config.below(n) is not None and score < config.below(n)]
+    if config.source_choice:
+        T, seed = _reference_sources(policy, scorers[-1], depth, tried, ranked,
+                                     shifted[int(np.argmax(after))] if np.isfinite(after).any() else None)
+        return T, score, seed
+    for name in tried:  # the part grasp is not part of the latency work: taken as it is
+        T = _reference_fallback(policy, name, depth)
         if T is not None:
             return T, score, FALLBACK_SEEDS[name]
-    return cands[best], score, best // len(policy._params)
+    return ranked[0], score, ranked[1]
+
+
+def _reference_fallback(policy: RankedPolicy, name: str, depth: np.ndarray):
+    config = policy.config
+    flat = replace(config.faces, max_spread_deg=config.flat_face_spread_deg)
+    return (best_face_grasp(depth, policy.camera, config.faces) if name == "faces" else
+            best_face_grasp(depth, policy.camera, flat) if name == "flat_faces" else
+            best_wall_grasp(depth, policy.hand, policy.camera, config.parts, config.part_top_k)
+            if name == "walls" else
+            best_part_grasp(depth, policy.hand, policy.camera, config.parts, config.part_top_k,
+                            config.part_min_score, policy._part_copies))
+
+
+def _reference_sources(policy: RankedPolicy, judge, depth, tried, ranked, ranked_free):
+    """``source_choice`` written out: every option after AVPP, judged one by one (pose, seed)."""
+    config, bias = policy.config, dict(policy.config.source_bias)
+
+    def judged(pose_after, offset):
+        return -np.inf if pose_after is None else float(judge.score(depth, pose_after[None])[0]) + offset
+
+    options = [(ranked[0], ranked[1], judged(ranked_free, 0.0))]
+    for name in tried:
+        if name == "parts" and config.source_parts_below is not None and \
+                max(o[2] for o in options) >= config.source_parts_below:
+            continue
+        T = _reference_fallback(policy, name, depth)
+        if T is not None:
+            shifted, _, free = avpp_on_depth(policy.hand, T[None], depth, policy.camera)
+            options.append((T, FALLBACK_SEEDS[name], judged(shifted[0] if free[0] else None,
+                                                            bias.get(name, 0.0))))
+    if not np.isfinite([o[2] for o in options]).any():
+        return options[min(1, len(options) - 1)][:2]
+    return max(options, key=lambda o: o[2])[:2]
 
 
 @pytest.fixture(scope="module")
