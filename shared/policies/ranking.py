@@ -173,7 +173,7 @@ class RankedChoice:
     (``FALLBACK_SEEDS``: ``-1`` the face grasp, ``-2`` a part grasp (a fallback, or a part candidate that won
     the ranking), ``-3`` a wall grasp; a fallback's ``score`` is the ranked choice's that it replaced), and
     the time of each step in milliseconds (``seeds``, ``score``, ``avpp``, ``rescore``, and ``faces``,
-    ``parts`` or ``walls`` where those ran)."""
+    ``parts`` or ``walls`` where those ran, or ``sources`` for all of them with ``source_choice``)."""
 
     T: np.ndarray
     score: float
