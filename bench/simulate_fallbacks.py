@@ -42,6 +42,12 @@ def read_rows(path: Path, faces_from: Path | None = None) -> list[dict]:
     return rows
 
 
+def _over_objects(per_object: dict[str, list[tuple[float, float]]]) -> tuple[float, float]:
+    """``(FC %, robust FC %)``: each object's mean over its views, then the mean over objects."""
+    means = [tuple(sum(v[i] for v in vals) / len(vals) for i in range(2)) for vals in per_object.values()]
+    return tuple(100.0 * sum(m[i] for m in means) / len(means) for i in range(2))  # type: ignore[return-value]
+
+
 def replay(rows: list[dict], flat_below: float, face_below: float, part_below: float) -> tuple[float, float]:
     """``(FC %, robust FC %)`` of the policy with these thresholds (per-object means, then over objects)."""
     limits = {"flat_below": flat_below, "face_below": face_below, "part_below": part_below}
@@ -53,8 +59,7 @@ def replay(rows: list[dict], flat_below: float, face_below: float, part_below: f
                 source = name
                 break
         per_object[r["object"]].append((float(r[f"{source}_fc"]), float(r[f"{source}_rfc"])))
-    means = [tuple(sum(v[i] for v in vals) / len(vals) for i in range(2)) for vals in per_object.values()]
-    return tuple(100.0 * sum(m[i] for m in means) / len(means) for i in range(2))  # type: ignore[return-value]
+    return _over_objects(per_object)
 
 
 def replay_choice(rows: list[dict], flat_below: float, face_below: float, part_below: float,
@@ -75,8 +80,7 @@ def replay_choice(rows: list[dict], flat_below: float, face_below: float, part_b
         else:
             source = options[min(1, len(options) - 1)][0]
         per_object[r["object"]].append((float(r[f"{source}_fc"]), float(r[f"{source}_rfc"])))
-    means = [tuple(sum(v[i] for v in vals) / len(vals) for i in range(2)) for vals in per_object.values()]
-    return tuple(100.0 * sum(m[i] for m in means) / len(means) for i in range(2))  # type: ignore[return-value]
+    return _over_objects(per_object)
 
 
 def main() -> None:

@@ -48,6 +48,7 @@ from shared.policies.candidates import (
 from shared.policies.faces import FaceConfig
 from shared.policies.heuristic import heuristic_pose
 from shared.policies.labels import label_candidates
+from shared.policies.ranking import object_face_grasps, ranked_part_grasps
 from shared.progress import Progress, report
 
 
@@ -114,8 +115,6 @@ def source_grasps(depth: np.ndarray, camera, config: QualityDataConfig) -> np.nd
     """(k, 4, 4) GCP poses, network frame: every face grasp of ``depth`` (h, w) m and its
     ``config.source_parts`` best part grasps, the fallbacks the ranked policy may return instead of a
     ranked candidate (so that the network learns to judge them too)."""
-    from shared.policies.ranking import object_face_grasps, ranked_part_grasps
-
     faces = object_face_grasps(depth, camera, config.faces).poses
     parts, _, _ = ranked_part_grasps(depth, camera, limit=config.source_parts)
     return np.concatenate([faces.reshape(-1, 4, 4), parts.reshape(-1, 4, 4)])
