@@ -15,6 +15,8 @@ All functions accept a single pose or a batch with leading dimensions.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
@@ -47,6 +49,8 @@ def not_rigid(
     a plain max-abs-error bound and the last row exact.
     """
     T = np.asarray(T, dtype=float)
+    if T.shape == (4, 4):
+        return np.asarray(not _one_rigid(T.tolist(), atol, rtol, row_atol))
     finite = np.isfinite(T).all(axis=(-2, -1))
     T = np.where(finite[..., None, None], T, np.eye(4))
     R = T[..., :3, :3]
@@ -54,6 +58,25 @@ def not_rigid(
     orthonormal = np.isclose(RtR, np.eye(3), rtol=rtol, atol=atol).all(axis=(-2, -1))
     last_row = np.isclose(T[..., 3, :], [0.0, 0.0, 0.0, 1.0], rtol=rtol, atol=row_atol).all(axis=-1)
     return ~(finite & orthonormal & (np.linalg.det(R) >= 0) & last_row)
+
+
+def _one_rigid(T: list[list[float]], atol: float, rtol: float, row_atol: float) -> bool:
+    """:func:`not_rigid`'s test, negated, of one pose ``T`` (4 rows of 4 floats) in plain Python (a pose is
+    checked on every AVPP call, where numpy's per-call overhead was most of the cost): ``|a - b| <= atol +
+    rtol |b|`` is np.isclose's test for finite ``b``, and the sign of the triple product is that of det R."""
+    if not all(math.isfinite(x) for row in T for x in row):
+        return False
+    cols = [[T[0][j], T[1][j], T[2][j]] for j in range(3)]
+    for i in range(3):
+        for j in range(3):
+            dot = cols[i][0] * cols[j][0] + cols[i][1] * cols[j][1] + cols[i][2] * cols[j][2]
+            target = 1.0 if i == j else 0.0
+            if not abs(dot - target) <= atol + rtol * target:
+                return False
+    if not all(abs(x - t) <= row_atol + rtol * t for x, t in zip(T[3], (0.0, 0.0, 0.0, 1.0), strict=True)):
+        return False
+    (a, b, c), (d, e, f), (g, h, k) = cols
+    return (b * f - c * e) * g + (c * d - a * f) * h + (a * e - b * d) * k >= 0
 
 
 def as_rigid(T: ArrayLike, what: str = "pose", atol: float = 1e-6, rtol: float = 1e-5,

@@ -277,6 +277,11 @@ class RankedPolicy:
         bias = dict(self.config.source_bias)
         out = []
         for name in names:
+            if name == "parts":  # its choice made AVPP of it already: the same shifted pose
+                found = self._part_choice(depth)
+                if found is not None:
+                    out.append((found[0], FALLBACK_SEEDS[name], found[1], bias.get(name, 0.0)))
+                continue
             pose = self._fallback(name, depth, faces)
             if pose is not None:
                 shifted, _, free = avpp_on_depth(self.hand, pose[None], depth, self.camera)
@@ -302,8 +307,14 @@ class RankedPolicy:
             return pick_face_grasp(faces[0], flat)
         if name == "walls":
             return best_wall_grasp(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k)
-        return best_part_grasp(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k,
-                               self.config.part_min_score, self._part_copies)
+        found = self._part_choice(depth)
+        return None if found is None else found[0]
+
+    def _part_choice(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """:func:`best_part_choice` with this policy's settings."""
+        config = self.config
+        return best_part_choice(depth, self.hand, self.camera, config.parts, config.part_top_k,
+                                config.part_min_score, self._part_copies)
 
     def _robust_key(self, score_poses: BoundScorer, poses: np.ndarray, after: np.ndarray) -> np.ndarray:
         """What the choice among the shifted poses (k, 4, 4) maximises: their scores ``after`` (k,) (``-inf``
@@ -391,6 +402,15 @@ def best_part_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = Slice
     at least ``min_score``; else None. With ``copies`` (c, 4, 4) displacements (GCP frame, e.g.
     :func:`displacements`), the choice among the free ones scoring at least ``min_score`` is the one whose
     displaced copies most often still score at least ``min_score`` (ties: the score)."""
+    found = best_part_choice(depth, hand, camera, config, top_k, min_score, copies)
+    return None if found is None else found[0]
+
+
+def best_part_choice(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6,
+                     min_score: float = 0.0, copies: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray | None] | None:
+    """:func:`best_part_grasp`'s pose (4, 4) and that pose after AVPP (4, 4; None where AVPP found no free
+    pose, possible only with ``min_score = -inf``), or None."""
     from shared.policies.labels import avpp_on_depth
 
     cands, _, score = ranked_part_grasps(depth, camera, config, top_k)
@@ -404,7 +424,7 @@ def best_part_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = Slice
         share = (np.asarray(score(moved)).reshape(len(shifted), -1) >= min_score).mean(axis=1)
         key = np.where(after >= min_score, share + 1e-6 * np.tanh(after), -np.inf)
     best = int(np.argmax(key))
-    return cands[best] if after[best] >= min_score else None
+    return (cands[best], shifted[best] if free[best] else None) if after[best] >= min_score else None
 
 
 def best_wall_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6

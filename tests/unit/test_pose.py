@@ -15,6 +15,7 @@ from shared.geometry.pose import (
     invert,
     look_at,
     make_pose,
+    not_rigid,
     pos_quat_to_pose,
     pos_rpy_to_pose,
     pose_to_pos_quat,
@@ -239,3 +240,32 @@ def test_look_at_horizontal_camera_sees_up_as_minus_y():
     T = look_at([0, 0, 0], [1, 0, 0])  # looking along +X, world up = +Z
     np.testing.assert_allclose(T[:3, 0], [0, -1, 0], atol=1e-12)  # image right = world -Y
     np.testing.assert_allclose(T[:3, 1], [0, 0, -1], atol=1e-12)  # image down = world -Z
+
+
+def _batch_cases(rng: np.random.Generator, n: int = 600) -> np.ndarray:
+    """Rigid poses, poses perturbed across the tolerances, reflections, non-finite and huge entries."""
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, :3] = Rotation.random(n, random_state=int(rng.integers(1 << 30))).as_matrix()
+    T[:, :3, 3] = rng.normal(size=(n, 3))
+    near = T + rng.normal(size=T.shape) * (10.0 ** rng.uniform(-10, -4, n))[:, None, None]
+    flipped = T.copy()
+    flipped[::2, :3, 0] *= -1
+    odd = near.copy()
+    odd[::7, 0, 0] = np.nan
+    odd[::11, 1, 1] = np.inf
+    odd[::13] *= 1e200
+    return np.concatenate([T, near, flipped, odd])
+
+
+@pytest.mark.parametrize("tolerances", [{}, {"atol": 1e-3, "rtol": 0.0, "row_atol": 0.0}, {"atol": 1e-5},
+                                        {"atol": 1e-3, "row_atol": 1e-6}])
+def test_not_rigid_single_pose_path_agrees_with_the_batch(tolerances):
+    """One (4, 4) pose takes a plain-Python path (AVPP checks a pose per call); it must say what the
+    vectorised test (np.isclose, det) says on the same pose, across the tolerance edges."""
+    cases = _batch_cases(np.random.default_rng(3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the huge entries overflow R^T R
+        batch = not_rigid(cases, **tolerances)
+        single = np.array([bool(not_rigid(T, **tolerances)) for T in cases])
+    assert batch.any() and not batch.all()
+    np.testing.assert_array_equal(single, batch)
