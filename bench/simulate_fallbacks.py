@@ -5,7 +5,8 @@ score, so the policy "flat face where the score is below ``--flat-below``, else 
 below ``--face-below``, else the part grasp where it is below ``--part-below``, else the ranked choice" can be
 replayed without running it: the FC and robust-FC means per object, then over objects (as Table I's mean
 row). ``--faces-from CSV`` takes the two face sources from another study of the same views (a run with other
-``FaceConfig`` options and ``--sources flat_face,face``).
+``FaceConfig`` options and ``--sources flat_face,face``), ``--parts-from CSV`` the part source (other
+``SliceConfig`` options and ``--sources part``).
 
 With ``--source-choice`` the replay is that of ``RankingConfig.source_choice``: every fallback below its
 threshold competes with the ranked choice by the quality network's logit of its pose after AVPP (the study's
@@ -25,20 +26,26 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
-FACE_COLUMNS = ("flat_face_has", "flat_face_fc", "flat_face_rfc", "face_has", "face_fc", "face_rfc")
+#: the columns each source has in a study (``bench/study_sources.py``)
+SOURCE_FIELDS = ("has", "fc", "rfc", "fail", "net", "sil")
+FACE_SOURCES, PART_SOURCES = ("flat_face", "face"), ("part",)
 ORDER = (("flat_face", "flat_below"), ("face", "face_below"), ("part", "part_below"))
 
 
-def read_rows(path: Path, faces_from: Path | None = None) -> list[dict]:
-    """The study's rows, the face sources replaced by those of ``faces_from`` (same objects and views)."""
+def read_rows(path: Path, faces_from: Path | None = None, parts_from: Path | None = None) -> list[dict]:
+    """The study's rows, the face sources' columns replaced by those of ``faces_from`` and the part
+    source's by those of ``parts_from`` (studies of the same objects and views, e.g. with other
+    ``--face`` or ``--part`` options and ``--sources``)."""
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
-    if faces_from is not None:
-        with open(faces_from, newline="") as f:
+    for other_path, sources in ((faces_from, FACE_SOURCES), (parts_from, PART_SOURCES)):
+        if other_path is None:
+            continue
+        with open(other_path, newline="") as f:
             other = {(r["object"], r["view"]): r for r in csv.DictReader(f)}
         for r in rows:
             o = other[(r["object"], r["view"])]
-            r.update({k: o[k] for k in FACE_COLUMNS})
+            r.update({f"{s}_{k}": o[f"{s}_{k}"] for s in sources for k in SOURCE_FIELDS if f"{s}_{k}" in o})
     return rows
 
 
@@ -87,6 +94,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sources", type=Path)
     ap.add_argument("--faces-from", type=Path)
+    ap.add_argument("--parts-from", type=Path, help="the part source's columns from another study")
     ap.add_argument("--flat-below", type=float, nargs="+", default=[1e9])
     ap.add_argument("--face-below", type=float, nargs="+", default=[5.0])
     ap.add_argument("--part-below", type=float, nargs="*", default=[], help="default: the face threshold")
@@ -97,7 +105,7 @@ def main() -> None:
                     help="with --source-choice: RankingConfig.source_parts_below")
     a = ap.parse_args()
     bias = {k: float(v) for k, v in (kv.split("=", 1) for kv in a.bias)}
-    rows = read_rows(a.sources, a.faces_from)
+    rows = read_rows(a.sources, a.faces_from, a.parts_from)
     print(f"{len(rows)} views; flat_below face_below part_below: FC % / robust FC %")
     for flat in a.flat_below:
         for face in a.face_below:

@@ -65,15 +65,16 @@ def part_scores(policy, depth: np.ndarray, T: np.ndarray) -> dict[str, float]:
             for s in scorers}
 
 
-def _predictors(face_options: dict):
+def _predictors(face_options: dict, part_options: dict | None = None):
     from training.predictor import load_predictor
 
     base = load_predictor("default")
     out = {}
     faces = replace(base.config.faces, **face_options)
+    parts = replace(base.config.parts, **(part_options or {}))
     for name, (fallbacks, below) in SOURCES.items():
         config = replace(base.config, fallbacks=fallbacks, face_below=below, flat_face_below=below,
-                         part_below=None, faces=faces, source_choice=False)
+                         part_below=None, faces=faces, parts=parts, source_choice=False)
         out[name] = _Recording(base, config)
     return base, out
 
@@ -81,8 +82,8 @@ def _predictors(face_options: dict):
 _WORKER: dict = {}  # per worker process: the bundled policy and its source variants, loaded once
 
 
-def _init_worker(face_options: dict, sources: tuple[str, ...]) -> None:
-    base, preds = _predictors(face_options)
+def _init_worker(face_options: dict, sources: tuple[str, ...], part_options: dict | None = None) -> None:
+    base, preds = _predictors(face_options, part_options)
     _WORKER.update(base=base, preds={k: v for k, v in preds.items() if k in sources})
 
 
@@ -131,6 +132,8 @@ def main() -> None:
     ap.add_argument("--sources", default=",".join(SOURCES), help="comma list of sources to judge")
     ap.add_argument("--face", action="append", default=[], metavar="KEY=VALUE",
                     help="a FaceConfig option for the face sources, e.g. thin_inward_m=0.01")
+    ap.add_argument("--part", action="append", default=[], metavar="KEY=VALUE",
+                    help="a SliceConfig option for the part source, e.g. gcp_depths_m=0.012,0.022,0.05")
     a = ap.parse_args()
     from shared.objects.catalogue import Catalogue
     from training.evaluate.run import portable
@@ -139,9 +142,12 @@ def main() -> None:
     objs = [portable(cat.load(e)) for e in cat.select(a.objects)]
     face_options = {k: (v == "true") if v in ("true", "false") else float(v)
                     for k, v in (kv.split("=", 1) for kv in a.face)}
+    part_options = {k: tuple(float(x) for x in v.split(",")) if "," in v else float(v)
+                    for k, v in (kv.split("=", 1) for kv in a.part)}
     sources = tuple(a.sources.split(","))
     jobs = [(o, a.views, a.robust_n, a.seed) for o in objs]
-    with mp.get_context("forkserver").Pool(a.workers, _init_worker, (face_options, sources)) as pool:
+    with mp.get_context("forkserver").Pool(a.workers, _init_worker, (face_options, sources, part_options)
+                                           ) as pool:
         rows = [r for rs in pool.imap(_object_rows, jobs) for r in rs]
     a.out.mkdir(parents=True, exist_ok=True)
     with open(a.out / "sources.csv", "w", newline="") as f:

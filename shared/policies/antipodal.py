@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.policies.slices import slice_mask, slice_outline
+from shared.policies.slices import clamp_index, slice_mask, slice_outline
 
 
 @dataclass(frozen=True)
@@ -128,8 +128,8 @@ class SilhouetteScorer:
              + offsets[:, :, None] * perp[:, 0, None, None])
         v = (uv0[:, 1, None, None] + s[:, None, :] * e[:, 1, None, None]
              + offsets[:, :, None] * perp[:, 1, None, None])
-        ui = np.clip(np.rint(u).astype(int), 0, w - 1)
-        vi = np.clip(np.rint(v).astype(int), 0, h - 1)
+        ui = clamp_index(np.rint(u).astype(int), w)
+        vi = clamp_index(np.rint(v).astype(int), h)
         # mask[vi, ui] (in range after the clip) as one gather by flat index: the same, in a third the time
         inside = np.ravel(mask).take(vi * w + ui) & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
         return self._scores(depth, normals, inside, s, ui, vi, e, z, z_axis, half)

@@ -93,6 +93,27 @@ def slice_outline(mask: np.ndarray, sigma_px: float) -> np.ndarray:
     return normals
 
 
+def outline_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns (n,) of the outline of ``mask`` (H, W) bool, row-major: its pixels that
+    ``scipy.ndimage.binary_erosion`` (4-neighbour cross, zero border) removes, found on the mask's
+    bounding box grown by one pixel (the same pixels in the same order, a fraction of the work)."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not rows.size:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    v0, u0 = int(rows[0]), int(cols[0])
+    m = mask[v0:int(rows[-1]) + 1, u0:int(cols[-1]) + 1]
+    p = np.pad(m, 1)  # outside the box every pixel is False, and so is the border (border_value 0)
+    kept = m & p[:-2, 1:-1] & p[2:, 1:-1] & p[1:-1, :-2] & p[1:-1, 2:]
+    v, u = np.nonzero(m & ~kept)
+    return v + v0, u + u0
+
+
+def clamp_index(i: np.ndarray, size: int) -> np.ndarray:
+    """Integer indices ``i`` clipped to ``[0, size - 1]``: ``np.clip``'s result without its per-call
+    overhead (these run a few hundred times a request)."""
+    return np.minimum(np.maximum(i, 0), size - 1)
+
+
 def slice_mask(depth: np.ndarray, level_m: float) -> np.ndarray:
     """(H, W) bool: object pixels of ``depth`` (H, W) m (0 = none) nearer than ``level_m``."""
     depth = np.asarray(depth)
@@ -136,8 +157,7 @@ def _crossings(depth: np.ndarray, camera, z: float, config: SliceConfig) -> _Cro
     if mask.sum() < 3:
         return None
     normals = slice_outline(mask, config.mask_sigma_px)
-    edge = mask & ~ndimage.binary_erosion(mask)
-    v, u = np.nonzero(edge)
+    v, u = outline_pixels(mask)
     keep = np.arange(0, len(u), max(1, config.stride))
     u, v = u[keep], v[keep]
     n = normals[v, u]
@@ -153,7 +173,7 @@ def _crossings(depth: np.ndarray, camera, z: float, config: SliceConfig) -> _Cro
     ui = np.rint(u[:, None] + t[None] * march[:, 0, None]).astype(int)
     vi = np.rint(v[:, None] + t[None] * march[:, 1, None]).astype(int)
     inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
-    inside &= mask[np.clip(vi, 0, h - 1), np.clip(ui, 0, w - 1)]
+    inside &= mask[clamp_index(vi, h), clamp_index(ui, w)]
     inside[:, 0] = True  # the first contact itself
     out_of = ~inside
     has_exit = out_of.any(axis=1)
@@ -161,7 +181,7 @@ def _crossings(depth: np.ndarray, camera, z: float, config: SliceConfig) -> _Cro
     width = exit_t - 1  # pixels from the first contact to the last part pixel
     rows = np.flatnonzero(has_exit & (width >= config.min_width_px)
                           & (width + 2 * config.clearance_px < span))
-    last = np.clip(exit_t[rows] - 1, 0, reach)
+    last = clamp_index(exit_t[rows] - 1, reach + 1)
     qu, qv = ui[rows, last], vi[rows, last]
     antipodal = np.einsum("ni,ni->n", normals[qv, qu], march[rows]) > np.cos(np.arctan(config.mu))
     rows, qu, qv = rows[antipodal], qu[antipodal], qv[antipodal]
@@ -251,7 +271,7 @@ def jaws_in_free_space(poses: np.ndarray, depth: np.ndarray, camera, half_openin
         u = np.rint(camera.fx * tip[:, 0] / z + camera.cx).astype(int)
         v = np.rint(camera.fy * tip[:, 1] / z + camera.cy).astype(int)
         inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        seen = depth[np.clip(v, 0, h - 1), np.clip(u, 0, w - 1)]
+        seen = depth[clamp_index(v, h), clamp_index(u, w)]
         free &= ~inside | (seen <= 0) | (tip[:, 2] < seen - margin_m)
     return free
 
@@ -270,7 +290,7 @@ def _drop(depth: np.ndarray, u: np.ndarray, v: np.ndarray, out: np.ndarray, conf
         ui = np.rint(u + k * out[:, 0]).astype(int)
         vi = np.rint(v + k * out[:, 1]).astype(int)
         inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
-        d = depth[np.clip(vi, 0, h - 1), np.clip(ui, 0, w - 1)]
+        d = depth[clamp_index(vi, h), clamp_index(ui, w)]
         drop |= ~inside | (d <= 0) | (d - here >= config.min_drop_m)
     return drop
 

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import ndimage
 
 from shared.geometry.camera import CameraIntrinsics
 from shared.hands import load_hand
 from shared.policies.antipodal import SilhouetteConfig, SilhouetteScorer
 from shared.policies.ranking import RankingConfig, best_part_grasp
-from shared.policies.slices import SliceConfig, slice_grasps, slice_outline
+from shared.policies.slices import SliceConfig, clamp_index, outline_pixels, slice_grasps, slice_outline
 
 CAMERA = CameraIntrinsics()
 
@@ -310,3 +311,20 @@ def test_policy_spec_records_source_choice_as_pairs_or_a_mapping():
 
     with pytest.raises(InvalidInput, match="source_bias"):  # a misspelt fallback would bias nothing
         PolicySpec.from_record({"policy": {"source_bias": {"face": 3.0}}}).ranking()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 40), st.integers(1, 40), st.floats(0.05, 0.95))
+def test_outline_pixels_are_what_binary_erosion_removes_in_row_major_order(seed, h, w, fill):
+    """On its bounding box, the outline is the same pixels, in the same order, as on the whole image
+    (masks touching the border included: scipy's zero border is the box's zero padding)."""
+    mask = np.random.default_rng(seed).random((h, w)) < fill
+    v, u = outline_pixels(mask)
+    ev, eu = np.nonzero(mask & ~ndimage.binary_erosion(mask))
+    np.testing.assert_array_equal(v, ev)
+    np.testing.assert_array_equal(u, eu)
+
+
+def test_clamp_index_is_np_clip_on_integer_indices():
+    i = np.arange(-5, 15)
+    np.testing.assert_array_equal(clamp_index(i, 10), np.clip(i, 0, 9))
