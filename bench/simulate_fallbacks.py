@@ -11,8 +11,9 @@ row). ``--faces-from CSV`` takes the two face sources from another study of the 
 With ``--source-choice`` the replay is that of ``RankingConfig.source_choice``: every fallback below its
 threshold competes with the ranked choice by the quality network's logit of its pose after AVPP (the study's
 ``*_net`` columns) plus ``--bias SOURCE=OFFSET``; where none is free, the first fallback as without it.
-``--parts-enough T`` replays ``source_parts_below``: the part grasp competes only where the best of the
-others is below ``T``.
+``--parts-enough T`` replays ``source_parts_below``: the part (and wall) grasp competes only where the best
+of the others is below ``T``; ``--fallbacks flat_face,face,part,wall`` adds the wall grasp (its columns
+from a study with ``--sources wall``, merged by ``--parts-from``).
 
     python -m bench.simulate_fallbacks OUT/sources.csv --face-below 5 15
     python -m bench.simulate_fallbacks OUT/sources.csv --face-below 15 --source-choice --bias part=-1
@@ -28,8 +29,10 @@ from pathlib import Path
 
 #: the columns each source has in a study (``bench/study_sources.py``)
 SOURCE_FIELDS = ("has", "fc", "rfc", "fail", "net", "sil")
-FACE_SOURCES, PART_SOURCES = ("flat_face", "face"), ("part",)
-ORDER = (("flat_face", "flat_below"), ("face", "face_below"), ("part", "part_below"))
+FACE_SOURCES, PART_SOURCES = ("flat_face", "face"), ("part", "wall")
+#: the sources in the policy's order and their thresholds; a study without wall grasps has no ``wall_has``
+ORDER = (("flat_face", "flat_below"), ("face", "face_below"), ("part", "part_below"), ("wall", "face_below"))
+LAZY = ("part", "wall")  # made only where the others are below ``--parts-enough``
 
 
 def read_rows(path: Path, faces_from: Path | None = None, parts_from: Path | None = None) -> list[dict]:
@@ -62,7 +65,7 @@ def replay(rows: list[dict], flat_below: float, face_below: float, part_below: f
     for r in rows:
         source = "ranked"
         for name, limit in ORDER:
-            if int(r[f"{name}_has"]) and float(r["score"]) < limits[limit]:
+            if int(r.get(f"{name}_has", 0)) and float(r["score"]) < limits[limit]:
                 source = name
                 break
         per_object[r["object"]].append((float(r[f"{source}_fc"]), float(r[f"{source}_rfc"])))
@@ -70,16 +73,25 @@ def replay(rows: list[dict], flat_below: float, face_below: float, part_below: f
 
 
 def replay_choice(rows: list[dict], flat_below: float, face_below: float, part_below: float,
-                  bias: dict[str, float], parts_enough: float = math.inf) -> tuple[float, float]:
-    """``(FC %, robust FC %)`` of the source choice (see the module doc) with these thresholds and biases."""
+                  bias: dict[str, float], parts_enough: float = math.inf,
+                  sources: tuple[str, ...] = ("flat_face", "face", "part"),
+                  walls_enough: float | None = None) -> tuple[float, float]:
+    """``(FC %, robust FC %)`` of the source choice (see the module doc) with these thresholds and biases,
+    the fallbacks ``sources`` competing (add ``"wall"`` for the wall grasp, from ``--parts-from``); with
+    ``walls_enough`` the wall grasp is made only where the best of all the others is below it."""
     limits = {"flat_below": flat_below, "face_below": face_below, "part_below": part_below}
     per_object: dict[str, list[tuple[float, float]]] = defaultdict(list)
     for r in rows:
         options = [("ranked", float(r["ranked_net"]))]
         for name, limit in ORDER:
-            if name == "part" and max(v for _, v in options) >= parts_enough:
+            if name == "wall" and walls_enough is not None:
+                if max(v for _, v in options) >= walls_enough:
+                    continue  # not made
+            elif name in LAZY and max(v for n, v in options if n not in LAZY) >= parts_enough:
                 continue  # not made
-            if int(r[f"{name}_has"]) and float(r["score"]) < limits[limit]:
+            if name not in sources or not int(r.get(f"{name}_has", 0)):
+                continue
+            if float(r["score"]) < limits[limit]:
                 options.append((name, float(r[f"{name}_net"]) + bias.get(name, 0.0)))
         values = [v if math.isfinite(v) else -math.inf for _, v in options]
         if any(math.isfinite(v) for v in values):
@@ -101,6 +113,10 @@ def main() -> None:
     ap.add_argument("--source-choice", action="store_true", help="replay RankingConfig.source_choice")
     ap.add_argument("--bias", action="append", default=[], metavar="SOURCE=OFFSET",
                     help="with --source-choice: a source's offset (flat_face, face, part)")
+    ap.add_argument("--fallbacks", default="flat_face,face,part",
+                    help="with --source-choice: the competing sources (comma list; add wall)")
+    ap.add_argument("--walls-enough", type=float, nargs="+", default=[None],
+                    help="with --source-choice: RankingConfig.source_walls_below (several: a sweep)")
     ap.add_argument("--parts-enough", type=float, default=math.inf,
                     help="with --source-choice: RankingConfig.source_parts_below")
     a = ap.parse_args()
@@ -110,9 +126,12 @@ def main() -> None:
     for flat in a.flat_below:
         for face in a.face_below:
             for part in a.part_below or [face]:
-                fc, rfc = (replay_choice(rows, flat, face, part, bias, a.parts_enough) if a.source_choice
-                           else replay(rows, flat, face, part))
-                print(f"{flat:g} {face:g} {part:g}: {fc:.1f} / {rfc:.1f}")
+                for walls in a.walls_enough:
+                    fc, rfc = (replay_choice(rows, flat, face, part, bias, a.parts_enough,
+                                             tuple(a.fallbacks.split(",")), walls) if a.source_choice
+                               else replay(rows, flat, face, part))
+                    label = "" if walls is None else f" walls<{walls:g}"
+                    print(f"{flat:g} {face:g} {part:g}{label}: {fc:.1f} / {rfc:.1f}")
 
 
 if __name__ == "__main__":

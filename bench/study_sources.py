@@ -1,4 +1,4 @@
-"""Per-view study of the default policy's grasp sources (ranked choice, flat face, face, part grasp).
+"""Per-view study of the default policy's grasp sources (ranked choice, flat face, face, part, wall grasp).
 
 Every source is a variant of the bundled ranked policy that returns that source's grasp whenever it has
 one (else the ranked choice); all are judged on the harness's paired views (:mod:`training.evaluate.core`),
@@ -9,6 +9,11 @@ after AVPP on the network input (what ``RankingConfig.source_choice`` compares),
 the view's features the policy can see.
 
     python -m bench.study_sources --objects "usr-pval2-*,rnd-05?" --views 8 --robust-n 30 --out OUT
+    python -m bench.study_sources --objects "usr-parts-*" --sources wall --part wall_refine_steps=0 --out OUT
+
+``--face KEY=VALUE`` and ``--part KEY=VALUE`` set ``FaceConfig`` and ``SliceConfig`` options of the
+sources (a comma in the value makes a tuple); :mod:`bench.simulate_fallbacks` merges such a study's
+columns into a full one (``--faces-from``, ``--parts-from``).
 
 Evaluation objects (YCB) are for the final check only: run this on training or validation objects.
 """
@@ -28,6 +33,7 @@ SOURCES = {  # source -> (fallbacks, the ranked score under which each is tried)
     "flat_face": (("flat_faces",), 1e9),
     "face": (("faces",), 1e9),
     "part": (("parts",), 1e9),
+    "wall": (("walls",), 1e9),
 }
 
 

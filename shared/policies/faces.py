@@ -86,6 +86,27 @@ class FaceGrasps:
     spreads: np.ndarray
 
 
+def object_depth_normals(depth: np.ndarray, camera, step: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`depth_normals` of ``depth`` (H, W) m computed on the object's bounding box grown by ``step``
+    + 1 pixels (clipped to the image) with the cropped camera, pasted into (H, W) arrays: the same points,
+    normals and ``defined`` at every pixel where the normal is defined (elsewhere points and normals are
+    0; ``defined`` is False outside the box as on the whole image, a normal needing valid neighbours
+    ``step`` away)."""
+    depth = np.asarray(depth, dtype=float)
+    h, w = depth.shape
+    valid = depth > 0
+    rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
+    if not rows.size:
+        return depth_normals(depth, camera, step)
+    pad = int(step) + 1
+    v0, v1 = max(0, int(rows[0]) - pad), min(h, int(rows[-1]) + 1 + pad)
+    u0, u1 = max(0, int(cols[0]) - pad), min(w, int(cols[-1]) + 1 + pad)
+    X, n, ok = depth_normals(depth[v0:v1, u0:u1], camera.cropped(u0, v0, u1 - u0, v1 - v0), step)
+    X_full, n_full, ok_full = np.zeros((h, w, 3)), np.zeros((h, w, 3)), np.zeros((h, w), dtype=bool)
+    X_full[v0:v1, u0:u1], n_full[v0:v1, u0:u1], ok_full[v0:v1, u0:u1] = X, n, ok
+    return X_full, n_full, ok_full
+
+
 def depth_normals(depth: np.ndarray, camera, step: int = 3, max_jump_m: float = 0.02
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points (H, W, 3) m, unit normals (H, W, 3) facing the camera (n_z <= 0) and where they are defined

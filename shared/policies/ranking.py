@@ -13,7 +13,7 @@ fallback instead, the first of ``RankingConfig.fallbacks`` that has one: ``"face
 part grasp of :mod:`shared.policies.slices` (jaws on a rim or a handle) by the silhouette score in slice
 mode, when one is free after AVPP and scores at least ``part_min_score``; ``"walls"``, the wall grasp of
 :func:`shared.policies.slices.wall_grasps` (a tilted approach along a thin wall seen at an angle), the
-least tilted one whose jaws open in seen-free space and that is free after AVPP; ``"flat_faces"``, the face
+most tilted one whose jaws open in seen-free space and that is free after AVPP; ``"flat_faces"``, the face
 grasp on a flat face only, tried below its own threshold ``RankingConfig.flat_face_below`` (the bundled policy
 tries it first, whatever the ranked score).
 """
@@ -117,8 +117,11 @@ class RankingConfig:
     threshold) competes with the ranked choice by the policy's ``judge`` score of its pose after AVPP (the
     quality network's logit in the bundled policy), plus ``source_bias`` ``(fallback, offset)`` pairs; the
     best is returned (ties: the ranked choice, then the fallbacks in order; where no pose is free after
-    AVPP, the first fallback that has a grasp, as without it). ``source_parts_below``: the part grasp (the
-    costly source, about 10 ms) is made only where the best of the others is below this (None: always)."""
+    AVPP, the first fallback that has a grasp, as without it). ``source_parts_below``: the part and wall
+    grasps (the costly sources, about 10 ms each) are made only where the best of the others is below
+    this (None: always); ``source_walls_below``, where set, puts the wall grasp after them, made only where
+    the best of all the others (the part grasp included) is below it (the quality network was never
+    trained on wall grasps: a large ``source_bias`` for ``"walls"`` then makes it the last resort)."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -140,6 +143,7 @@ class RankingConfig:
     source_choice: bool = False
     source_bias: tuple[tuple[str, float], ...] = ()
     source_parts_below: float | None = None
+    source_walls_below: float | None = None
 
     def below(self, fallback: str) -> float | None:
         """The ranked score under which ``fallback`` is tried: ``face_below``, or for ``"parts"``
@@ -164,6 +168,7 @@ class RankingConfig:
 #: ``RankedChoice.seed`` of each one's grasp
 FALLBACK_SEEDS = {"faces": -1, "parts": -2, "walls": -3, "flat_faces": -4}
 FALLBACKS = tuple(FALLBACK_SEEDS)
+_LAZY_SOURCES = ("parts", "walls")  # with ``source_parts_below``: made only where the others are not enough
 _FALLBACK_NAMES = {seed: name for name, seed in FALLBACK_SEEDS.items()}
 
 
@@ -250,19 +255,22 @@ class RankedPolicy:
                        clock: _Clock) -> tuple[np.ndarray, int]:
         """``source_choice``: the pose (4, 4) and seed of the best of the ranked choice ``ranked`` (its pose,
         its pose after AVPP or None where none is free, its seed) and the fallbacks tried below their
-        thresholds, by ``judge`` after AVPP plus ``source_bias``; the part grasp last and, with
-        ``source_parts_below``, only where the best so far is below it."""
+        thresholds, by ``judge`` after AVPP plus ``source_bias``; the part and wall grasps last and, with
+        ``source_parts_below``, only where the best so far is below it; with ``source_walls_below`` the wall
+        grasp after them, only where the best of all the others is below that."""
         judge = bind_scorer(self.judge, depth)
         tried = [n for n in self.config.fallbacks if (b := self.config.below(n)) is not None and score < b]
-        enough = self.config.source_parts_below
-        lazy = [n for n in tried if n == "parts" and enough is not None]
+        enough, walls_enough = self.config.source_parts_below, self.config.source_walls_below
+        last = ["walls"] if "walls" in tried and walls_enough is not None else []
+        lazy = [n for n in tried if n in _LAZY_SOURCES and enough is not None and n not in last]
         T, free_pose, seed = ranked
         options = [(T, seed, free_pose, 0.0)] + self._source_options(
-            [n for n in tried if n not in lazy], depth, faces)
+            [n for n in tried if n not in lazy and n not in last], depth, faces)
         totals = self._judge_options(judge, options)
-        if lazy and enough is not None and max(totals) < enough:
-            more = self._source_options(lazy, depth, faces)
-            options, totals = options + more, totals + self._judge_options(judge, more)
+        for names, limit in ((lazy, enough), (last, walls_enough)):
+            if names and limit is not None and max(totals) < limit:
+                more = self._source_options(names, depth, faces)
+                options, totals = options + more, totals + self._judge_options(judge, more)
         clock.lap("sources")
         if np.isfinite(totals).any():
             return options[int(np.argmax(totals))][:2]
@@ -277,8 +285,8 @@ class RankedPolicy:
         bias = dict(self.config.source_bias)
         out = []
         for name in names:
-            if name == "parts":  # its choice made AVPP of it already: the same shifted pose
-                found = self._part_choice(depth)
+            if name in ("parts", "walls"):  # their choice made AVPP of it already: the same shifted pose
+                found = self._part_choice(depth) if name == "parts" else self._wall_choice(depth)
                 if found is not None:
                     out.append((found[0], FALLBACK_SEEDS[name], found[1], bias.get(name, 0.0)))
                 continue
@@ -305,10 +313,12 @@ class RankedPolicy:
                 return pick_face_grasp(faces[0], self.config.faces)
             flat = replace(self.config.faces, max_spread_deg=self.config.flat_face_spread_deg)
             return pick_face_grasp(faces[0], flat)
-        if name == "walls":
-            return best_wall_grasp(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k)
-        found = self._part_choice(depth)
+        found = self._wall_choice(depth) if name == "walls" else self._part_choice(depth)
         return None if found is None else found[0]
+
+    def _wall_choice(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """:func:`best_wall_choice` with this policy's settings."""
+        return best_wall_choice(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k)
 
     def _part_choice(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray | None] | None:
         """:func:`best_part_choice` with this policy's settings."""
@@ -430,8 +440,18 @@ def best_part_choice(depth: np.ndarray, hand, camera, config: SliceConfig = Slic
 def best_wall_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6
                     ) -> np.ndarray | None:
     """The wall grasp (4, 4) of :func:`shared.policies.slices.wall_grasps` on ``depth`` (h, w) m with the
-    smallest approach tilt among those whose jaws open in free space and that are free after AVPP (of the
-    ``top_k`` least tilted); else None."""
+    largest approach tilt among those whose jaws open in free space and that are free after AVPP (of the
+    ``top_k`` most tilted); else None. The most tilted approach runs along the wall rather than into it:
+    on validation cups, bowls and mugs (2,347 wall grasps of 73 views) 65 % of those tilted 45-60 degrees
+    were force closure against 16 % at 15-30, and per view the most tilted free one held in 42 % of views,
+    the least tilted in 3 %."""
+    found = best_wall_choice(depth, hand, camera, config, top_k)
+    return None if found is None else found[0]
+
+
+def best_wall_choice(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6
+                     ) -> tuple[np.ndarray, np.ndarray | None] | None:
+    """:func:`best_wall_grasp`'s pose (4, 4) and that pose after AVPP (4, 4), or None."""
     from shared.policies.labels import avpp_on_depth
 
     cands, tilts = wall_grasps(depth, camera, config)
@@ -439,9 +459,12 @@ def best_wall_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = Slice
     cands, tilts = cands[keep], tilts[keep]
     if not len(cands):
         return None
-    top = np.argsort(tilts, kind="stable")[:top_k]
-    _, _, free = avpp_on_depth(hand, cands[top], depth, camera)
-    return cands[top[int(np.argmax(free))]] if free.any() else None
+    top = np.argsort(-tilts, kind="stable")[:top_k]
+    shifted, _, free = avpp_on_depth(hand, cands[top], depth, camera)
+    if not free.any():
+        return None
+    best = int(np.argmax(free))
+    return cands[top[best]], shifted[best]
 
 
 def displacements(n: int, sigma_m: float, sigma_deg: float, rng: np.random.Generator) -> np.ndarray:

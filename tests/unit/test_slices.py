@@ -14,7 +14,14 @@ from shared.geometry.camera import CameraIntrinsics
 from shared.hands import load_hand
 from shared.policies.antipodal import SilhouetteConfig, SilhouetteScorer
 from shared.policies.ranking import RankingConfig, best_part_grasp
-from shared.policies.slices import SliceConfig, clamp_index, outline_pixels, slice_grasps, slice_outline
+from shared.policies.slices import (
+    SliceConfig,
+    clamp_index,
+    outline_pixels,
+    slice_grasps,
+    slice_outline,
+    wall_grasps,
+)
 
 CAMERA = CameraIntrinsics()
 
@@ -249,8 +256,6 @@ def test_policy_spec_passes_its_options_to_the_ranking():
 @settings(max_examples=30, deadline=None)
 def test_part_and_wall_grasps_are_rigid_finite_poses_on_any_blobs(seed, blobs, noise):
     from shared.geometry.pose import not_rigid
-    from shared.policies.slices import wall_grasps
-
     rng = np.random.default_rng(seed)
     depth = np.zeros((200, 200), np.float32)
     for _ in range(blobs):  # boxes of random size, depth and slope, some touching the image border
@@ -260,11 +265,21 @@ def test_part_and_wall_grasps_are_rigid_finite_poses_on_any_blobs(seed, blobs, n
         depth[v0:v1, u0:u1] = rng.uniform(0.3, 0.9) + rng.uniform(-0.003, 0.003) * (u - u0)
     depth = np.where(depth > 0, depth + rng.normal(0.0, noise, depth.shape), 0.0).astype(np.float32)
     depth[depth < 0] = 0.0
-    for poses in (slice_grasps(depth, CAMERA), wall_grasps(depth, CAMERA)[0]):
+    deep = SliceConfig(wall_gcp_depths_m=(0.012, 0.05, 0.1), wall_both_px=4)
+    walls, deep_walls = wall_grasps(depth, CAMERA)[0], wall_grasps(depth, CAMERA, deep)[0]
+    for poses in (slice_grasps(depth, CAMERA), walls, deep_walls):
         assert poses.ndim == 3 and poses.shape[1:] == (4, 4)
         assert not not_rigid(poses).any()
     T = best_part_grasp(depth, load_hand("panda"), CAMERA)
     assert T is None or not not_rigid(T)
+    # the wall grasps' normals, made on the object's box, are the whole image's wherever defined
+    from shared.policies.faces import depth_normals, object_depth_normals
+
+    X, n, ok = depth_normals(depth, CAMERA)
+    Xo, no, oko = object_depth_normals(depth, CAMERA)
+    np.testing.assert_array_equal(oko, ok)
+    np.testing.assert_array_equal(Xo[ok], X[ok])
+    np.testing.assert_array_equal(no[ok], n[ok])
 
 
 class _Radial:
@@ -328,3 +343,35 @@ def test_outline_pixels_are_what_binary_erosion_removes_in_row_major_order(seed,
 def test_clamp_index_is_np_clip_on_integer_indices():
     i = np.arange(-5, 15)
     np.testing.assert_array_equal(clamp_index(i, 10), np.clip(i, 0, 9))
+
+
+@pytest.mark.parametrize("tilt_deg", [30.0, 60.0])
+def test_refined_wall_grasps_close_along_the_wall_of_a_bowl_seen_from_inside(tilt_deg):
+    """A generated bowl (14 cm across, 4 mm walls) open towards the camera at an angle: the wall grasps'
+    first aim (the normal next to the rim) is far from the wall's normal where the jaws close; re-aimed on
+    the visible surface around the GCP, most close within the friction cone (19 degrees)."""
+    import trimesh
+
+    from training.quality.primitives import _vessel
+
+    bowl = _vessel(0.07, 0.03, 0.05, 0.004, curved=True)
+    bowl.apply_translation(-bowl.bounds.mean(axis=0))
+    bowl.apply_transform(trimesh.transformations.rotation_matrix(np.pi + np.deg2rad(tilt_deg), (1, 0, 0)))
+    bowl.apply_translation((0.0, 0.0, 0.5))
+    depth = _raycast_depth(bowl)
+    levels = tuple(np.arange(0.01, 0.13, 0.01))
+
+    def across_deg(steps: int) -> np.ndarray:
+        config = SliceConfig(wall_refine_steps=steps, wall_gcp_depths_m=levels)
+        poses, tilts = wall_grasps(depth, CAMERA, config)
+        assert len(poses) and np.all(tilts <= SliceConfig().max_wall_tilt_deg + 1e-9)
+        np.testing.assert_allclose(np.einsum("nij,nik->njk", poses[:, :3, :3], poses[:, :3, :3]),
+                                   np.broadcast_to(np.eye(3), (len(poses), 3, 3)), atol=1e-9)
+        _, _, faces = trimesh.proximity.closest_point(bowl, poses[:, :3, 3])
+        cos = np.abs(np.einsum("ni,ni->n", bowl.face_normals[faces], poses[:, :3, 1]))
+        return np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+
+    raw, refined = across_deg(0), across_deg(2)
+    assert np.mean(raw < 19.0) < 0.5
+    assert np.mean(refined < 19.0) > 0.7
+    assert np.median(refined) < 10.0

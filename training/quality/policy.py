@@ -222,8 +222,9 @@ class PolicySpec:
     ``on_face``;
     ``part_robust_copies``, ``part_top_k`` and ``flat_face_below`` as in :class:`RankingConfig`;
     ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``; ``source_choice``,
-    ``source_bias`` and ``source_parts_below`` as in :class:`RankingConfig`, the judge being the quality
-    network alone."""
+    ``source_bias``, ``source_parts_below`` and ``source_walls_below`` as in :class:`RankingConfig`, the
+    judge being the quality network alone; ``wall_depths_m``: the wall grasps' GCP depths
+    (``SliceConfig.wall_gcp_depths_m``; None: the part grasps')."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -249,12 +250,14 @@ class PolicySpec:
     source_choice: bool = False
     source_bias: tuple[tuple[str, float], ...] = ()
     source_parts_below: float | None = None
+    source_walls_below: float | None = None
+    wall_depths_m: tuple[float, ...] | None = None
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
         raw = dict(record.get("policy") or {})
-        for key in ("depths_m", "tilts_deg", "fallbacks"):
-            if key in raw:
+        for key in ("depths_m", "tilts_deg", "fallbacks", "wall_depths_m"):
+            if raw.get(key) is not None:
                 raw[key] = tuple(raw[key])
         if "source_bias" in raw:  # recorded as {fallback: offset} or as pairs
             bias = raw["source_bias"]
@@ -272,10 +275,12 @@ class PolicySpec:
                                               thin_inward_m=self.face_thin_inward_m,
                                               reach_m=self.face_reach_m, on_face=self.face_on_face),
                              part_robust_copies=self.part_robust_copies,
-                             parts=SliceConfig(contact_offset_m=self.part_contact_offset_m),
+                             parts=SliceConfig(contact_offset_m=self.part_contact_offset_m,
+                                               wall_gcp_depths_m=self.wall_depths_m),
                              part_top_k=self.part_top_k, flat_face_below=self.flat_face_below,
                              source_choice=self.source_choice, source_bias=self.source_bias,
-                             source_parts_below=self.source_parts_below)
+                             source_parts_below=self.source_parts_below,
+                             source_walls_below=self.source_walls_below)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
