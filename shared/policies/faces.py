@@ -86,7 +86,8 @@ class FaceGrasps:
     spreads: np.ndarray
 
 
-def object_depth_normals(depth: np.ndarray, camera, step: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def object_depth_normals(depth: np.ndarray, camera, step: int = 3
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`depth_normals` of ``depth`` (H, W) m computed on the object's bounding box grown by ``step``
     + 1 pixels (clipped to the image) with the cropped camera, pasted into (H, W) arrays: the same points,
     normals and ``defined`` at every pixel where the normal is defined (elsewhere points and normals are

@@ -32,7 +32,7 @@ from shared.geometry.pose import make_pose, pos_rpy_to_pose, pose_to_pos_rpy
 from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params, param_rotations
 from shared.policies.faces import FaceConfig, FaceGrasps, face_grasps, pick_face_grasp
 from shared.policies.heuristic import heuristic_pose
-from shared.policies.slices import SliceConfig, jaws_in_free_space, slice_grasps, wall_grasps
+from shared.policies.slices import SliceConfig, Slices, jaws_in_free_space, slice_grasps, wall_grasps
 
 
 class Scorer(Protocol):
@@ -235,23 +235,23 @@ class RankedPolicy:
         best = int(top[pick]) if np.isfinite(after).any() else int(top[0])
         score = float(after[pick])
         clock.lap("rescore")
-        faces: list[FaceGrasps] = []  # the image's face grasps, made once for both face fallbacks
+        memo = _Memo()  # the image's face grasps and slices, made once for the fallbacks that share them
         seed = best // len(self._params) if best < grid_count else -2
         if self.config.source_choice:
             ranked = (cands[best], shifted[pick] if np.isfinite(after[pick]) else None, seed)
-            chosen, seed = self._choose_source(depth, score, ranked, faces, clock)
+            chosen, seed = self._choose_source(depth, score, ranked, memo, clock)
             return RankedChoice(chosen, score, seed, len(cands), clock.laps)
         for name in self.config.fallbacks:
             below = self.config.below(name)
             if below is None or score >= below:
                 continue
-            T = self._fallback(name, depth, faces)
+            T = self._fallback(name, depth, memo)
             clock.lap(name)
             if T is not None:
                 return RankedChoice(T, score, FALLBACK_SEEDS[name], len(cands), clock.laps)
         return RankedChoice(cands[best], score, seed, len(cands), clock.laps)
 
-    def _choose_source(self, depth: np.ndarray, score: float, ranked: tuple, faces: list[FaceGrasps],
+    def _choose_source(self, depth: np.ndarray, score: float, ranked: tuple, memo: _Memo,
                        clock: _Clock) -> tuple[np.ndarray, int]:
         """``source_choice``: the pose (4, 4) and seed of the best of the ranked choice ``ranked`` (its pose,
         its pose after AVPP or None where none is free, its seed) and the fallbacks tried below their
@@ -265,11 +265,11 @@ class RankedPolicy:
         lazy = [n for n in tried if n in _LAZY_SOURCES and enough is not None and n not in last]
         T, free_pose, seed = ranked
         options = [(T, seed, free_pose, 0.0)] + self._source_options(
-            [n for n in tried if n not in lazy and n not in last], depth, faces)
+            [n for n in tried if n not in lazy and n not in last], depth, memo)
         totals = self._judge_options(judge, options)
         for names, limit in ((lazy, enough), (last, walls_enough)):
             if names and limit is not None and max(totals) < limit:
-                more = self._source_options(names, depth, faces)
+                more = self._source_options(names, depth, memo)
                 options, totals = options + more, totals + self._judge_options(judge, more)
         clock.lap("sources")
         if np.isfinite(totals).any():
@@ -278,7 +278,7 @@ class RankedPolicy:
         later = sorted(options[1:], key=lambda o: tried.index(_FALLBACK_NAMES[o[1]]))
         return (later or options)[0][:2]
 
-    def _source_options(self, names: list[str], depth: np.ndarray, faces: list[FaceGrasps]) -> list[tuple]:
+    def _source_options(self, names: list[str], depth: np.ndarray, memo: _Memo) -> list[tuple]:
         """``(pose, seed, pose after AVPP or None, bias)`` of each fallback in ``names`` that has a grasp."""
         from shared.policies.labels import avpp_on_depth
 
@@ -286,11 +286,11 @@ class RankedPolicy:
         out = []
         for name in names:
             if name in ("parts", "walls"):  # their choice made AVPP of it already: the same shifted pose
-                found = self._part_choice(depth) if name == "parts" else self._wall_choice(depth)
+                found = self._part_choice(depth, memo) if name == "parts" else self._wall_choice(depth, memo)
                 if found is not None:
                     out.append((found[0], FALLBACK_SEEDS[name], found[1], bias.get(name, 0.0)))
                 continue
-            pose = self._fallback(name, depth, faces)
+            pose = self._fallback(name, depth, memo)
             if pose is not None:
                 shifted, _, free = avpp_on_depth(self.hand, pose[None], depth, self.camera)
                 out.append((pose, FALLBACK_SEEDS[name], shifted[0] if free[0] else None, bias.get(name, 0.0)))
@@ -303,28 +303,31 @@ class RankedPolicy:
         values = iter(np.asarray(judge(np.stack(free)), dtype=float) if free else [])
         return [float(next(values)) + o[3] if o[2] is not None else -np.inf for o in options]
 
-    def _fallback(self, name: str, depth: np.ndarray, faces: list[FaceGrasps]) -> np.ndarray | None:
-        """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None; ``faces`` holds
-        the image's face grasps once made (the two face fallbacks differ only in which they accept)."""
+    def _fallback(self, name: str, depth: np.ndarray, memo: _Memo) -> np.ndarray | None:
+        """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None; ``memo`` holds
+        the image's face grasps (the two face fallbacks differ only in which they accept) and slices (the
+        part and wall grasps share them) once made."""
         if name in ("faces", "flat_faces"):
-            if not faces:
-                faces.append(object_face_grasps(depth, self.camera, self.config.faces))
+            if memo.faces is None:
+                memo.faces = object_face_grasps(depth, self.camera, self.config.faces)
             if name == "faces":
-                return pick_face_grasp(faces[0], self.config.faces)
+                return pick_face_grasp(memo.faces, self.config.faces)
             flat = replace(self.config.faces, max_spread_deg=self.config.flat_face_spread_deg)
-            return pick_face_grasp(faces[0], flat)
-        found = self._wall_choice(depth) if name == "walls" else self._part_choice(depth)
+            return pick_face_grasp(memo.faces, flat)
+        found = self._wall_choice(depth, memo) if name == "walls" else self._part_choice(depth, memo)
         return None if found is None else found[0]
 
-    def _wall_choice(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray | None] | None:
+    def _wall_choice(self, depth: np.ndarray, memo: _Memo) -> tuple[np.ndarray, np.ndarray | None] | None:
         """:func:`best_wall_choice` with this policy's settings."""
-        return best_wall_choice(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k)
+        return best_wall_choice(depth, self.hand, self.camera, self.config.parts, self.config.part_top_k,
+                                memo.slices_of(depth, self.camera, self.config.parts))
 
-    def _part_choice(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray | None] | None:
+    def _part_choice(self, depth: np.ndarray, memo: _Memo) -> tuple[np.ndarray, np.ndarray | None] | None:
         """:func:`best_part_choice` with this policy's settings."""
         config = self.config
         return best_part_choice(depth, self.hand, self.camera, config.parts, config.part_top_k,
-                                config.part_min_score, self._part_copies)
+                                config.part_min_score, self._part_copies,
+                                memo.slices_of(depth, self.camera, config.parts))
 
     def _robust_key(self, score_poses: BoundScorer, poses: np.ndarray, after: np.ndarray) -> np.ndarray:
         """What the choice among the shifted poses (k, 4, 4) maximises: their scores ``after`` (k,) (``-inf``
@@ -341,6 +344,19 @@ class RankedPolicy:
     def predict(self, depth: np.ndarray) -> np.ndarray:
         """(6,) ``(x, y, z, roll, pitch, yaw)`` of the chosen candidate in the network frame."""
         return pose_to_pos_rpy(self.choose(np.asarray(depth, dtype=np.float32)).T)
+
+
+@dataclass
+class _Memo:
+    """What one request's fallbacks share: the face grasps and the slices of its image, once made."""
+
+    faces: FaceGrasps | None = None
+    slices: Slices | None = None
+
+    def slices_of(self, depth: np.ndarray, camera, config: SliceConfig) -> Slices:
+        if self.slices is None:
+            self.slices = Slices(depth, camera, config)
+        return self.slices
 
 
 class _Clock:
@@ -390,13 +406,13 @@ def part_scorer(camera, config: SliceConfig = SliceConfig()):
                                                      depth_offset_m=config.contact_offset_m))
 
 
-def ranked_part_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig(), limit: int = 6
-                       ) -> tuple[np.ndarray, np.ndarray, BoundScorer]:
+def ranked_part_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig(), limit: int = 6,
+                       slices: Slices | None = None) -> tuple[np.ndarray, np.ndarray, BoundScorer]:
     """The ``limit`` best part grasps (k, 4, 4) of :func:`shared.policies.slices.slice_grasps` on ``depth``
     (h, w) m by :func:`part_scorer`, best first, only those with a finite score; their scores (k,); and that
     scorer bound to ``depth``."""
     score = bind_scorer(part_scorer(camera, config), depth)
-    cands = slice_grasps(depth, camera, config)
+    cands = slice_grasps(depth, camera, config, slices)
     if not len(cands):
         return cands, np.zeros(0), score
     before = np.asarray(score(cands), dtype=float)
@@ -417,13 +433,13 @@ def best_part_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = Slice
 
 
 def best_part_choice(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6,
-                     min_score: float = 0.0, copies: np.ndarray | None = None
+                     min_score: float = 0.0, copies: np.ndarray | None = None, slices: Slices | None = None
                      ) -> tuple[np.ndarray, np.ndarray | None] | None:
     """:func:`best_part_grasp`'s pose (4, 4) and that pose after AVPP (4, 4; None where AVPP found no free
     pose, possible only with ``min_score = -inf``), or None."""
     from shared.policies.labels import avpp_on_depth
 
-    cands, _, score = ranked_part_grasps(depth, camera, config, top_k)
+    cands, _, score = ranked_part_grasps(depth, camera, config, top_k, slices)
     if not len(cands):
         return None
     shifted, _, free = avpp_on_depth(hand, cands, depth, camera)
@@ -449,12 +465,12 @@ def best_wall_grasp(depth: np.ndarray, hand, camera, config: SliceConfig = Slice
     return None if found is None else found[0]
 
 
-def best_wall_choice(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6
-                     ) -> tuple[np.ndarray, np.ndarray | None] | None:
+def best_wall_choice(depth: np.ndarray, hand, camera, config: SliceConfig = SliceConfig(), top_k: int = 6,
+                     slices: Slices | None = None) -> tuple[np.ndarray, np.ndarray | None] | None:
     """:func:`best_wall_grasp`'s pose (4, 4) and that pose after AVPP (4, 4), or None."""
     from shared.policies.labels import avpp_on_depth
 
-    cands, tilts = wall_grasps(depth, camera, config)
+    cands, tilts = wall_grasps(depth, camera, config, slices)
     keep = jaws_in_free_space(cands, depth, camera, config.aperture_m / 2)
     cands, tilts = cands[keep], tilts[keep]
     if not len(cands):

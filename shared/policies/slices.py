@@ -126,15 +126,36 @@ def slice_mask(depth: np.ndarray, level_m: float) -> np.ndarray:
     return (depth > 0) & (depth < level_m)
 
 
-def slice_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig()) -> np.ndarray:
+class Slices:
+    """The slices of one depth image (H, W) m seen by ``camera``: their antipodal crossings
+    (:func:`_crossings`) at GCP depths ``d`` below the object's nearest visible point (its
+    ``config.near_percentile`` of depths), each made once, so that the part and the wall grasps of one
+    request share them. ``near`` is None where the image has fewer than 3 object pixels."""
+
+    def __init__(self, depth: np.ndarray, camera, config: SliceConfig = SliceConfig()):
+        self.depth, self.camera, self.config = np.asarray(depth, dtype=float), camera, config
+        valid = self.depth[self.depth > 0]
+        self.near = float(np.percentile(valid, config.near_percentile)) if valid.size >= 3 else None
+        self._found: dict[float, _Crossings | None] = {}
+
+    def crossings(self, d: float) -> _Crossings | None:
+        """The crossings of the slice in front of finger tips ``d`` m below the nearest point."""
+        assert self.near is not None
+        key = float(d)
+        if key not in self._found:
+            self._found[key] = _crossings(self.depth, self.camera, self.near + key, self.config)
+        return self._found[key]
+
+
+def slice_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig(),
+                 slices: Slices | None = None) -> np.ndarray:
     """Antipodal part grasps (n, 4, 4) of the object in ``depth`` (H, W) m seen by ``camera`` (see the
-    module doc); (0, 4, 4) when the object has no part the jaws can close on."""
-    depth = np.asarray(depth, dtype=float)
-    valid = depth[depth > 0]
-    if valid.size < 3:
+    module doc); (0, 4, 4) when the object has no part the jaws can close on. ``slices``: this image's
+    :class:`Slices` with ``config``, when already made."""
+    slices = Slices(depth, camera, config) if slices is None else slices
+    if slices.near is None:
         return np.zeros((0, 4, 4))
-    near = float(np.percentile(valid, config.near_percentile))
-    out = [_level_grasps(depth, camera, near + d, config) for d in config.gcp_depths_m]
+    out = [_level_grasps(slices, slices.near + d, slices.crossings(d)) for d in config.gcp_depths_m]
     return np.concatenate(out, axis=0)
 
 
@@ -197,9 +218,10 @@ def _crossings(depth: np.ndarray, camera, z: float, config: SliceConfig) -> _Cro
     return _Crossings(u, v, qu, qv, m, _drop(depth, u, v, -m, config), _drop(depth, qu, qv, m, config))
 
 
-def _level_grasps(depth: np.ndarray, camera, z: float, config: SliceConfig) -> np.ndarray:
-    """The part grasps (n, 4, 4) at GCP depth ``z`` m: crossings with both contacts on walls."""
-    found = _crossings(depth, camera, z, config)
+def _level_grasps(slices: Slices, z: float, found: _Crossings | None) -> np.ndarray:
+    """The part grasps (n, 4, 4) at GCP depth ``z`` m of the crossings ``found`` there: those with both
+    contacts on walls."""
+    depth, camera, config = slices.depth, slices.camera, slices.config
     if found is None:
         return np.zeros((0, 4, 4))
     c = found.take(np.flatnonzero(found.wall_first & found.wall_second))
@@ -215,9 +237,10 @@ def _level_grasps(depth: np.ndarray, camera, z: float, config: SliceConfig) -> n
     return _poses(centre, across[ok] / width[ok, None], z)
 
 
-def wall_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig()
+def wall_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig(), slices: Slices | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Tilted grasps (n, 4, 4) on thin walls seen obliquely, and their approach tilts (n,) degrees.
+    """Tilted grasps (n, 4, 4) on thin walls seen obliquely, and their approach tilts (n,) degrees
+    (``slices``: this image's :class:`Slices` made with ``config``, when already made).
 
     A vessel's rim seen at an angle crosses a slice between a wall contact (the rim's edge: the depth drops
     behind it) and a contact on the visible side of the wall, which is inclined to the viewing ray (no
@@ -228,16 +251,15 @@ def wall_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig()
     ``max_wall_tilt_deg``; whether the back jaw is free is left to :func:`jaws_in_free_space`."""
     from shared.policies.faces import object_depth_normals
 
-    depth = np.asarray(depth, dtype=float)
-    valid = depth[depth > 0]
-    if valid.size < 3:
+    slices = Slices(depth, camera, config) if slices is None else slices
+    depth = slices.depth
+    if slices.near is None:
         return np.zeros((0, 4, 4)), np.zeros(0)
     X, normals, defined = object_depth_normals(depth, camera, config.normal_step_px)
-    near = float(np.percentile(valid, config.near_percentile))
     poses, tilts = [], []
     levels = config.gcp_depths_m if config.wall_gcp_depths_m is None else config.wall_gcp_depths_m
     for d in levels:
-        found = _crossings(depth, camera, near + d, config)
+        found = slices.crossings(d)
         if found is None:
             continue
         iu, iv, eu, ev, outward = _wall_contacts(found, config, depth.shape)

@@ -438,9 +438,13 @@ def _reference_sources(policy: RankedPolicy, judge, depth, tried, ranked, ranked
         return -np.inf if pose_after is None else float(judge.score(depth, pose_after[None])[0]) + offset
 
     options = [(ranked[0], ranked[1], judged(ranked_free, 0.0))]
+    walls_last = config.source_walls_below is not None
     for name in tried:
-        if name == "parts" and config.source_parts_below is not None and \
-                max(o[2] for o in options) >= config.source_parts_below:
+        lazy = name == "parts" or (name == "walls" and not walls_last)
+        if lazy and config.source_parts_below is not None and \
+                max(o[2] for o in options if o[1] not in (-2, -3)) >= config.source_parts_below:
+            continue
+        if name == "walls" and walls_last and max(o[2] for o in options) >= config.source_walls_below:
             continue
         T = _reference_fallback(policy, name, depth)
         if T is not None:
@@ -463,8 +467,9 @@ def bundled_policy():
     return policy
 
 
-def _views(tmp_path, count: int):
-    """Network inputs of rendered views of generated meshes (boxes, cylinders, capsules, ellipsoids)."""
+def _views(tmp_path, count: int, kinds: tuple[str, ...] = ()):
+    """Network inputs of rendered views of generated meshes (``kinds``, default boxes, cylinders, capsules,
+    ellipsoids), and a flat plate face-on."""
     from shared.inference.pipeline import prepare_network_input
     from shared.objects.mesh_import import import_mesh
     from shared.rendering import get_renderer
@@ -472,12 +477,13 @@ def _views(tmp_path, count: int):
     from shared.rendering.views import render_view
     from training.quality.primitives import KINDS, primitive_mesh
 
+    kinds = kinds or KINDS
     renderer = get_renderer("pybullet", CAMERA)
     rng = np.random.default_rng(11)
     out = []
     for i in range(count):
         path = tmp_path / f"prim-{i}.stl"
-        primitive_mesh(KINDS[i % len(KINDS)], rng).export(path)
+        primitive_mesh(kinds[i % len(kinds)], rng).export(path)
         obj = import_mesh(path, name=f"prim-{i}")
         depth, _ = render_view(obj, np.asarray(obj.mesh.convex_hull.vertices), renderer, PoseSamplerConfig(),
                                np.random.default_rng([i, 5]))
@@ -488,18 +494,39 @@ def _views(tmp_path, count: int):
     return out
 
 
-def test_bundled_policy_choices_equal_the_reference(bundled_policy, tmp_path):
-    policy = bundled_policy
+def _choices_equal_the_reference(policy, views) -> list[int]:
     scorer = policy.scorer
     assert isinstance(scorer, WeightedScorer) and isinstance(scorer.scorers[0], SilhouetteScorer)
     refs = (_ReferenceSilhouette(policy.camera, scorer.scorers[0].config),
             _ReferenceNet(scorer.scorers[1].net, policy.camera))
     seeds = []
-    for depth in _views(tmp_path, 10):
+    for depth in views:
         T_ref, score_ref, seed_ref = _reference_choose(policy, refs, scorer.weights, depth)
         choice = policy.choose(depth)
         assert np.array_equal(choice.T, T_ref)
         assert choice.score == score_ref and choice.seed == seed_ref
         assert set(choice.timings_ms) >= {"seeds", "score", "avpp", "rescore"}
         seeds.append(choice.seed)
+    return seeds
+
+
+def test_bundled_policy_choices_equal_the_reference(bundled_policy, tmp_path):
+    seeds = _choices_equal_the_reference(bundled_policy, _views(tmp_path, 10))
     assert -1 in seeds and 0 in seeds  # both the ranked choice and the face grasp were compared
+
+
+def test_wall_grasp_as_last_source_chooses_what_the_reference_chooses(bundled_policy, tmp_path):
+    """Cups, bowls and mugs with the bundled network and the wall grasp as the last source (the option the
+    eighth session measured and did not bundle): the part and wall grasps share the image's slices, and
+    each choice equals the reference's, which makes every source on its own."""
+    from training.predictor import PRETRAINED_DIR
+    from training.quality.policy import PolicySpec, load_ranked_predictor
+    from training.quality.train import load_quality_record
+
+    spec = PolicySpec.from_record(load_quality_record(PRETRAINED_DIR))
+    walls = replace(spec, fallbacks=(*spec.fallbacks, "walls"),
+                    source_bias=(*spec.source_bias, ("walls", 4.0)), source_walls_below=-2.0,
+                    wall_depths_m=(0.012, 0.022, 0.035, 0.05, 0.07, 0.09, 0.11))
+    policy = load_ranked_predictor(PRETRAINED_DIR, None, spec=walls)
+    seeds = _choices_equal_the_reference(policy, _views(tmp_path, 12, ("cup", "bowl", "mug")))
+    assert -3 in seeds and -2 in seeds
