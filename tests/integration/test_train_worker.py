@@ -29,8 +29,11 @@ def test_train_task_reports_progress_and_registers_the_model(train_worker_app, t
     states = set()
     t0 = time.time()
     while not result.ready() and time.time() - t0 < 300:
-        if result.state == "PROGRESS":
-            states.add(result.info["event"])
+        # state and info in one read of the task's meta: read apart, the task may finish in between and
+        # the second read return the result instead of the progress event
+        meta = result.backend.get_task_meta(result.id)
+        if meta.get("status") == "PROGRESS":
+            states.add(meta["result"]["event"])
         time.sleep(0.05)
     out = result.get(timeout=10)
     assert out["model_id"] == f"lite-task-{result.id}"
