@@ -59,7 +59,7 @@ def primitives(
     kinds: Annotated[str, typer.Option("--kinds", help="Comma-separated shape kinds, drawn in turn: box, "
                                        "cylinder, capsule, ellipsoid (they fit the jaws; the default) or "
                                        "cup, bowl, mug, tool (held by a part) or plate, arc "
-                                       "(thin or bent).")
+                                       "(thin or bent) or slab (packaging-sized box).")
                      ] = "box,cylinder,capsule,ellipsoid",
 ) -> None:
     """Generate shapes (by default boxes, cylinders, capsules and ellipsoids that fit the jaws); add them as

@@ -43,3 +43,18 @@ def test_plates_are_thin_and_arcs_bent_watertight_train_objects(isolated_home, t
             assert 0.004 <= extents[0] <= 0.02 + 1e-9 and extents[1] >= 0.03
         else:  # a bent tube 24-40 mm thick, at least 80 mm long
             assert 0.024 <= extents[0] <= 0.04 + 1e-9 and extents[2] >= 0.08
+
+
+def test_slabs_fit_the_jaws_across_their_thickness_only(isolated_home, tmp_path):
+    from shared.objects.catalogue import Catalogue
+
+    ok = CliRunner().invoke(build_app(), ["quality", "primitives", "--count", "4", "--seed", "5", "--prefix",
+                                          "sl", "--kinds", "slab", "--out", str(tmp_path / "slabs")])
+    assert ok.exit_code == 0, ok.output
+    entries = Catalogue().select("usr-sl-*")
+    assert len(entries) == 4 and all(e.split == "train" for e in entries)
+    for e in entries:
+        mesh = Catalogue().load(e.id).mesh
+        extents = np.sort(mesh.extents)
+        assert mesh.is_watertight
+        assert 0.03 <= extents[0] <= 0.075 + 1e-9 and extents[1] >= 0.085 - 1e-9  # wider than the opening

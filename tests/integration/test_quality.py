@@ -182,7 +182,7 @@ def test_evaluation_objects_never_make_quality_data(tmp_path, ycb_dir):
 
 #: the objects that chose the policy (bench/results/quality-validation/), never training objects: generated
 #: sets by prefix, and the built-in rnd-000 .. rnd-099
-HELD_OUT_PREFIXES = ("pval", "pval2", "pval3", "parts", "parts2", "parts3", "plates", "arcs")
+HELD_OUT_PREFIXES = ("pval", "pval2", "pval3", "parts", "parts2", "parts3", "plates", "arcs", "slabs")
 
 
 def _assert_built_in_or_generated(objects: set[str], ycb_dir) -> None:

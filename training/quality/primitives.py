@@ -6,9 +6,11 @@ The built-in ``random_urdfs`` are blobby; household objects are mostly boxes, ca
 rim), mugs (rim or handle) and hammer-like tools (handle or head); they are validation shapes for grasps away
 from the object's centre. ``THIN_KINDS`` are flat shapes (plates 4-20 mm thick, some with a hole, as scissors'
 or a clamp's flat parts) and bent tubes (arcs, banana-like: their centroid lies off the object), validation
-shapes for grasps of objects seen face-on. :func:`add_primitives` writes shapes as STL files and adds them to
-the catalogue in the ``train`` split (so they can never be mistaken for evaluation objects). Sizes are metres;
-everything is drawn from ``rng``.
+shapes for grasps of objects seen face-on. ``LARGE_KINDS`` are packaging-sized boxes ("slabs": 30-75 mm
+thick, the other two sides 85-230 mm, so the jaws fit across the thickness only, like cereal, cracker or
+sugar boxes), a validation shape for large flat faces. :func:`add_primitives` writes shapes as STL files and
+adds them to the catalogue in the ``train`` split (so they can never be mistaken for evaluation objects).
+Sizes are metres; everything is drawn from ``rng``.
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ import numpy as np
 KINDS = ("box", "cylinder", "capsule", "ellipsoid")
 PART_KINDS = ("cup", "bowl", "mug", "tool")
 THIN_KINDS = ("plate", "arc")
-ALL_KINDS = KINDS + PART_KINDS + THIN_KINDS
+LARGE_KINDS = ("slab",)
+ALL_KINDS = KINDS + PART_KINDS + THIN_KINDS + LARGE_KINDS
 
 
 def primitive_mesh(kind: str, rng: np.random.Generator):
@@ -41,6 +44,9 @@ def primitive_mesh(kind: str, rng: np.random.Generator):
         radii = np.sort(rng.uniform(0.015, 0.05, 3))
         radii[0] = min(radii[0], 0.037)
         mesh.apply_scale(radii)
+    elif kind == "slab":
+        b = rng.uniform(0.085, 0.17)
+        mesh = trimesh.creation.box((rng.uniform(0.03, 0.075), b, rng.uniform(b, 0.23)))
     elif kind == "plate":
         mesh = _plate(rng)
     elif kind == "arc":
