@@ -247,7 +247,8 @@ def wall_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig(), 
     drop). Jaws closing along that visible surface's normal straddle the wall: closing axis (GCP y) = the
     normal at the inclined contact (from :func:`shared.policies.faces.depth_normals`), approach (GCP z) =
     the camera's +z made perpendicular to it, GCP ``wall_gcp_m`` along the approach past the edge contact's
-    point. Kept where the normal agrees with the crossing's direction in the image and the tilt is at most
+    point. Kept where the normal agrees with the crossing's direction in the image; then re-aimed on the
+    visible surface around the GCP (:func:`_refine_walls`) and kept where the tilt is at most
     ``max_wall_tilt_deg``; whether the back jaw is free is left to :func:`jaws_in_free_space`."""
     from shared.policies.faces import object_depth_normals
 
@@ -324,10 +325,11 @@ def _refine_walls(y: np.ndarray, a: np.ndarray, edge: np.ndarray, normals: np.nd
     normals ``normals`` (H, W, 3) in a ``2 wall_patch_px + 1`` square around the pixel where the GCP is
     seen as the closing axis (the same side as before), the approach as the camera's +z made
     perpendicular to it, and moves the GCP with it. A pose is dropped where the patch leaves the image,
-    holds fewer than 3 defined normals, or the approach would be within about 78 degrees of the closing
-    axis's plane (the same bound as the first aim). On validation bowls (never YCB) the contacts' normals
-    came within the friction cone in about 45 % of the sampled wall grasps after two steps, against 2 %
-    without."""
+    holds fewer than 3 defined normals, or the mean normal lies within about 12 degrees of the viewing ray
+    (no approach perpendicular to it near the camera's +z; the first aim's bound). On validation bowls
+    (never YCB), of the wall grasps whose jaws both touched, the contact normals were within 15 degrees of
+    the closing axis for 43 % after two steps against 2 % without, and 53 % of the sampled grasps were
+    force closure against 1 %."""
     h, w = defined.shape
     r = int(config.wall_patch_px)
     ok = np.ones(len(y), dtype=bool)
