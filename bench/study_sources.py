@@ -127,6 +127,11 @@ def _object_rows(args):
     return rows
 
 
+def _number(text: str) -> int | float:
+    """An integer option as an int (``stride=2``, ``wall_refine_steps=0``), anything else as a float."""
+    return int(text) if text.lstrip("-").isdigit() else float(text)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--objects", required=True)
@@ -148,7 +153,7 @@ def main() -> None:
     objs = [portable(cat.load(e)) for e in cat.select(a.objects)]
     face_options = {k: (v == "true") if v in ("true", "false") else float(v)
                     for k, v in (kv.split("=", 1) for kv in a.face)}
-    part_options = {k: tuple(float(x) for x in v.split(",")) if "," in v else float(v)
+    part_options = {k: tuple(float(x) for x in v.split(",")) if "," in v else _number(v)
                     for k, v in (kv.split("=", 1) for kv in a.part)}
     sources = tuple(a.sources.split(","))
     jobs = [(o, a.views, a.robust_n, a.seed) for o in objs]
