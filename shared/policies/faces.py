@@ -86,6 +86,19 @@ class FaceGrasps:
     spreads: np.ndarray
 
 
+def object_box(depth: np.ndarray, pad: int) -> tuple[int, int, int, int] | None:
+    """``(v0, v1, u0, u1)``: the rows and columns (end exclusive) of the object pixels' (depth > 0)
+    bounding box in ``depth`` (H, W), grown by ``pad`` pixels and clipped to the image; None for no object.
+    With ``pad`` = a normal's reach + 1, normals made on the box are the whole image's."""
+    valid = np.asarray(depth) > 0
+    rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
+    if not rows.size:
+        return None
+    h, w = valid.shape
+    return (max(0, int(rows[0]) - pad), min(h, int(rows[-1]) + 1 + pad),
+            max(0, int(cols[0]) - pad), min(w, int(cols[-1]) + 1 + pad))
+
+
 def object_depth_normals(depth: np.ndarray, camera, step: int = 3
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`depth_normals` of ``depth`` (H, W) m computed on the object's bounding box grown by ``step``
@@ -95,13 +108,10 @@ def object_depth_normals(depth: np.ndarray, camera, step: int = 3
     ``step`` away)."""
     depth = np.asarray(depth, dtype=float)
     h, w = depth.shape
-    valid = depth > 0
-    rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
-    if not rows.size:
+    box = object_box(depth, int(step) + 1)
+    if box is None:
         return depth_normals(depth, camera, step)
-    pad = int(step) + 1
-    v0, v1 = max(0, int(rows[0]) - pad), min(h, int(rows[-1]) + 1 + pad)
-    u0, u1 = max(0, int(cols[0]) - pad), min(w, int(cols[-1]) + 1 + pad)
+    v0, v1, u0, u1 = box
     X, n, ok = depth_normals(depth[v0:v1, u0:u1], camera.cropped(u0, v0, u1 - u0, v1 - v0), step)
     X_full, n_full, ok_full = np.zeros((h, w, 3)), np.zeros((h, w, 3)), np.zeros((h, w), dtype=bool)
     X_full[v0:v1, u0:u1], n_full[v0:v1, u0:u1], ok_full[v0:v1, u0:u1] = X, n, ok

@@ -30,7 +30,7 @@ import numpy as np
 from shared.errors import InvalidInput
 from shared.geometry.pose import make_pose, pos_rpy_to_pose, pose_to_pos_rpy
 from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params, param_rotations
-from shared.policies.faces import FaceConfig, FaceGrasps, face_grasps, pick_face_grasp
+from shared.policies.faces import FaceConfig, FaceGrasps, face_grasps, object_box, pick_face_grasp
 from shared.policies.heuristic import heuristic_pose
 from shared.policies.slices import SliceConfig, Slices, jaws_in_free_space, slice_grasps, wall_grasps
 
@@ -386,14 +386,10 @@ def object_face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfi
     of invalid pixels around the object every normal and point, and their order, is as on the whole
     image (tests/unit/test_ranking_fast.py)."""
     depth = np.asarray(depth)
-    valid = depth > 0
-    rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
-    if not rows.size:
+    box = object_box(depth, int(config.normal_step_px) + 1)
+    if box is None:
         return face_grasps(depth, camera, config)
-    pad = int(config.normal_step_px) + 1
-    h, w = valid.shape
-    v0, v1 = max(0, int(rows[0]) - pad), min(h, int(rows[-1]) + 1 + pad)
-    u0, u1 = max(0, int(cols[0]) - pad), min(w, int(cols[-1]) + 1 + pad)
+    v0, v1, u0, u1 = box
     return face_grasps(depth[v0:v1, u0:u1], camera.cropped(u0, v0, u1 - u0, v1 - v0), config)
 
 

@@ -72,7 +72,6 @@ class SliceConfig:
     contact_offset_m: float = 0.005
     wall_refine_steps: int = 2
     wall_patch_px: int = 2
-    wall_both_px: int = 0
     wall_gcp_depths_m: tuple[float, ...] | None = None
 
 
@@ -263,7 +262,7 @@ def wall_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig(), 
         found = slices.crossings(d)
         if found is None:
             continue
-        iu, iv, eu, ev, outward = _wall_contacts(found, config, depth.shape)
+        iu, iv, eu, ev, outward = _wall_contacts(found)
         y = normals[iv, iu]
         flat = np.linalg.norm(y[:, :2], axis=1)
         agree = np.einsum("ni,ni->n", y[:, :2], outward) > np.cos(np.deg2rad(config.wall_agree_deg)) * flat
@@ -287,31 +286,17 @@ def wall_grasps(depth: np.ndarray, camera, config: SliceConfig = SliceConfig(), 
     return np.concatenate(poses), np.concatenate(tilts)
 
 
-def _wall_contacts(found: _Crossings, config: SliceConfig, shape: tuple[int, int]) -> tuple[np.ndarray, ...]:
-    """Per wall-grasp candidate of one slice's crossings: the pixel ``(iu, iv)`` (n,) whose visible normal
-    first aims the closing axis, the edge contact ``(eu, ev)`` (n,) the GCP hangs from, and the image
-    direction ``outward`` (n, 2) away from the part at the inclined contact.
-
-    Crossings with one wall contact: the other, inclined contact's own pixel. With ``wall_both_px`` > 0
-    also crossings with both contacts on walls (a rim seen from above: the cavity drops behind the inner
-    contact too), once for each contact as the inclined one, its normal read ``wall_both_px`` pixels
-    beyond it (on the surface behind the drop; undefined there where that is the background)."""
+def _wall_contacts(found: _Crossings) -> tuple[np.ndarray, ...]:
+    """Per crossing of one slice with exactly one wall contact: the other, inclined contact's pixel
+    ``(iu, iv)`` (n,) whose visible normal first aims the closing axis, the edge contact ``(eu, ev)`` (n,)
+    the GCP hangs from, and the image direction ``outward`` (n, 2) away from the part at the inclined
+    contact."""
     c = found.take(np.flatnonzero(found.wall_first ^ found.wall_second))
     second = c.wall_first  # the inclined contact is the second one (else the first)
     iu, iv = np.where(second, c.qu, c.u), np.where(second, c.qv, c.v)
     eu, ev = np.where(second, c.u, c.qu), np.where(second, c.v, c.qv)
     outward = np.where(second[:, None], c.march, -c.march)
-    k = int(config.wall_both_px)
-    if k <= 0:
-        return iu, iv, eu, ev, outward
-    b = found.take(np.flatnonzero(found.wall_first & found.wall_second))
-    h, w = shape
-    parts = [(iu, iv, eu, ev, outward)]
-    for ou, ov, du, dv, out in ((b.qu, b.qv, b.u, b.v, b.march), (b.u, b.v, b.qu, b.qv, -b.march)):
-        su = clamp_index(np.rint(ou + k * out[:, 0]).astype(int), w)
-        sv = clamp_index(np.rint(ov + k * out[:, 1]).astype(int), h)
-        parts.append((su, sv, du, dv, out))
-    return tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
+    return iu, iv, eu, ev, outward
 
 
 def _refine_walls(y: np.ndarray, a: np.ndarray, edge: np.ndarray, normals: np.ndarray, defined: np.ndarray,

@@ -27,34 +27,33 @@ def test_part_shapes_are_added_as_train_objects_and_unknown_kinds_exit_2(isolate
     assert bad.exit_code == 2 and "spoon" in bad.output
 
 
-def test_plates_are_thin_and_arcs_bent_watertight_train_objects(isolated_home, tmp_path):
+def _generated(tmp_path, count: int, prefix: str, kinds: str) -> list[tuple[str, np.ndarray]]:
+    """``quality primitives`` through the CLI: each new entry's id and sorted extents (m), after checking
+    that all are watertight train objects."""
     from shared.objects.catalogue import Catalogue
 
-    ok = CliRunner().invoke(build_app(), ["quality", "primitives", "--count", "6", "--seed", "5", "--prefix",
-                                          "pl", "--kinds", "plate,arc", "--out", str(tmp_path / "thin")])
+    args = ["quality", "primitives", "--count", str(count), "--seed", "5", "--prefix", prefix,
+            "--kinds", kinds, "--out", str(tmp_path / prefix)]
+    ok = CliRunner().invoke(build_app(), args)
     assert ok.exit_code == 0, ok.output
-    entries = Catalogue().select("usr-pl-*")
-    assert len(entries) == 6 and all(e.split == "train" for e in entries)
+    entries = Catalogue().select(f"usr-{prefix}-*")
+    assert len(entries) == count and all(e.split == "train" for e in entries)
+    out = []
     for e in entries:
         mesh = Catalogue().load(e.id).mesh
-        extents = np.sort(mesh.extents)
         assert mesh.is_watertight
-        if "-plate-" in e.id:
+        out.append((e.id, np.sort(mesh.extents)))
+    return out
+
+
+def test_plates_are_thin_and_arcs_bent_watertight_train_objects(isolated_home, tmp_path):
+    for object_id, extents in _generated(tmp_path, 6, "pl", "plate,arc"):
+        if "-plate-" in object_id:
             assert 0.004 <= extents[0] <= 0.02 + 1e-9 and extents[1] >= 0.03
         else:  # a bent tube 24-40 mm thick, at least 80 mm long
             assert 0.024 <= extents[0] <= 0.04 + 1e-9 and extents[2] >= 0.08
 
 
 def test_slabs_fit_the_jaws_across_their_thickness_only(isolated_home, tmp_path):
-    from shared.objects.catalogue import Catalogue
-
-    ok = CliRunner().invoke(build_app(), ["quality", "primitives", "--count", "4", "--seed", "5", "--prefix",
-                                          "sl", "--kinds", "slab", "--out", str(tmp_path / "slabs")])
-    assert ok.exit_code == 0, ok.output
-    entries = Catalogue().select("usr-sl-*")
-    assert len(entries) == 4 and all(e.split == "train" for e in entries)
-    for e in entries:
-        mesh = Catalogue().load(e.id).mesh
-        extents = np.sort(mesh.extents)
-        assert mesh.is_watertight
+    for _, extents in _generated(tmp_path, 4, "sl", "slab"):
         assert 0.03 <= extents[0] <= 0.075 + 1e-9 and extents[1] >= 0.085 - 1e-9  # wider than the opening

@@ -265,7 +265,7 @@ def test_part_and_wall_grasps_are_rigid_finite_poses_on_any_blobs(seed, blobs, n
         depth[v0:v1, u0:u1] = rng.uniform(0.3, 0.9) + rng.uniform(-0.003, 0.003) * (u - u0)
     depth = np.where(depth > 0, depth + rng.normal(0.0, noise, depth.shape), 0.0).astype(np.float32)
     depth[depth < 0] = 0.0
-    deep = SliceConfig(wall_gcp_depths_m=(0.012, 0.05, 0.1), wall_both_px=4)
+    deep = SliceConfig(wall_gcp_depths_m=(0.012, 0.05, 0.1))
     walls, deep_walls = wall_grasps(depth, CAMERA)[0], wall_grasps(depth, CAMERA, deep)[0]
     for poses in (slice_grasps(depth, CAMERA), walls, deep_walls):
         assert poses.ndim == 3 and poses.shape[1:] == (4, 4)
