@@ -29,9 +29,10 @@ from pathlib import Path
 
 #: the columns each source has in a study (``bench/study_sources.py``)
 SOURCE_FIELDS = ("has", "fc", "rfc", "fail", "net", "sil")
-FACE_SOURCES, PART_SOURCES = ("flat_face", "face"), ("part", "wall")
+FACE_SOURCES, PART_SOURCES = ("flat_face", "face", "strip"), ("part", "wall")
 #: the sources in the policy's order and their thresholds; a study without wall grasps has no ``wall_has``
-ORDER = (("flat_face", "flat_below"), ("face", "face_below"), ("part", "part_below"), ("wall", "face_below"))
+ORDER = (("flat_face", "flat_below"), ("face", "face_below"), ("strip", "face_below"), ("part", "part_below"),
+         ("wall", "face_below"))
 LAZY = ("part", "wall")  # made only where the others are below ``--parts-enough``
 
 

@@ -34,6 +34,7 @@ SOURCES = {  # source -> (fallbacks, the ranked score under which each is tried)
     "face": (("faces",), 1e9),
     "part": (("parts",), 1e9),
     "wall": (("walls",), 1e9),
+    "strip": (("strips",), 1e9),
 }
 
 

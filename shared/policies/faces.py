@@ -26,6 +26,16 @@ almost none, a curved patch (a ball's, a can's side) several degrees. :func:`bes
 with the smallest visible extent if the object is thin enough there for the opening: its extent for a flat
 face, twice its extent for a curved one (the visible half of a round object is about half of it).
 Nothing is random: the consensus samples normals at fixed, evenly spaced indices.
+
+Each face also gets a **strip grasp** (:func:`strip_pose`): the approach along the face's inward normal,
+the jaws closing across the face's narrow in-plane direction (the minor principal axis of its points),
+centred on the face and ``strip_depth_m`` behind its plane. It suits a box seen on a narrow side (a slab,
+a cereal box standing on its edge): the object is then too deep for a face grasp along that side's normal,
+and an approach along the viewing ray closes across the thin side at the angle by which the side is
+tilted from the image plane (on validation slabs the closing axis then sits 10-25 degrees off the box's
+axis, outside the friction cone once the pads touch at opposite ends). ``widths`` holds the object's
+visible extent along each strip grasp's closing axis; :func:`pick_strip_grasp` takes the most visible face
+narrow enough for the opening.
 """
 
 from __future__ import annotations
@@ -55,7 +65,11 @@ class FaceConfig:
     behind the face (at least ``thin_inward_m``, at most ``inward_m``), so that the back jaw of a thin
     object (a plate seen face-on, thinner than ``inward_m``) still reaches the hidden face instead of closing
     in the air behind it; with
-    ``on_face`` the jaws are centred on a point of the face (:func:`face_pose`), not the object's centroid."""
+    ``on_face`` the jaws are centred on a point of the face (:func:`face_pose`), not the object's centroid.
+    Strip grasps (:func:`strip_pose`): the GCP ``strip_depth_m`` behind the face's plane along its inward
+    normal; :func:`pick_strip_grasp` takes only faces whose strip width is at most ``strip_max_width_m``
+    (the opening less a margin for the centring error) and, with ``strip_max_spread_deg``, whose normals
+    spread at most that."""
 
     normal_step_px: int = 3
     max_jump_m: float = 0.02
@@ -71,19 +85,26 @@ class FaceConfig:
     max_spread_deg: float | None = None
     thin_inward_m: float | None = None
     on_face: bool = False
+    strip_depth_m: float = 0.02
+    strip_max_width_m: float = 0.07
+    strip_max_spread_deg: float | None = None
 
 
 @dataclass(frozen=True)
 class FaceGrasps:
     """Per face (k of them, largest first): ``poses`` (k, 4, 4), unit ``normals`` (k, 3) towards the camera,
     ``shares`` (k,) of the object's normals, visible ``extents`` (k,) m along the normal and ``spreads``
-    (k,) degrees, the mean angle of the face's normals from its normal."""
+    (k,) degrees, the mean angle of the face's normals from its normal; ``strips`` (k, 4, 4) the strip
+    grasps (:func:`strip_pose`) and ``widths`` (k,) m the object's visible extent along their closing
+    axes. Poses in the camera's optical frame."""
 
     poses: np.ndarray
     normals: np.ndarray
     shares: np.ndarray
     extents: np.ndarray
     spreads: np.ndarray
+    strips: np.ndarray
+    widths: np.ndarray
 
 
 def object_box(depth: np.ndarray, pad: int) -> tuple[int, int, int, int] | None:
@@ -204,7 +225,8 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
     points = X[np.asarray(depth) > 0]
     faces = dominant_faces(n[ok], config) if ok.any() else []
     if not faces or len(points) < 3:
-        return FaceGrasps(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0))
+        empty = np.zeros((0, 4, 4))
+        return FaceGrasps(empty, np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0), empty, np.zeros(0))
     face_points, face_normals = X[ok], n[ok]
     normals = np.stack([m for m, _, _ in faces])
     extents = np.ptp(points @ normals.T, axis=0)
@@ -218,7 +240,32 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
                                                                                             config)))
     poses = [face_pose(m, face_points[members], points, float(d), config.reach_m, config.on_face)
              for (m, _, members), d in zip(faces, inward, strict=True)]
-    return FaceGrasps(np.stack(poses), normals, np.array([s for _, s, _ in faces]), extents, spreads)
+    strips = [strip_pose(m, face_points[members], points, config.strip_depth_m) for m, _, members in faces]
+    return FaceGrasps(np.stack(poses), normals, np.array([s for _, s, _ in faces]), extents, spreads,
+                      np.stack([T for T, _ in strips]), np.array([w for _, w in strips]))
+
+
+def strip_pose(normal: np.ndarray, face_points: np.ndarray, points: np.ndarray, depth_m: float
+               ) -> tuple[np.ndarray, float]:
+    """The strip grasp of a face (see the module doc): GCP pose (4, 4) in the camera frame with the approach
+    (GCP z) along ``-normal`` (``normal`` (3,) unit, towards the camera), the closing axis (GCP y) along the
+    minor principal axis of the face's points ``face_points`` (m, 3) m in the face's plane, centred across
+    that axis on the object's points ``points`` (n, 3) m, along the face's major axis on the face's mean,
+    and ``depth_m`` behind the face's plane; and the object's visible width (m) along the closing axis."""
+    a = -np.asarray(normal, dtype=float)
+    e1 = np.cross(a, [1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.cross(a, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(a, e1)
+    plane = np.stack([e1, e2], axis=1)  # (3, 2)
+    mean = face_points.mean(axis=0)
+    q = (face_points - mean) @ plane
+    _, vectors = np.linalg.eigh(q.T @ q)
+    y = plane @ vectors[:, 0]  # the minor axis (eigh sorts ascending)
+    y /= np.linalg.norm(y)
+    x = np.cross(y, a)
+    along_y = points @ y
+    centre = (x * (mean @ x) + y * 0.5 * (along_y.min() + along_y.max()) + a * (mean @ a + depth_m))
+    return make_pose(np.stack([x, y, a], axis=1), centre), float(np.ptp(along_y))
 
 
 def face_thickness(extents: np.ndarray, spreads: np.ndarray, config: FaceConfig = FaceConfig()) -> np.ndarray:
@@ -244,3 +291,15 @@ def pick_face_grasp(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np
     thickness = float(face_thickness(grasps.extents[i:i + 1], grasps.spreads[i:i + 1], config)[0])
     too_curved = config.max_spread_deg is not None and grasps.spreads[i] > config.max_spread_deg
     return grasps.poses[i] if thickness <= config.max_extent_m and not too_curved else None
+
+
+def pick_strip_grasp(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
+    """The strip grasp (4, 4) of the face with the largest share among those whose strip width is at most
+    ``config.strip_max_width_m`` (and, with ``strip_max_spread_deg``, whose normals spread at most that),
+    or None."""
+    ok = grasps.widths <= config.strip_max_width_m
+    if config.strip_max_spread_deg is not None:
+        ok &= grasps.spreads <= config.strip_max_spread_deg
+    if not ok.any():
+        return None
+    return grasps.strips[int(np.flatnonzero(ok)[np.argmax(grasps.shares[ok])])]

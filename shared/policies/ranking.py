@@ -15,7 +15,8 @@ mode, when one is free after AVPP and scores at least ``part_min_score``; ``"wal
 :func:`shared.policies.slices.wall_grasps` (a tilted approach along a thin wall seen at an angle), the
 most tilted one whose jaws open in seen-free space and that is free after AVPP; ``"flat_faces"``, the face
 grasp on a flat face only, tried below its own threshold ``RankingConfig.flat_face_below`` (the bundled policy
-tries it first, whatever the ranked score).
+tries it first, whatever the ranked score); ``"strips"``, the strip grasp of :mod:`shared.policies.faces`
+(the approach along a face's normal, the jaws across its narrow side) where a face is narrow enough.
 """
 
 from __future__ import annotations
@@ -30,7 +31,14 @@ import numpy as np
 from shared.errors import InvalidInput
 from shared.geometry.pose import make_pose, pos_rpy_to_pose, pose_to_pos_rpy
 from shared.policies.candidates import CandidateGrid, candidates_from_seeds, grid_params, param_rotations
-from shared.policies.faces import FaceConfig, FaceGrasps, face_grasps, object_box, pick_face_grasp
+from shared.policies.faces import (
+    FaceConfig,
+    FaceGrasps,
+    face_grasps,
+    object_box,
+    pick_face_grasp,
+    pick_strip_grasp,
+)
 from shared.policies.heuristic import heuristic_pose
 from shared.policies.slices import SliceConfig, Slices, jaws_in_free_space, slice_grasps, wall_grasps
 
@@ -166,7 +174,7 @@ class RankingConfig:
 
 #: the fallbacks a weak ranked choice can give way to (``RankingConfig.fallbacks``) and the
 #: ``RankedChoice.seed`` of each one's grasp
-FALLBACK_SEEDS = {"faces": -1, "parts": -2, "walls": -3, "flat_faces": -4}
+FALLBACK_SEEDS = {"faces": -1, "parts": -2, "walls": -3, "flat_faces": -4, "strips": -5}
 FALLBACKS = tuple(FALLBACK_SEEDS)
 _LAZY_SOURCES = ("parts", "walls")  # with ``source_parts_below``: made only where the others are not enough
 _FALLBACK_NAMES = {seed: name for name, seed in FALLBACK_SEEDS.items()}
@@ -307,9 +315,11 @@ class RankedPolicy:
         """The fallback grasp ``name`` (4, 4) of ``depth`` (see the module doc), or None; ``memo`` holds
         the image's face grasps (the two face fallbacks differ only in which they accept) and slices (the
         part and wall grasps share them) once made."""
-        if name in ("faces", "flat_faces"):
+        if name in ("faces", "flat_faces", "strips"):
             if memo.faces is None:
                 memo.faces = object_face_grasps(depth, self.camera, self.config.faces)
+            if name == "strips":
+                return pick_strip_grasp(memo.faces, self.config.faces)
             if name == "faces":
                 return pick_face_grasp(memo.faces, self.config.faces)
             flat = replace(self.config.faces, max_spread_deg=self.config.flat_face_spread_deg)

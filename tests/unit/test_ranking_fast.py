@@ -22,7 +22,7 @@ from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
 from shared.policies.antipodal import SilhouetteScorer
 from shared.policies.candidates import CandidateGrid, apply_params, grid_params, param_rotations
-from shared.policies.faces import FaceConfig, best_face_grasp
+from shared.policies.faces import FaceConfig, best_face_grasp, face_grasps, pick_strip_grasp
 from shared.policies.labels import avpp_on_depth
 from shared.policies.ranking import (
     FALLBACK_SEEDS,
@@ -424,6 +424,8 @@ def _reference_fallback(policy: RankedPolicy, name: str, depth: np.ndarray):
     flat = replace(config.faces, max_spread_deg=config.flat_face_spread_deg)
     return (best_face_grasp(depth, policy.camera, config.faces) if name == "faces" else
             best_face_grasp(depth, policy.camera, flat) if name == "flat_faces" else
+            pick_strip_grasp(face_grasps(depth, policy.camera, config.faces), config.faces)
+            if name == "strips" else
             best_wall_grasp(depth, policy.hand, policy.camera, config.parts, config.part_top_k)
             if name == "walls" else
             best_part_grasp(depth, policy.hand, policy.camera, config.parts, config.part_top_k,
@@ -530,3 +532,12 @@ def test_wall_grasp_as_last_source_chooses_what_the_reference_chooses(bundled_po
     policy = load_ranked_predictor(PRETRAINED_DIR, None, spec=walls)
     seeds = _choices_equal_the_reference(policy, _views(tmp_path, 12, ("cup", "bowl", "mug")))
     assert -3 in seeds and -2 in seeds
+
+
+def test_bundled_policy_strip_grasps_choose_what_the_reference_chooses(bundled_policy, tmp_path):
+    """Slabs (packaging-sized boxes) with the bundled policy: the strip grasp competes with the others,
+    made from the face grasps of the object's box as the reference makes it on the whole image, and wins
+    somewhere."""
+    assert "strips" in bundled_policy.config.fallbacks
+    seeds = _choices_equal_the_reference(bundled_policy, _views(tmp_path, 10, ("slab",)))
+    assert FALLBACK_SEEDS["strips"] in seeds

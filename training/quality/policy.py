@@ -224,7 +224,8 @@ class PolicySpec:
     ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``; ``source_choice``,
     ``source_bias``, ``source_parts_below`` and ``source_walls_below`` as in :class:`RankingConfig`, the
     judge being the quality network alone; ``wall_depths_m``: the wall grasps' GCP depths
-    (``SliceConfig.wall_gcp_depths_m``; None: the part grasps')."""
+    (``SliceConfig.wall_gcp_depths_m``; None: the part grasps'); ``strip_depth_m`` and
+    ``strip_max_width_m``: the strip grasps' ``FaceConfig`` options (the ``"strips"`` fallback)."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -252,6 +253,8 @@ class PolicySpec:
     source_parts_below: float | None = None
     source_walls_below: float | None = None
     wall_depths_m: tuple[float, ...] | None = None
+    strip_depth_m: float = FaceConfig.strip_depth_m
+    strip_max_width_m: float = FaceConfig.strip_max_width_m
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -273,7 +276,9 @@ class PolicySpec:
                              faces=FaceConfig(balance_margin=self.face_balance_margin,
                                               max_extent_m=self.face_max_extent_m,
                                               thin_inward_m=self.face_thin_inward_m,
-                                              reach_m=self.face_reach_m, on_face=self.face_on_face),
+                                              reach_m=self.face_reach_m, on_face=self.face_on_face,
+                                              strip_depth_m=self.strip_depth_m,
+                                              strip_max_width_m=self.strip_max_width_m),
                              part_robust_copies=self.part_robust_copies,
                              parts=SliceConfig(contact_offset_m=self.part_contact_offset_m,
                                                wall_gcp_depths_m=self.wall_depths_m),
