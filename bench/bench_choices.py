@@ -1,6 +1,7 @@
 """Same grasps, less time: the default policy of this checkout against another checkout's (issue 10).
 
-    .venv/bin/python -m bench.bench_choices --ref-root DIR [--views 80] [--repeats 3] [--json out.json]
+    .venv/bin/python -m bench.bench_choices --ref-root DIR [--views 80] [--repeats 3] [--ref-policy]
+        [--json out.json]
 
 ``DIR`` is a checkout of older code (``git worktree add --detach DIR <commit>``). Renders ``--views``
 deterministic depth views once (never YCB): object-only 200 x 200 views of built-in random_urdfs
@@ -9,7 +10,9 @@ tabletop scenes (plane fit, resampling). One worker process per checkout (``PYTH
 torch thread as the server) loads the ranked policy from one copy of the bundled quality network (the
 bundled files may be retrained meanwhile) and runs the whole pipeline
 (:func:`shared.inference.pipeline.grasp_from_depth`) on each view. The two workers take the views in turn,
-view by view and ``--repeats`` times, so both see the same load; per view the fastest repeat counts.
+view by view and ``--repeats`` times, so both see the same load; per view the fastest repeat counts. With
+``--ref-policy`` the old checkout loads its own bundled network and policy instead (to time a change of the
+policy itself: the choices then differ where the new policy chooses otherwise).
 
 Reported: how many views give the same choice (``RankedChoice`` pose, score, seed), the same pipeline
 grasp (network frame and after AVPP) and the same warnings, or the same 422; the median over views of each
@@ -173,19 +176,27 @@ def same_choice(a: dict, b: dict, tol: float = 1e-9) -> bool:
     return close and scores and a["seed"] == b["seed"] and a["warnings"] == b["warnings"]
 
 
-def compare(ref_root: Path, count: int, repeats: int, work: Path) -> dict:
-    """Run both checkouts on the views (module doc); the report as a dict."""
+def _copy_weights(source: Path, folder: Path) -> Path:
+    """``folder`` holding a copy of the quality network files of ``source`` (a ``training/pretrained``)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in QUALITY_FILES:
+        (folder / name).write_bytes((source / name).read_bytes())
+    return folder
+
+
+def compare(ref_root: Path, count: int, repeats: int, work: Path, ref_policy: bool = False) -> dict:
+    """Run both checkouts on the views (module doc); the report as a dict. With ``ref_policy`` the old
+    checkout loads its own bundled network and policy (a change of the policy: the choices then differ)."""
     from training.predictor import PRETRAINED_DIR
 
     work.mkdir(parents=True, exist_ok=True)
-    weights = work / "weights"
-    weights.mkdir(exist_ok=True)
-    for name in QUALITY_FILES:
-        (weights / name).write_bytes((PRETRAINED_DIR / name).read_bytes())
+    weights = _copy_weights(PRETRAINED_DIR, work / "weights")
+    old_weights = (_copy_weights(ref_root / "training" / "pretrained", work / "weights-ref") if ref_policy
+                   else weights)
     views = work / f"views-{count}.npz"
     if not views.is_file():
         render_views(views, count)
-    workers = {"old": _Worker(ref_root, views, weights), "new": _Worker(REPO, views, weights)}
+    workers = {"old": _Worker(ref_root, views, old_weights), "new": _Worker(REPO, views, weights)}
     try:
         if workers["old"].code != ref_root or workers["new"].code != REPO:
             raise SystemExit(f"imported the wrong code: {workers['old'].code}, {workers['new'].code}")
@@ -246,6 +257,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--work", type=Path, default=None, help="views and weights go here (default: a temp dir)")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--ref-policy", action="store_true",
+                    help="the old checkout uses its own bundled network and policy (default: this one's)")
     ap.add_argument("--worker", type=Path, default=None, help=argparse.SUPPRESS)  # internal: views file
     ap.add_argument("--weights", type=Path, default=None, help=argparse.SUPPRESS)  # internal
     args = ap.parse_args(argv)
@@ -258,7 +271,7 @@ def main(argv: list[str] | None = None) -> dict:
     os.environ.setdefault("DEPTHGRASP_HOME", str(work / "home"))
     from bench.common import emit  # here: a --worker process imports another checkout's code
 
-    return emit(compare(args.ref_root.resolve(), args.views, args.repeats, work), args.json)
+    return emit(compare(args.ref_root.resolve(), args.views, args.repeats, work, args.ref_policy), args.json)
 
 
 if __name__ == "__main__":

@@ -72,7 +72,7 @@ def part_scores(policy, depth: np.ndarray, T: np.ndarray) -> dict[str, float]:
             for s in scorers}
 
 
-def _predictors(face_options: dict, part_options: dict | None = None):
+def _predictors(face_options: dict, part_options: dict | None = None, strip_options: int = 1):
     from training.predictor import load_predictor
 
     base = load_predictor("default")
@@ -82,6 +82,9 @@ def _predictors(face_options: dict, part_options: dict | None = None):
     for name, (fallbacks, below) in SOURCES.items():
         config = replace(base.config, fallbacks=fallbacks, face_below=below, flat_face_below=below,
                          part_below=None, faces=faces, parts=parts, source_choice=False)
+        if name == "strip" and strip_options > 1:  # the judge picks among the strips; any strip beats ranked
+            config = replace(config, source_choice=True, source_bias=(("strips", 1e6),),
+                             source_parts_below=None, strip_options=strip_options)
         out[name] = _Recording(base, config)
     return base, out
 
@@ -89,8 +92,9 @@ def _predictors(face_options: dict, part_options: dict | None = None):
 _WORKER: dict = {}  # per worker process: the bundled policy and its source variants, loaded once
 
 
-def _init_worker(face_options: dict, sources: tuple[str, ...], part_options: dict | None = None) -> None:
-    base, preds = _predictors(face_options, part_options)
+def _init_worker(face_options: dict, sources: tuple[str, ...], part_options: dict | None = None,
+                 strip_options: int = 1) -> None:
+    base, preds = _predictors(face_options, part_options, strip_options)
     _WORKER.update(base=base, preds={k: v for k, v in preds.items() if k in sources})
 
 
@@ -144,6 +148,8 @@ def main() -> None:
     ap.add_argument("--sources", default=",".join(SOURCES), help="comma list of sources to judge")
     ap.add_argument("--face", action="append", default=[], metavar="KEY=VALUE",
                     help="a FaceConfig option for the face sources, e.g. thin_inward_m=0.01")
+    ap.add_argument("--strip-options", type=int, default=1,
+                    help="the strip source: the judge picks among the strip grasps of that many faces")
     ap.add_argument("--part", action="append", default=[], metavar="KEY=VALUE",
                     help="a SliceConfig option for the part source, e.g. gcp_depths_m=0.012,0.022,0.05")
     a = ap.parse_args()
@@ -158,8 +164,8 @@ def main() -> None:
                     for k, v in (kv.split("=", 1) for kv in a.part)}
     sources = tuple(a.sources.split(","))
     jobs = [(o, a.views, a.robust_n, a.seed) for o in objs]
-    with mp.get_context("forkserver").Pool(a.workers, _init_worker, (face_options, sources, part_options)
-                                           ) as pool:
+    with mp.get_context("forkserver").Pool(a.workers, _init_worker,
+                                           (face_options, sources, part_options, a.strip_options)) as pool:
         rows = [r for rs in pool.imap(_object_rows, jobs) for r in rs]
     a.out.mkdir(parents=True, exist_ok=True)
     with open(a.out / "sources.csv", "w", newline="") as f:

@@ -293,13 +293,39 @@ def pick_face_grasp(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np
     return grasps.poses[i] if thickness <= config.max_extent_m and not too_curved else None
 
 
-def pick_strip_grasp(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
-    """The strip grasp (4, 4) of the face with the largest share among those whose strip width is at most
-    ``config.strip_max_width_m`` (and, with ``strip_max_spread_deg``, whose normals spread at most that),
-    or None."""
+def eligible_strips(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np.ndarray:
+    """The strip grasps (m, 4, 4) of the faces whose strip width is at most ``config.strip_max_width_m``
+    (and, with ``strip_max_spread_deg``, whose normals spread at most that), the most visible face first
+    (largest share; ties: the face found first)."""
     ok = grasps.widths <= config.strip_max_width_m
     if config.strip_max_spread_deg is not None:
         ok &= grasps.spreads <= config.strip_max_spread_deg
-    if not ok.any():
-        return None
-    return grasps.strips[int(np.flatnonzero(ok)[np.argmax(grasps.shares[ok])])]
+    idx = np.flatnonzero(ok)
+    return grasps.strips[idx[np.argsort(-grasps.shares[idx], kind="stable")]]
+
+
+def pick_strip_grasp(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
+    """The first of :func:`eligible_strips` (the most visible narrow face's strip grasp, (4, 4)), or None."""
+    strips = eligible_strips(grasps, config)
+    return strips[0] if len(strips) else None
+
+
+def object_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
+    """:func:`shared.policies.faces.best_face_grasp` of ``depth`` (h, w) m, from
+    :func:`object_face_grasps`: the same pose, bit for bit, for a fraction of the pixels."""
+    return pick_face_grasp(object_face_grasps(depth, camera, config), config)
+
+
+def object_face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> FaceGrasps:
+    """:func:`shared.policies.faces.face_grasps` of ``depth`` (h, w) m computed on the object's
+    bounding box grown by ``config.normal_step_px + 1`` pixels (clipped to the image) with the cropped
+    camera: the same poses (camera frame), bit for bit, for a fraction of the pixels. A normal needs its
+    neighbours ``normal_step_px`` away to be valid and is undefined at the image border, so with a margin
+    of invalid pixels around the object every normal and point, and their order, is as on the whole
+    image (tests/unit/test_ranking_fast.py)."""
+    depth = np.asarray(depth)
+    box = object_box(depth, int(config.normal_step_px) + 1)
+    if box is None:
+        return face_grasps(depth, camera, config)
+    v0, v1, u0, u1 = box
+    return face_grasps(depth[v0:v1, u0:u1], camera.cropped(u0, v0, u1 - u0, v1 - v0), config)

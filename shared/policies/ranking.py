@@ -34,8 +34,8 @@ from shared.policies.candidates import CandidateGrid, candidates_from_seeds, gri
 from shared.policies.faces import (
     FaceConfig,
     FaceGrasps,
-    face_grasps,
-    object_box,
+    eligible_strips,
+    object_face_grasps,
     pick_face_grasp,
     pick_strip_grasp,
 )
@@ -129,7 +129,10 @@ class RankingConfig:
     grasps (the costly sources, about 10 ms each) are made only where the best of the others is below
     this (None: always); ``source_walls_below``, where set, puts the wall grasp after them, made only where
     the best of all the others (the part grasp included) is below it (the quality network was never
-    trained on wall grasps: a large ``source_bias`` for ``"walls"`` then makes it the last resort)."""
+    trained on wall grasps: a large ``source_bias`` for ``"walls"`` then makes it the last resort).
+    ``strip_options``: with ``source_choice``, the strip grasps of that many narrow faces compete (the most
+    visible first, :func:`shared.policies.faces.eligible_strips`); without it, or at 1, the most visible
+    one's alone."""
 
     grid: CandidateGrid = CandidateGrid()
     top_k: int = 6
@@ -152,6 +155,7 @@ class RankingConfig:
     source_bias: tuple[tuple[str, float], ...] = ()
     source_parts_below: float | None = None
     source_walls_below: float | None = None
+    strip_options: int = 1
 
     def below(self, fallback: str) -> float | None:
         """The ranked score under which ``fallback`` is tried: ``face_below``, or for ``"parts"``
@@ -298,11 +302,20 @@ class RankedPolicy:
                 if found is not None:
                     out.append((found[0], FALLBACK_SEEDS[name], found[1], bias.get(name, 0.0)))
                 continue
-            pose = self._fallback(name, depth, memo)
-            if pose is not None:
-                shifted, _, free = avpp_on_depth(self.hand, pose[None], depth, self.camera)
-                out.append((pose, FALLBACK_SEEDS[name], shifted[0] if free[0] else None, bias.get(name, 0.0)))
+            poses = self._strips(depth, memo) if name == "strips" else self._fallback(name, depth, memo)
+            if poses is None or not len(poses):
+                continue
+            poses = poses.reshape(-1, 4, 4)
+            shifted, _, free = avpp_on_depth(self.hand, poses, depth, self.camera)
+            out += [(pose, FALLBACK_SEEDS[name], after if ok else None, bias.get(name, 0.0))
+                    for pose, after, ok in zip(poses, shifted, free, strict=True)]
         return out
+
+    def _strips(self, depth: np.ndarray, memo: _Memo) -> np.ndarray:
+        """The ``strip_options`` first strip grasps (m, 4, 4) of :func:`eligible_strips` on ``depth``."""
+        if memo.faces is None:
+            memo.faces = object_face_grasps(depth, self.camera, self.config.faces)
+        return eligible_strips(memo.faces, self.config.faces)[: max(1, self.config.strip_options)]
 
     @staticmethod
     def _judge_options(judge: BoundScorer, options: list[tuple]) -> list[float]:
@@ -380,27 +393,6 @@ class _Clock:
         now = time.perf_counter()
         self.laps[name] = (now - self._t) * 1e3
         self._t = now
-
-
-def object_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
-    """:func:`shared.policies.faces.best_face_grasp` of ``depth`` (h, w) m, from
-    :func:`object_face_grasps`: the same pose, bit for bit, for a fraction of the pixels."""
-    return pick_face_grasp(object_face_grasps(depth, camera, config), config)
-
-
-def object_face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> FaceGrasps:
-    """:func:`shared.policies.faces.face_grasps` of ``depth`` (h, w) m computed on the object's
-    bounding box grown by ``config.normal_step_px + 1`` pixels (clipped to the image) with the cropped
-    camera: the same poses (camera frame), bit for bit, for a fraction of the pixels. A normal needs its
-    neighbours ``normal_step_px`` away to be valid and is undefined at the image border, so with a margin
-    of invalid pixels around the object every normal and point, and their order, is as on the whole
-    image (tests/unit/test_ranking_fast.py)."""
-    depth = np.asarray(depth)
-    box = object_box(depth, int(config.normal_step_px) + 1)
-    if box is None:
-        return face_grasps(depth, camera, config)
-    v0, v1, u0, u1 = box
-    return face_grasps(depth[v0:v1, u0:u1], camera.cropped(u0, v0, u1 - u0, v1 - v0), config)
 
 
 def part_scorer(camera, config: SliceConfig = SliceConfig()):

@@ -22,7 +22,14 @@ from shared.errors import InvalidInput
 from shared.geometry.camera import CameraIntrinsics
 from shared.policies.antipodal import SilhouetteScorer
 from shared.policies.candidates import CandidateGrid, apply_params, grid_params, param_rotations
-from shared.policies.faces import FaceConfig, best_face_grasp, face_grasps, pick_strip_grasp
+from shared.policies.faces import (
+    FaceConfig,
+    best_face_grasp,
+    eligible_strips,
+    face_grasps,
+    object_face_grasp,
+    pick_strip_grasp,
+)
 from shared.policies.labels import avpp_on_depth
 from shared.policies.ranking import (
     FALLBACK_SEEDS,
@@ -31,7 +38,6 @@ from shared.policies.ranking import (
     best_part_grasp,
     best_wall_grasp,
     bind_scorer,
-    object_face_grasp,
 )
 from training.quality.net import CropConfig, QualityNet, _pool2, grasp_crops
 
@@ -448,8 +454,12 @@ def _reference_sources(policy: RankedPolicy, judge, depth, tried, ranked, ranked
             continue
         if name == "walls" and walls_last and max(o[2] for o in options) >= config.source_walls_below:
             continue
-        T = _reference_fallback(policy, name, depth)
-        if T is not None:
+        if name == "strips":  # the strip grasps of the strip_options most visible narrow faces
+            found = list(eligible_strips(face_grasps(depth, policy.camera, config.faces),
+                                         config.faces)[: max(1, config.strip_options)])
+        else:
+            found = [T] if (T := _reference_fallback(policy, name, depth)) is not None else []
+        for T in found:
             shifted, _, free = avpp_on_depth(policy.hand, T[None], depth, policy.camera)
             options.append((T, FALLBACK_SEEDS[name], judged(shifted[0] if free[0] else None,
                                                             bias.get(name, 0.0))))

@@ -45,10 +45,10 @@ from shared.policies.candidates import (
     grid_params,
     random_params,
 )
-from shared.policies.faces import FaceConfig
+from shared.policies.faces import FaceConfig, object_face_grasps
 from shared.policies.heuristic import heuristic_pose
 from shared.policies.labels import label_candidates
-from shared.policies.ranking import object_face_grasps, ranked_part_grasps
+from shared.policies.ranking import ranked_part_grasps
 from shared.progress import Progress, report
 
 

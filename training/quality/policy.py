@@ -225,7 +225,8 @@ class PolicySpec:
     ``source_bias``, ``source_parts_below`` and ``source_walls_below`` as in :class:`RankingConfig`, the
     judge being the quality network alone; ``wall_depths_m``: the wall grasps' GCP depths
     (``SliceConfig.wall_gcp_depths_m``; None: the part grasps'); ``strip_depth_m`` and
-    ``strip_max_width_m``: the strip grasps' ``FaceConfig`` options (the ``"strips"`` fallback)."""
+    ``strip_max_width_m``: the strip grasps' ``FaceConfig`` options (the ``"strips"`` fallback),
+    ``strip_options`` as in :class:`RankingConfig`."""
 
     network_weight: float = 1.0
     silhouette_weight: float = 0.0
@@ -255,6 +256,7 @@ class PolicySpec:
     wall_depths_m: tuple[float, ...] | None = None
     strip_depth_m: float = FaceConfig.strip_depth_m
     strip_max_width_m: float = FaceConfig.strip_max_width_m
+    strip_options: int = 1
 
     @classmethod
     def from_record(cls, record: dict) -> PolicySpec:
@@ -285,7 +287,8 @@ class PolicySpec:
                              part_top_k=self.part_top_k, flat_face_below=self.flat_face_below,
                              source_choice=self.source_choice, source_bias=self.source_bias,
                              source_parts_below=self.source_parts_below,
-                             source_walls_below=self.source_walls_below)
+                             source_walls_below=self.source_walls_below,
+                             strip_options=self.strip_options)
 
 
 def build_scorer(net: QualityNet, camera, spec: PolicySpec, symmetric: bool = False):
