@@ -4,9 +4,9 @@ Each view of the study has every source's outcome (ranked choice, flat face, fac
 score, so the policy "flat face where the score is below ``--flat-below``, else the face grasp where it is
 below ``--face-below``, else the part grasp where it is below ``--part-below``, else the ranked choice" can be
 replayed without running it: the FC and robust-FC means per object, then over objects (as Table I's mean
-row). ``--faces-from CSV`` takes the two face sources from another study of the same views (a run with other
-``FaceConfig`` options and ``--sources flat_face,face``), ``--parts-from CSV`` the part source (other
-``SliceConfig`` options and ``--sources part``).
+row). ``--faces-from CSV`` takes the face sources that another study of the same views has (a run with other
+``FaceConfig`` options and ``--sources flat_face,face`` or ``--sources strip``; repeat it to merge several),
+``--parts-from CSV`` the part source (other ``SliceConfig`` options and ``--sources part``).
 
 With ``--source-choice`` the replay is that of ``RankingConfig.source_choice``: every fallback below its
 threshold competes with the ranked choice by the quality network's logit of its pose after AVPP (the study's
@@ -36,13 +36,17 @@ ORDER = (("flat_face", "flat_below"), ("face", "face_below"), ("strip", "face_be
 LAZY = ("part", "wall")  # made only where the others are below ``--parts-enough``
 
 
-def read_rows(path: Path, faces_from: Path | None = None, parts_from: Path | None = None) -> list[dict]:
-    """The study's rows, the face sources' columns replaced by those of ``faces_from`` and the part
-    source's by those of ``parts_from`` (studies of the same objects and views, e.g. with other
-    ``--face`` or ``--part`` options and ``--sources``)."""
+def read_rows(path: Path, faces_from: Path | list[Path] | None = None, parts_from: Path | None = None
+              ) -> list[dict]:
+    """The study's rows, the face sources' columns (flat face, face, strip) replaced by those that
+    ``faces_from`` has (one study or several, applied in order) and the part source's by those of
+    ``parts_from`` (studies of the same objects and views, e.g. with other ``--face`` or ``--part`` options
+    and ``--sources``)."""
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
-    for other_path, sources in ((faces_from, FACE_SOURCES), (parts_from, PART_SOURCES)):
+    faces = [faces_from] if isinstance(faces_from, Path) else list(faces_from or [])
+    merges = [(p, FACE_SOURCES) for p in faces] + [(parts_from, PART_SOURCES)]
+    for other_path, sources in merges:
         if other_path is None:
             continue
         with open(other_path, newline="") as f:
@@ -106,7 +110,8 @@ def replay_choice(rows: list[dict], flat_below: float, face_below: float, part_b
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sources", type=Path)
-    ap.add_argument("--faces-from", type=Path)
+    ap.add_argument("--faces-from", type=Path, action="append", default=[],
+                    help="face sources' columns from another study (repeat: applied in order)")
     ap.add_argument("--parts-from", type=Path, help="the part source's columns from another study")
     ap.add_argument("--flat-below", type=float, nargs="+", default=[1e9])
     ap.add_argument("--face-below", type=float, nargs="+", default=[5.0])

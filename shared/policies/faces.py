@@ -32,10 +32,10 @@ the jaws closing across the face's narrow in-plane direction (the minor principa
 centred on the face and ``strip_depth_m`` behind its plane. It suits a box seen on a narrow side (a slab,
 a cereal box standing on its edge): the object is then too deep for a face grasp along that side's normal,
 and an approach along the viewing ray closes across the thin side at the angle by which the side is
-tilted from the image plane (on validation slabs the closing axis then sits 10-25 degrees off the box's
-axis, outside the friction cone once the pads touch at opposite ends). ``widths`` holds the object's
-visible extent along each strip grasp's closing axis; :func:`pick_strip_grasp` takes the most visible face
-narrow enough for the opening.
+tilted from the image plane (on validation slabs where that failed, the thin axis sat 7-26 degrees out of
+the image plane, and the closing axis as far off the box's axis: outside the friction cone once the pads
+touch at opposite ends). ``widths`` holds the object's visible extent along each strip grasp's closing
+axis; :func:`pick_strip_grasp` takes the most visible face narrow enough for the opening.
 """
 
 from __future__ import annotations

@@ -219,6 +219,32 @@ def test_thin_inward_face_grasp_holds_a_plate_seen_face_on(tmp_path, panda):
     assert labels["valid"][1] and labels["force_closure"][1]
 
 
+def test_a_low_thin_inward_floor_holds_a_plate_thinner_than_twice_the_floor(tmp_path, panda):
+    """A 5 mm plate: with a 10 mm floor the GCP sits behind the plate, where the back jaw (which closes no
+    further than the GCP) never reaches it; with the bundled 3 mm floor, half the estimated thickness puts it
+    inside the plate and both jaws hold (ninth session: generated plates 37 -> 56 % FC for the face grasp)."""
+    from shared.inference.pipeline import prepare_network_input
+    from shared.objects.mesh_import import import_mesh
+    from shared.policies.labels import label_candidates
+    from shared.rendering import get_renderer
+
+    path = tmp_path / "sheet.stl"
+    trimesh.creation.box((0.12, 0.09, 0.005)).export(path)
+    obj = import_mesh(path, name="thin-sheet")
+    t = np.deg2rad(25.0)
+    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    T_cam_obj = make_pose(R, [0.0, 0.0, 0.5])
+    camera = CameraIntrinsics()
+    prepared = prepare_network_input(get_renderer("pybullet", camera).render(obj, T_cam_obj), camera, None,
+                                     True, 200)
+    x, cam = prepared.network_input, prepared.camera
+    poses = [best_face_grasp(x, cam, FaceConfig(thin_inward_m=floor)) for floor in (0.01, 0.003)]
+    assert poses[0] is not None and poses[1] is not None
+    labels = label_candidates(obj, panda, T_cam_obj, prepared, np.stack(poses))
+    assert not labels["force_closure"][0]
+    assert labels["valid"][1] and labels["force_closure"][1]
+
+
 def test_on_face_centres_the_jaws_on_the_face_not_off_a_bent_object():
     camera = CameraIntrinsics()
     v, u = np.mgrid[0:200, 0:200]

@@ -92,6 +92,8 @@ def test_no_strip_grasp_when_every_face_is_wider_than_the_limit(tmp_path):
     assert len(grasps.widths) and (grasps.widths > 0.08).all()
     assert pick_strip_grasp(grasps, FaceConfig()) is None
     assert pick_strip_grasp(grasps, FaceConfig(strip_max_width_m=1.0)) is not None
+    flat_only = FaceConfig(strip_max_width_m=1.0, strip_max_spread_deg=float(grasps.spreads.min()) - 1e-6)
+    assert pick_strip_grasp(grasps, flat_only) is None  # every face spreads more than that
 
 
 class _RulesOutAll:
