@@ -65,7 +65,10 @@ class FaceConfig:
     behind the face (at least ``thin_inward_m``, at most ``inward_m``), so that the back jaw of a thin
     object (a plate seen face-on, thinner than ``inward_m``) still reaches the hidden face instead of closing
     in the air behind it; with
-    ``on_face`` the jaws are centred on a point of the face (:func:`face_pose`), not the object's centroid.
+    ``on_face`` the jaws are centred on a point of the face (:func:`face_pose`), not the object's centroid;
+    with ``plane_fit`` a face's normal is that of the least-squares plane through its points
+    (:func:`plane_normal`) instead of the mean of its pixel normals (which the rim pixels of a thin plate
+    tilt), for its grasps and its extent.
     Strip grasps (:func:`strip_pose`): the GCP ``strip_depth_m`` behind the face's plane along its inward
     normal; :func:`pick_strip_grasp` takes only faces whose strip width is at most ``strip_max_width_m``
     (the opening less a margin for the centring error) and, with ``strip_max_spread_deg``, whose normals
@@ -88,6 +91,7 @@ class FaceConfig:
     strip_depth_m: float = 0.02
     strip_max_width_m: float = 0.07
     strip_max_spread_deg: float | None = None
+    plane_fit: bool = False
 
 
 @dataclass(frozen=True)
@@ -228,13 +232,15 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
         empty = np.zeros((0, 4, 4))
         return FaceGrasps(empty, np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0), empty, np.zeros(0))
     face_points, face_normals = X[ok], n[ok]
+    spreads = np.array([np.degrees(np.arccos(np.clip(face_normals[members] @ m, -1.0, 1.0))).mean()
+                        for m, _, members in faces])  # about the mean normal: how curved the face is
+    if config.plane_fit:
+        faces = [(plane_normal(face_points[members], m), s, members) for m, s, members in faces]
     normals = np.stack([m for m, _, _ in faces])
     extents = np.ptp(points @ normals.T, axis=0)
     inward = np.full(len(faces), config.inward_m)
     if config.balance_margin is not None:  # the back jaw no nearer the hidden face than the front one
         inward = np.maximum(inward, 0.5 * config.balance_margin * extents)
-    spreads = np.array([np.degrees(np.arccos(np.clip(face_normals[members] @ m, -1.0, 1.0))).mean()
-                        for m, _, members in faces])
     if config.thin_inward_m is not None:  # the GCP in the middle of a thin object, not behind it
         inward = np.minimum(inward, np.maximum(config.thin_inward_m, 0.5 * face_thickness(extents, spreads,
                                                                                             config)))
@@ -243,6 +249,22 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
     strips = [strip_pose(m, face_points[members], points, config.strip_depth_m) for m, _, members in faces]
     return FaceGrasps(np.stack(poses), normals, np.array([s for _, s, _ in faces]), extents, spreads,
                       np.stack([T for T, _ in strips]), np.array([w for _, w in strips]))
+
+
+def plane_normal(points: np.ndarray, towards: np.ndarray) -> np.ndarray:
+    """Unit normal (3,) of the least-squares plane through ``points`` (m, 3) m, signed to agree with
+    ``towards`` (3,) (a face's mean normal, towards the camera); ``towards`` itself when the points are
+    fewer than three or lie about a line (their second singular value at most twice their third: no plane
+    stands out)."""
+    points = np.asarray(points, dtype=float)
+    towards = np.asarray(towards, dtype=float)
+    if len(points) < 3:
+        return towards
+    _, s, vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
+    if len(s) < 3 or s[1] <= 2.0 * s[2]:
+        return towards
+    normal = vt[2] / np.linalg.norm(vt[2])
+    return normal if normal @ towards >= 0 else -normal
 
 
 def strip_pose(normal: np.ndarray, face_points: np.ndarray, points: np.ndarray, depth_m: float

@@ -18,6 +18,7 @@ from shared.policies.faces import (
     dominant_faces,
     face_grasps,
     face_thickness,
+    plane_normal,
 )
 from shared.policies.ranking import RankedPolicy, RankingConfig
 
@@ -239,6 +240,58 @@ def test_a_low_thin_inward_floor_holds_a_plate_thinner_than_twice_the_floor(tmp_
                                      True, 200)
     x, cam = prepared.network_input, prepared.camera
     poses = [best_face_grasp(x, cam, FaceConfig(thin_inward_m=floor)) for floor in (0.01, 0.003)]
+    assert poses[0] is not None and poses[1] is not None
+    labels = label_candidates(obj, panda, T_cam_obj, prepared, np.stack(poses))
+    assert not labels["force_closure"][0]
+    assert labels["valid"][1] and labels["force_closure"][1]
+
+
+@given(st.floats(0.0, np.pi), st.floats(0.0, 2 * np.pi), st.integers(0, 2**31 - 1))
+@settings(max_examples=30, deadline=None)
+def test_plane_normal_of_noisy_points_on_a_plane(polar, azimuth, seed):
+    rng = np.random.default_rng(seed)
+    normal = np.array([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)])
+    e1 = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(normal, e1)
+    uv = rng.uniform(-0.05, 0.05, (300, 2))
+    points = uv[:, :1] * e1 + uv[:, 1:] * e2 + rng.normal(0.0, 1e-4, (300, 1)) * normal + [0.0, 0.0, 0.5]
+    towards = normal + rng.normal(0.0, 0.2, 3)  # a rough guess on the normal's side
+    towards /= np.linalg.norm(towards)
+    if towards @ normal <= 0.1:
+        towards = normal
+    fitted = plane_normal(points, towards)
+    assert np.degrees(np.arccos(np.clip(fitted @ normal, -1.0, 1.0))) < 1.0  # the side of ``towards``
+    line = np.linspace(0.0, 0.1, 50)[:, None] * e1 + rng.normal(0.0, 1e-5, (50, 3))
+    np.testing.assert_array_equal(plane_normal(line, towards), towards)  # no plane: the guess
+    np.testing.assert_array_equal(plane_normal(points[:2], towards), towards)
+
+
+def test_plane_fit_holds_a_plate_whose_rim_tilts_the_mean_normal(tmp_path, panda):
+    """A 10 mm plate tilted 70 degrees from the camera: the rim pixels tilt the mean of the face's pixel
+    normals 14 degrees off the plate (and its visible extent along it to 21 mm), so the face grasp closes
+    askew and slips; the normal of the plane fitted to the face's points is the plate's, and the grasp holds
+    (tenth session)."""
+    from shared.inference.pipeline import prepare_network_input
+    from shared.objects.mesh_import import import_mesh
+    from shared.policies.labels import label_candidates
+    from shared.rendering import get_renderer
+
+    path = tmp_path / "plate.stl"
+    trimesh.creation.box((0.12, 0.09, 0.01)).export(path)
+    obj = import_mesh(path, name="steep-plate")
+    t = np.deg2rad(70.0)
+    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    T_cam_obj = make_pose(R, [0.0, 0.0, 0.5])
+    camera = CameraIntrinsics()
+    depth = get_renderer("pybullet", camera).render(obj, T_cam_obj)
+    plate = R[:, 2] if R[2, 2] < 0 else -R[:, 2]  # the plate's normal, towards the camera
+    angles = [np.degrees(np.arccos(np.clip(face_grasps(depth, camera, FaceConfig(plane_fit=fit)).normals[0]
+                                           @ plate, -1.0, 1.0))) for fit in (False, True)]
+    assert angles[0] > 8.0 and angles[1] < 1.0
+    prepared = prepare_network_input(depth, camera, None, True, 200)
+    x, cam = prepared.network_input, prepared.camera
+    poses = [best_face_grasp(x, cam, FaceConfig(thin_inward_m=0.003, plane_fit=fit)) for fit in (False, True)]
     assert poses[0] is not None and poses[1] is not None
     labels = label_candidates(obj, panda, T_cam_obj, prepared, np.stack(poses))
     assert not labels["force_closure"][0]

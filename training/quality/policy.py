@@ -218,8 +218,8 @@ class PolicySpec:
     ``robust_copies`` (the choice after AVPP by the share of displaced copies that still score at least
     ``face_below``) and ``part_candidates`` (part grasps in the ranking); ``face_balance_margin``: the face
     grasp's ``FaceConfig.balance_margin``, ``face_max_extent_m`` its ``max_extent_m``,
-    ``face_thin_inward_m`` its ``thin_inward_m``, ``face_reach_m`` its ``reach_m`` and ``face_on_face`` its
-    ``on_face``;
+    ``face_thin_inward_m`` its ``thin_inward_m``, ``face_reach_m`` its ``reach_m``, ``face_on_face`` its
+    ``on_face`` and ``face_plane_fit`` its ``plane_fit``;
     ``part_robust_copies``, ``part_top_k`` and ``flat_face_below`` as in :class:`RankingConfig`;
     ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``; ``source_choice``,
     ``source_bias``, ``source_parts_below`` and ``source_walls_below`` as in :class:`RankingConfig`, the
@@ -249,6 +249,7 @@ class PolicySpec:
     face_thin_inward_m: float | None = None
     face_reach_m: float = FaceConfig.reach_m
     face_on_face: bool = False
+    face_plane_fit: bool = False
     source_choice: bool = False
     source_bias: tuple[tuple[str, float], ...] = ()
     source_parts_below: float | None = None
@@ -279,6 +280,7 @@ class PolicySpec:
                                               max_extent_m=self.face_max_extent_m,
                                               thin_inward_m=self.face_thin_inward_m,
                                               reach_m=self.face_reach_m, on_face=self.face_on_face,
+                                              plane_fit=self.face_plane_fit,
                                               strip_depth_m=self.strip_depth_m,
                                               strip_max_width_m=self.strip_max_width_m),
                              part_robust_copies=self.part_robust_copies,
