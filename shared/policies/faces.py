@@ -68,7 +68,10 @@ class FaceConfig:
     ``on_face`` the jaws are centred on a point of the face (:func:`face_pose`), not the object's centroid;
     with ``plane_fit`` a face's normal is that of the least-squares plane through its points
     (:func:`plane_normal`) instead of the mean of its pixel normals (which the rim pixels of a thin plate
-    tilt), for its grasps and its extent.
+    tilt), for its grasps and its extent; with ``flat_radius_m`` too, a face whose points' radius of
+    curvature (:func:`face_radius`) is at least that counts as flat whatever the spread of its normals (a
+    thin plate's rim pixels spread them past ``curved_spread_deg`` in one view in ten, which doubled its
+    estimated thickness and put the GCP behind it).
     Strip grasps (:func:`strip_pose`): the GCP ``strip_depth_m`` behind the face's plane along its inward
     normal; :func:`pick_strip_grasp` takes only faces whose strip width is at most ``strip_max_width_m``
     (the opening less a margin for the centring error) and, with ``strip_max_spread_deg``, whose normals
@@ -92,6 +95,7 @@ class FaceConfig:
     strip_max_width_m: float = 0.07
     strip_max_spread_deg: float | None = None
     plane_fit: bool = False
+    flat_radius_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -100,7 +104,8 @@ class FaceGrasps:
     ``shares`` (k,) of the object's normals, visible ``extents`` (k,) m along the normal and ``spreads``
     (k,) degrees, the mean angle of the face's normals from its normal; ``strips`` (k, 4, 4) the strip
     grasps (:func:`strip_pose`) and ``widths`` (k,) m the object's visible extent along their closing
-    axes. Poses in the camera's optical frame."""
+    axes; ``radii`` (k,) m the faces' radii of curvature (:func:`face_radius`; ``inf`` where not
+    measured). Poses in the camera's optical frame."""
 
     poses: np.ndarray
     normals: np.ndarray
@@ -109,6 +114,7 @@ class FaceGrasps:
     spreads: np.ndarray
     strips: np.ndarray
     widths: np.ndarray
+    radii: np.ndarray
 
 
 def object_box(depth: np.ndarray, pad: int) -> tuple[int, int, int, int] | None:
@@ -230,25 +236,29 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
     faces = dominant_faces(n[ok], config) if ok.any() else []
     if not faces or len(points) < 3:
         empty = np.zeros((0, 4, 4))
-        return FaceGrasps(empty, np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0), empty, np.zeros(0))
+        return FaceGrasps(empty, np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0), empty, np.zeros(0),
+                          np.zeros(0))
     face_points, face_normals = X[ok], n[ok]
     spreads = np.array([np.degrees(np.arccos(np.clip(face_normals[members] @ m, -1.0, 1.0))).mean()
                         for m, _, members in faces])  # about the mean normal: how curved the face is
     if config.plane_fit:
         faces = [(plane_normal(face_points[members], m), s, members) for m, s, members in faces]
     normals = np.stack([m for m, _, _ in faces])
+    radii = np.full(len(faces), np.inf)
+    if config.plane_fit and config.flat_radius_m is not None:
+        radii = np.array([face_radius(face_points[members], m) for m, _, members in faces])
     extents = np.ptp(points @ normals.T, axis=0)
     inward = np.full(len(faces), config.inward_m)
     if config.balance_margin is not None:  # the back jaw no nearer the hidden face than the front one
         inward = np.maximum(inward, 0.5 * config.balance_margin * extents)
     if config.thin_inward_m is not None:  # the GCP in the middle of a thin object, not behind it
         inward = np.minimum(inward, np.maximum(config.thin_inward_m, 0.5 * face_thickness(extents, spreads,
-                                                                                            config)))
+                                                                                            config, radii)))
     poses = [face_pose(m, face_points[members], points, float(d), config.reach_m, config.on_face)
              for (m, _, members), d in zip(faces, inward, strict=True)]
     strips = [strip_pose(m, face_points[members], points, config.strip_depth_m) for m, _, members in faces]
     return FaceGrasps(np.stack(poses), normals, np.array([s for _, s, _ in faces]), extents, spreads,
-                      np.stack([T for T, _ in strips]), np.array([w for _, w in strips]))
+                      np.stack([T for T, _ in strips]), np.array([w for _, w in strips]), radii)
 
 
 def plane_normal(points: np.ndarray, towards: np.ndarray) -> np.ndarray:
@@ -290,12 +300,37 @@ def strip_pose(normal: np.ndarray, face_points: np.ndarray, points: np.ndarray, 
     return make_pose(np.stack([x, y, a], axis=1), centre), float(np.ptp(along_y))
 
 
-def face_thickness(extents: np.ndarray, spreads: np.ndarray, config: FaceConfig = FaceConfig()) -> np.ndarray:
+def face_thickness(extents: np.ndarray, spreads: np.ndarray, config: FaceConfig = FaceConfig(),
+                   radii: np.ndarray | None = None) -> np.ndarray:
     """The object's estimated thickness (k,) m along each face's normal: the visible extent (k,) m of a
-    flat face, twice that of a curved one (normals spread (k,) over ``config.curved_spread_deg`` degrees;
-    the visible half of a round object is about half of it)."""
+    flat face, twice that of a curved one (normals spread (k,) over ``config.curved_spread_deg`` degrees
+    and, with ``config.flat_radius_m`` and ``radii`` (k,) m, a radius of curvature under that; the visible
+    half of a round object is about half of it)."""
     extents = np.asarray(extents, dtype=float)
-    return np.where(np.asarray(spreads) > config.curved_spread_deg, 2.0 * extents, extents)
+    curved = np.asarray(spreads) > config.curved_spread_deg
+    if config.flat_radius_m is not None and radii is not None:
+        curved &= np.asarray(radii, dtype=float) < config.flat_radius_m
+    return np.where(curved, 2.0 * extents, extents)
+
+
+def face_radius(points: np.ndarray, normal: np.ndarray) -> float:
+    """The smallest radius of curvature (m) of a face: of the quadric ``w = a u^2 + b u v + c v^2 + d u + e v
+    + f`` fitted by least squares to its points (m, 3) m, with ``w`` along the unit ``normal`` (3,) and
+    ``u, v`` in the plane; ``inf`` for a plane or fewer than six points. A plate's face fits a plane to
+    0.1 mm and its radius is metres; a can's side is its radius."""
+    points = np.asarray(points, dtype=float)
+    if len(points) < 6:
+        return float("inf")
+    normal = np.asarray(normal, dtype=float)
+    e1 = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(normal, e1)
+    q = points - points.mean(axis=0)
+    u, v, w = q @ e1, q @ e2, q @ normal
+    A = np.stack([u * u, u * v, v * v, u, v, np.ones_like(u)], axis=1)
+    c, *_ = np.linalg.lstsq(A, w, rcond=None)
+    kappa = float(np.abs(np.linalg.eigvalsh([[2.0 * c[0], c[1]], [c[1], 2.0 * c[2]]])).max())
+    return 1.0 / kappa if kappa > 1e-12 else float("inf")
 
 
 def best_face_grasp(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) -> np.ndarray | None:
@@ -310,7 +345,8 @@ def pick_face_grasp(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np
     if not len(grasps.extents):
         return None
     i = int(np.argmin(grasps.extents))
-    thickness = float(face_thickness(grasps.extents[i:i + 1], grasps.spreads[i:i + 1], config)[0])
+    thickness = float(face_thickness(grasps.extents[i:i + 1], grasps.spreads[i:i + 1], config,
+                                     grasps.radii[i:i + 1])[0])
     too_curved = config.max_spread_deg is not None and grasps.spreads[i] > config.max_spread_deg
     return grasps.poses[i] if thickness <= config.max_extent_m and not too_curved else None
 

@@ -17,6 +17,7 @@ from shared.policies.faces import (
     depth_normals,
     dominant_faces,
     face_grasps,
+    face_radius,
     face_thickness,
     plane_normal,
 )
@@ -296,6 +297,51 @@ def test_plane_fit_holds_a_plate_whose_rim_tilts_the_mean_normal(tmp_path, panda
     labels = label_candidates(obj, panda, T_cam_obj, prepared, np.stack(poses))
     assert not labels["force_closure"][0]
     assert labels["valid"][1] and labels["force_closure"][1]
+
+
+@given(st.floats(0.01, 0.2), st.floats(0.0, np.pi), st.floats(0.0, np.pi), st.integers(0, 2**31 - 1))
+@settings(max_examples=30, deadline=None)
+def test_face_radius_of_a_cylinder_patch_is_its_radius_and_of_a_plane_huge(radius, polar, spin, seed):
+    rng = np.random.default_rng(seed)
+    theta = rng.uniform(-np.deg2rad(12.0), np.deg2rad(12.0), 400)  # a face: normals within 12 degrees
+    along = rng.uniform(-0.04, 0.04, 400)
+    local = np.stack([radius * np.sin(theta), along, radius * (np.cos(theta) - 1.0)], axis=1)  # normal +z
+    c, s_ = np.cos(polar), np.sin(polar)
+    spin_R = np.array([[np.cos(spin), -np.sin(spin), 0], [np.sin(spin), np.cos(spin), 0], [0, 0, 1]])
+    R = np.array([[1, 0, 0], [0, c, -s_], [0, s_, c]]) @ spin_R
+    points = local @ R.T + [0.0, 0.0, 0.5]
+    normal = R @ [0.0, 0.0, 1.0]
+    assert face_radius(points, normal) == pytest.approx(radius, rel=0.05)
+    flat = np.stack([rng.uniform(-0.02, 0.02, 400), along, rng.normal(0.0, 1e-5, 400)], axis=1)
+    assert face_radius(flat @ R.T, normal) > 5.0  # 10 um of noise on a 40 x 80 mm plane
+
+
+def test_a_flat_radius_keeps_a_plate_with_spread_normals_flat():
+    """A 6 mm plate at 60 degrees: its rim pixels spread the face's normals past ``curved_spread_deg``, so it
+    counts as curved and its thickness doubles; its points' radius of curvature is metres, so with
+    ``flat_radius_m`` it stays flat and the thickness is its visible extent (tenth session)."""
+    import tempfile
+    from pathlib import Path
+
+    from shared.objects.mesh_import import import_mesh
+    from shared.rendering import get_renderer
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "plate.stl"
+        trimesh.creation.box((0.12, 0.09, 0.006)).export(path)
+        obj = import_mesh(path, name="spread-plate")
+    t = np.deg2rad(60.0)
+    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    camera = CameraIntrinsics()
+    depth = get_renderer("pybullet", camera).render(obj, make_pose(R, [0.0, 0.0, 0.5]))
+    plain = face_grasps(depth, camera, FaceConfig(plane_fit=True))
+    flat = face_grasps(depth, camera, FaceConfig(plane_fit=True, flat_radius_m=0.5))
+    assert plain.spreads[0] > FaceConfig().curved_spread_deg and np.isinf(plain.radii).all()
+    assert flat.radii[0] > 0.5
+    assert face_thickness(plain.extents, plain.spreads)[0] == pytest.approx(2 * plain.extents[0])
+    config = FaceConfig(flat_radius_m=0.5)
+    assert face_thickness(flat.extents, flat.spreads, config, flat.radii)[0] == pytest.approx(flat.extents[0])
+    assert flat.extents[0] == pytest.approx(0.006, abs=0.002)
 
 
 def test_on_face_centres_the_jaws_on_the_face_not_off_a_bent_object():
