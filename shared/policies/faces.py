@@ -68,7 +68,9 @@ class FaceConfig:
     ``on_face`` the jaws are centred on a point of the face (:func:`face_pose`), not the object's centroid;
     with ``plane_fit`` a face's normal is that of the least-squares plane through its points
     (:func:`plane_normal`) instead of the mean of its pixel normals (which the rim pixels of a thin plate
-    tilt), for its grasps and its extent; with ``flat_radius_m`` too, a face whose points' radius of
+    tilt), for its grasps and its extent, where the points lie within ``plane_max_rms_m`` (root mean
+    square) of that plane (a normal cluster of an irregular object can gather parallel facets at different
+    depths, whose common plane is tilted); with ``flat_radius_m`` too, a face whose points' radius of
     curvature (:func:`face_radius`) is at least that counts as flat whatever the spread of its normals (a
     thin plate's rim pixels spread them past ``curved_spread_deg`` in one view in ten, which doubled its
     estimated thickness and put the GCP behind it).
@@ -95,6 +97,7 @@ class FaceConfig:
     strip_max_width_m: float = 0.07
     strip_max_spread_deg: float | None = None
     plane_fit: bool = False
+    plane_max_rms_m: float | None = None
     flat_radius_m: float | None = None
 
 
@@ -242,7 +245,8 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
     spreads = np.array([np.degrees(np.arccos(np.clip(face_normals[members] @ m, -1.0, 1.0))).mean()
                         for m, _, members in faces])  # about the mean normal: how curved the face is
     if config.plane_fit:
-        faces = [(plane_normal(face_points[members], m), s, members) for m, s, members in faces]
+        faces = [(plane_normal(face_points[members], m, config.plane_max_rms_m), s, members)
+                 for m, s, members in faces]
     normals = np.stack([m for m, _, _ in faces])
     radii = np.full(len(faces), np.inf)
     if config.plane_fit and config.flat_radius_m is not None:
@@ -261,17 +265,19 @@ def face_grasps(depth: np.ndarray, camera, config: FaceConfig = FaceConfig()) ->
                       np.stack([T for T, _ in strips]), np.array([w for _, w in strips]), radii)
 
 
-def plane_normal(points: np.ndarray, towards: np.ndarray) -> np.ndarray:
+def plane_normal(points: np.ndarray, towards: np.ndarray, max_rms_m: float | None = None) -> np.ndarray:
     """Unit normal (3,) of the least-squares plane through ``points`` (m, 3) m, signed to agree with
     ``towards`` (3,) (a face's mean normal, towards the camera); ``towards`` itself when the points are
     fewer than three or lie about a line (their second singular value at most twice their third: no plane
-    stands out)."""
+    stands out) or, with ``max_rms_m``, lie further than that from the plane (root mean square, m)."""
     points = np.asarray(points, dtype=float)
     towards = np.asarray(towards, dtype=float)
     if len(points) < 3:
         return towards
     _, s, vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
     if len(s) < 3 or s[1] <= 2.0 * s[2]:
+        return towards
+    if max_rms_m is not None and s[2] / np.sqrt(len(points)) > max_rms_m:
         return towards
     normal = vt[2] / np.linalg.norm(vt[2])
     return normal if normal @ towards >= 0 else -normal

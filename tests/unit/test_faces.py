@@ -268,6 +268,20 @@ def test_plane_normal_of_noisy_points_on_a_plane(polar, azimuth, seed):
     np.testing.assert_array_equal(plane_normal(points[:2], towards), towards)
 
 
+def test_plane_normal_keeps_the_mean_normal_for_parallel_facets_at_two_depths():
+    """Two parallel facets 20 mm apart side by side (one normal cluster of a stepped object): their common
+    least-squares plane is tilted 20 degrees; with ``max_rms_m`` the fit is refused and the guess stays."""
+    x, y = np.meshgrid(np.linspace(-0.04, 0.04, 40), np.linspace(-0.02, 0.02, 20))
+    points = np.stack([x.ravel(), y.ravel(), np.where(x.ravel() > 0, 0.52, 0.50)], axis=1)
+    towards = np.array([0.0, 0.0, -1.0])
+    tilted = plane_normal(points, towards)
+    assert np.degrees(np.arccos(tilted @ towards)) > 10.0
+    np.testing.assert_array_equal(plane_normal(points, towards, max_rms_m=0.0005), towards)
+    flat = points.copy()
+    flat[:, 2] = 0.5
+    np.testing.assert_allclose(plane_normal(flat, towards, max_rms_m=0.0005), towards, atol=1e-9)
+
+
 def test_plane_fit_holds_a_plate_whose_rim_tilts_the_mean_normal(tmp_path, panda):
     """A 10 mm plate tilted 70 degrees from the camera: the rim pixels tilt the mean of the face's pixel
     normals 14 degrees off the plate (and its visible extent along it to 21 mm), so the face grasp closes

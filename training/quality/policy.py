@@ -219,7 +219,8 @@ class PolicySpec:
     ``face_below``) and ``part_candidates`` (part grasps in the ranking); ``face_balance_margin``: the face
     grasp's ``FaceConfig.balance_margin``, ``face_max_extent_m`` its ``max_extent_m``,
     ``face_thin_inward_m`` its ``thin_inward_m``, ``face_reach_m`` its ``reach_m``, ``face_on_face`` its
-    ``on_face``, ``face_plane_fit`` its ``plane_fit`` and ``face_flat_radius_m`` its ``flat_radius_m``;
+    ``on_face``, ``face_plane_fit`` its ``plane_fit``, ``face_plane_max_rms_m`` its
+    ``plane_max_rms_m`` and ``face_flat_radius_m`` its ``flat_radius_m``;
     ``part_robust_copies``, ``part_top_k`` and ``flat_face_below`` as in :class:`RankingConfig`;
     ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``; ``source_choice``,
     ``source_bias``, ``source_parts_below`` and ``source_walls_below`` as in :class:`RankingConfig`, the
@@ -250,6 +251,7 @@ class PolicySpec:
     face_reach_m: float = FaceConfig.reach_m
     face_on_face: bool = False
     face_plane_fit: bool = False
+    face_plane_max_rms_m: float | None = None
     face_flat_radius_m: float | None = None
     source_choice: bool = False
     source_bias: tuple[tuple[str, float], ...] = ()
@@ -282,6 +284,7 @@ class PolicySpec:
                                               thin_inward_m=self.face_thin_inward_m,
                                               reach_m=self.face_reach_m, on_face=self.face_on_face,
                                               plane_fit=self.face_plane_fit,
+                                              plane_max_rms_m=self.face_plane_max_rms_m,
                                               flat_radius_m=self.face_flat_radius_m,
                                               strip_depth_m=self.strip_depth_m,
                                               strip_max_width_m=self.strip_max_width_m),
