@@ -76,8 +76,9 @@ class FaceConfig:
     estimated thickness and put the GCP behind it).
     Strip grasps (:func:`strip_pose`): the GCP ``strip_depth_m`` behind the face's plane along its inward
     normal; :func:`pick_strip_grasp` takes only faces whose strip width is at most ``strip_max_width_m``
-    (the opening less a margin for the centring error) and, with ``strip_max_spread_deg``, whose normals
-    spread at most that."""
+    (the opening less a margin for the centring error; on a curved face at most ``strip_curved_max_width_m``,
+    since a round object's visible width can be less than its width) and, with ``strip_max_spread_deg``,
+    whose normals spread at most that."""
 
     normal_step_px: int = 3
     max_jump_m: float = 0.02
@@ -96,6 +97,7 @@ class FaceConfig:
     strip_depth_m: float = 0.02
     strip_max_width_m: float = 0.07
     strip_max_spread_deg: float | None = None
+    strip_curved_max_width_m: float | None = None
     plane_fit: bool = False
     plane_max_rms_m: float | None = None
     flat_radius_m: float | None = None
@@ -313,10 +315,17 @@ def face_thickness(extents: np.ndarray, spreads: np.ndarray, config: FaceConfig 
     and, with ``config.flat_radius_m`` and ``radii`` (k,) m, a radius of curvature under that; the visible
     half of a round object is about half of it)."""
     extents = np.asarray(extents, dtype=float)
+    return np.where(curved_faces(spreads, config, radii), 2.0 * extents, extents)
+
+
+def curved_faces(spreads: np.ndarray, config: FaceConfig = FaceConfig(), radii: np.ndarray | None = None
+                 ) -> np.ndarray:
+    """Which faces (k,) bool are curved: normals spread (k,) over ``config.curved_spread_deg`` degrees and,
+    with ``config.flat_radius_m`` and ``radii`` (k,) m, a radius of curvature under that."""
     curved = np.asarray(spreads) > config.curved_spread_deg
     if config.flat_radius_m is not None and radii is not None:
         curved &= np.asarray(radii, dtype=float) < config.flat_radius_m
-    return np.where(curved, 2.0 * extents, extents)
+    return curved
 
 
 def face_radius(points: np.ndarray, normal: np.ndarray) -> float:
@@ -359,9 +368,14 @@ def pick_face_grasp(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np
 
 def eligible_strips(grasps: FaceGrasps, config: FaceConfig = FaceConfig()) -> np.ndarray:
     """The strip grasps (m, 4, 4) of the faces whose strip width is at most ``config.strip_max_width_m``
-    (and, with ``strip_max_spread_deg``, whose normals spread at most that), the most visible face first
+    (at most ``strip_curved_max_width_m`` for a curved face, :func:`curved_faces`; with
+    ``strip_max_spread_deg``, only faces whose normals spread at most that), the most visible face first
     (largest share; ties: the face found first)."""
-    ok = grasps.widths <= config.strip_max_width_m
+    limit = np.full(len(grasps.widths), config.strip_max_width_m)
+    if config.strip_curved_max_width_m is not None:
+        curved = curved_faces(grasps.spreads, config, grasps.radii)
+        limit = np.where(curved, min(config.strip_max_width_m, config.strip_curved_max_width_m), limit)
+    ok = grasps.widths <= limit
     if config.strip_max_spread_deg is not None:
         ok &= grasps.spreads <= config.strip_max_spread_deg
     idx = np.flatnonzero(ok)

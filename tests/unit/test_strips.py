@@ -11,7 +11,14 @@ from hypothesis import strategies as st
 from shared.geometry.camera import CameraIntrinsics
 from shared.geometry.pose import make_pose
 from shared.hands import load_hand
-from shared.policies.faces import FaceConfig, face_grasps, pick_strip_grasp, strip_pose
+from shared.policies.faces import (
+    FaceConfig,
+    FaceGrasps,
+    eligible_strips,
+    face_grasps,
+    pick_strip_grasp,
+    strip_pose,
+)
 from shared.policies.ranking import FALLBACK_SEEDS, RankedPolicy, RankingConfig
 
 
@@ -112,3 +119,19 @@ def test_ranked_policy_falls_back_to_the_strip_grasp(tmp_path, panda):
     assert choice.seed == FALLBACK_SEEDS["strips"]
     np.testing.assert_allclose(choice.T, pick_strip_grasp(face_grasps(prepared.network_input,
                                                                        prepared.camera)))
+
+
+def test_a_curved_face_needs_a_narrower_strip_than_a_flat_one():
+    """Three faces 65 mm wide along their strips: flat (little spread), curved (spread and a 40 mm radius),
+    and spread but flat by its radius (a plate's rim). With ``strip_curved_max_width_m`` 60 mm only the
+    curved one is refused; without it none is."""
+    poses = np.stack([make_pose(np.eye(3), [0.0, 0.0, 0.5 + 0.01 * k]) for k in range(3)])
+    grasps = FaceGrasps(poses, np.tile([0.0, 0.0, -1.0], (3, 1)), np.array([0.3, 0.5, 0.2]),
+                        np.full(3, 0.03), np.array([1.0, 6.0, 5.0]), poses, np.full(3, 0.065),
+                        np.array([np.inf, 0.04, 7.0]))
+    plain = FaceConfig(flat_radius_m=0.5)
+    assert len(eligible_strips(grasps, plain)) == 3
+    curved = FaceConfig(flat_radius_m=0.5, strip_curved_max_width_m=0.06)
+    kept = eligible_strips(grasps, curved)
+    np.testing.assert_array_equal(kept, poses[[0, 2]])  # the most visible first: shares 0.3, 0.2
+

@@ -225,8 +225,9 @@ class PolicySpec:
     ``part_contact_offset_m``: the part grasps' ``SliceConfig.contact_offset_m``; ``source_choice``,
     ``source_bias``, ``source_parts_below`` and ``source_walls_below`` as in :class:`RankingConfig`, the
     judge being the quality network alone; ``wall_depths_m``: the wall grasps' GCP depths
-    (``SliceConfig.wall_gcp_depths_m``; None: the part grasps'); ``strip_depth_m`` and
-    ``strip_max_width_m``: the strip grasps' ``FaceConfig`` options (the ``"strips"`` fallback),
+    (``SliceConfig.wall_gcp_depths_m``; None: the part grasps'); ``strip_depth_m``,
+    ``strip_max_width_m`` and ``strip_curved_max_width_m``: the strip grasps' ``FaceConfig`` options (the
+    ``"strips"`` fallback),
     ``strip_options`` as in :class:`RankingConfig`."""
 
     network_weight: float = 1.0
@@ -260,6 +261,7 @@ class PolicySpec:
     wall_depths_m: tuple[float, ...] | None = None
     strip_depth_m: float = FaceConfig.strip_depth_m
     strip_max_width_m: float = FaceConfig.strip_max_width_m
+    strip_curved_max_width_m: float | None = None
     strip_options: int = 1
 
     @classmethod
@@ -287,7 +289,8 @@ class PolicySpec:
                                               plane_max_rms_m=self.face_plane_max_rms_m,
                                               flat_radius_m=self.face_flat_radius_m,
                                               strip_depth_m=self.strip_depth_m,
-                                              strip_max_width_m=self.strip_max_width_m),
+                                              strip_max_width_m=self.strip_max_width_m,
+                                              strip_curved_max_width_m=self.strip_curved_max_width_m),
                              part_robust_copies=self.part_robust_copies,
                              parts=SliceConfig(contact_offset_m=self.part_contact_offset_m,
                                                wall_gcp_depths_m=self.wall_depths_m),
