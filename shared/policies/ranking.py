@@ -37,6 +37,7 @@ from shared.policies.faces import (
     eligible_strips,
     object_face_grasps,
     pick_face_grasp,
+    pick_strip_grasp,
 )
 from shared.policies.heuristic import heuristic_pose
 from shared.policies.slices import SliceConfig, Slices, jaws_in_free_space, slice_grasps, wall_grasps
@@ -331,8 +332,7 @@ class RankedPolicy:
             if memo.faces is None:
                 memo.faces = object_face_grasps(depth, self.camera, self.config.faces)
             if name == "strips":
-                strips = self._strips(depth, memo)
-                return strips[0] if len(strips) else None
+                return pick_strip_grasp(memo.faces, self.config.faces)
             if name == "faces":
                 return pick_face_grasp(memo.faces, self.config.faces)
             flat = replace(self.config.faces, max_spread_deg=self.config.flat_face_spread_deg)

@@ -74,17 +74,18 @@ def test_no_face_in_an_empty_image_and_none_when_too_thick():
     assert best_face_grasp(depth, camera, FaceConfig(max_extent_m=1.0)) is not None
 
 
-def _box_view(tmp_path, panda_thin_axis_tilt_deg: float):
-    """A 14 x 12 x 4 cm box 0.5 m away, its thin axis tilted from the optical axis; depth and T_cam_obj."""
+def _box_view(tmp_path, panda_thin_axis_tilt_deg: float, size=(0.14, 0.12, 0.04), at=(0.01, -0.01, 0.5)):
+    """A box of ``size`` (m; default 14 x 12 x 4 cm) at ``at`` (m, camera frame), its thin (third) axis
+    tilted about the camera's x axis from the optical axis; the object, depth, T_cam_obj and camera."""
     from shared.objects.mesh_import import import_mesh
     from shared.rendering import get_renderer
 
     path = tmp_path / "plate.stl"
-    trimesh.creation.box((0.14, 0.12, 0.04)).export(path)
+    trimesh.creation.box(size).export(path)
     obj = import_mesh(path, name="face-plate")
     t = np.deg2rad(panda_thin_axis_tilt_deg)
     R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
-    T_cam_obj = make_pose(R, [0.01, -0.01, 0.5])
+    T_cam_obj = make_pose(R, at)
     camera = CameraIntrinsics()
     depth = get_renderer("pybullet", camera).render(obj, T_cam_obj)
     return obj, depth, T_cam_obj, camera
@@ -200,18 +201,10 @@ def test_thin_inward_puts_the_gcp_half_the_estimated_thickness_behind_the_face(e
 
 def test_thin_inward_face_grasp_holds_a_plate_seen_face_on(tmp_path, panda):
     from shared.inference.pipeline import prepare_network_input
-    from shared.objects.mesh_import import import_mesh
     from shared.policies.labels import label_candidates
-    from shared.rendering import get_renderer
 
-    path = tmp_path / "thin.stl"
-    trimesh.creation.box((0.12, 0.09, 0.012)).export(path)  # 12 mm: thinner than the 30 mm default inward
-    obj = import_mesh(path, name="thin-plate")
-    t = np.deg2rad(20.0)
-    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
-    T_cam_obj = make_pose(R, [0.0, 0.0, 0.5])
-    camera = CameraIntrinsics()
-    depth = get_renderer("pybullet", camera).render(obj, T_cam_obj)
+    # 12 mm: thinner than the 30 mm default inward
+    obj, depth, T_cam_obj, camera = _box_view(tmp_path, 20.0, (0.12, 0.09, 0.012), (0.0, 0.0, 0.5))
     prepared = prepare_network_input(depth, camera, None, True, 200)
     x, cam = prepared.network_input, prepared.camera
     plain, thin = best_face_grasp(x, cam), best_face_grasp(x, cam, FaceConfig(thin_inward_m=0.01))
@@ -226,19 +219,10 @@ def test_a_low_thin_inward_floor_holds_a_plate_thinner_than_twice_the_floor(tmp_
     further than the GCP) never reaches it; with the bundled 3 mm floor, half the estimated thickness puts it
     inside the plate and both jaws hold (ninth session: generated plates 37 -> 56 % FC for the face grasp)."""
     from shared.inference.pipeline import prepare_network_input
-    from shared.objects.mesh_import import import_mesh
     from shared.policies.labels import label_candidates
-    from shared.rendering import get_renderer
 
-    path = tmp_path / "sheet.stl"
-    trimesh.creation.box((0.12, 0.09, 0.005)).export(path)
-    obj = import_mesh(path, name="thin-sheet")
-    t = np.deg2rad(25.0)
-    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
-    T_cam_obj = make_pose(R, [0.0, 0.0, 0.5])
-    camera = CameraIntrinsics()
-    prepared = prepare_network_input(get_renderer("pybullet", camera).render(obj, T_cam_obj), camera, None,
-                                     True, 200)
+    obj, depth, T_cam_obj, camera = _box_view(tmp_path, 25.0, (0.12, 0.09, 0.005), (0.0, 0.0, 0.5))
+    prepared = prepare_network_input(depth, camera, None, True, 200)
     x, cam = prepared.network_input, prepared.camera
     poses = [best_face_grasp(x, cam, FaceConfig(thin_inward_m=floor)) for floor in (0.01, 0.003)]
     assert poses[0] is not None and poses[1] is not None
@@ -288,18 +272,10 @@ def test_plane_fit_holds_a_plate_whose_rim_tilts_the_mean_normal(tmp_path, panda
     askew and slips; the normal of the plane fitted to the face's points is the plate's, and the grasp holds
     (tenth session)."""
     from shared.inference.pipeline import prepare_network_input
-    from shared.objects.mesh_import import import_mesh
     from shared.policies.labels import label_candidates
-    from shared.rendering import get_renderer
 
-    path = tmp_path / "plate.stl"
-    trimesh.creation.box((0.12, 0.09, 0.01)).export(path)
-    obj = import_mesh(path, name="steep-plate")
-    t = np.deg2rad(70.0)
-    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
-    T_cam_obj = make_pose(R, [0.0, 0.0, 0.5])
-    camera = CameraIntrinsics()
-    depth = get_renderer("pybullet", camera).render(obj, T_cam_obj)
+    obj, depth, T_cam_obj, camera = _box_view(tmp_path, 70.0, (0.12, 0.09, 0.01), (0.0, 0.0, 0.5))
+    R = T_cam_obj[:3, :3]
     plate = R[:, 2] if R[2, 2] < 0 else -R[:, 2]  # the plate's normal, towards the camera
     angles = [np.degrees(np.arccos(np.clip(face_grasps(depth, camera, FaceConfig(plane_fit=fit)).normals[0]
                                            @ plate, -1.0, 1.0))) for fit in (False, True)]
@@ -330,24 +306,11 @@ def test_face_radius_of_a_cylinder_patch_is_its_radius_and_of_a_plane_huge(radiu
     assert face_radius(flat @ R.T, normal) > 5.0  # 10 um of noise on a 40 x 80 mm plane
 
 
-def test_a_flat_radius_keeps_a_plate_with_spread_normals_flat():
+def test_a_flat_radius_keeps_a_plate_with_spread_normals_flat(tmp_path):
     """A 6 mm plate at 60 degrees: its rim pixels spread the face's normals past ``curved_spread_deg``, so it
     counts as curved and its thickness doubles; its points' radius of curvature is metres, so with
     ``flat_radius_m`` it stays flat and the thickness is its visible extent (tenth session)."""
-    import tempfile
-    from pathlib import Path
-
-    from shared.objects.mesh_import import import_mesh
-    from shared.rendering import get_renderer
-
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "plate.stl"
-        trimesh.creation.box((0.12, 0.09, 0.006)).export(path)
-        obj = import_mesh(path, name="spread-plate")
-    t = np.deg2rad(60.0)
-    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
-    camera = CameraIntrinsics()
-    depth = get_renderer("pybullet", camera).render(obj, make_pose(R, [0.0, 0.0, 0.5]))
+    _, depth, _, camera = _box_view(tmp_path, 60.0, (0.12, 0.09, 0.006), (0.0, 0.0, 0.5))
     plain = face_grasps(depth, camera, FaceConfig(plane_fit=True))
     flat = face_grasps(depth, camera, FaceConfig(plane_fit=True, flat_radius_m=0.5))
     assert plain.spreads[0] > FaceConfig().curved_spread_deg and np.isinf(plain.radii).all()
